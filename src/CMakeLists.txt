@@ -1,0 +1,22 @@
+# libsightline: the header library plus the few compiled parts (Ipopt adapter, file I/O).
+set(SIGHTLINE_GENERATED_CONFIG_HEADER ${PROJECT_BINARY_DIR}/include/sightline/config.hpp)
+set(SIGHTLINE_GENERATED_CONFIG_HEADER ${SIGHTLINE_GENERATED_CONFIG_HEADER} PARENT_SCOPE)
+set(SIGHTLINE_HAS_IPOPT ${SIGHTLINE_WITH_IPOPT})
+configure_file(${PROJECT_SOURCE_DIR}/cmake/config.hpp.in ${SIGHTLINE_GENERATED_CONFIG_HEADER} @ONLY)
+
+add_library(sightline
+  version.cpp
+)
+if(SIGHTLINE_WITH_IPOPT)
+  target_link_libraries(sightline PRIVATE PkgConfig::IPOPT)
+endif()
+add_library(Sightline::sightline ALIAS sightline)
+target_compile_features(sightline PUBLIC cxx_std_20)
+target_include_directories(sightline PUBLIC
+  $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/include>
+  $<BUILD_INTERFACE:${PROJECT_BINARY_DIR}/include>
+  $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+target_link_libraries(sightline PUBLIC Eigen3::Eigen fmt::fmt)
+set_target_properties(sightline PROPERTIES VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR}.${PROJECT_VERSION_MINOR}
+                                           EXPORT_NAME sightline)
+sightline_set_warnings(sightline)
