@@ -1,0 +1,127 @@
+#pragma once
+// The paper's 9-state, 4-input multirotor model (Sec. II-A, eq. (2)): point-mass translation
+// driven by mass-normalised thrust, first-order roll and pitch response, integrated yaw rate.
+
+#include <cmath>
+
+#include "sightline/core/error.hpp"
+#include "sightline/core/types.hpp"
+
+namespace sightline {
+
+/// Parameters of the NMPC's internal model. Defaults: the reference implementation.
+struct QuadrotorParams {
+  double gravity = kGravity;  ///< gravitational acceleration g [m/s^2]
+  double tau_roll = 0.15;     ///< roll time constant tau_phi [s]
+  double tau_pitch = 0.15;    ///< pitch time constant tau_theta [s]
+  double k_roll = 1.1;        ///< roll command gain k_phi [-]
+  double k_pitch = 1.1;       ///< pitch command gain k_theta [-]
+
+  void validate() const {
+    check::positive("QuadrotorParams.gravity", gravity);
+    check::positive("QuadrotorParams.tau_roll", tau_roll);
+    check::positive("QuadrotorParams.tau_pitch", tau_pitch);
+    check::positive("QuadrotorParams.k_roll", k_roll);
+    check::positive("QuadrotorParams.k_pitch", k_pitch);
+  }
+};
+
+/// x = (p_x, p_y, p_z, v_x, v_y, v_z, phi, theta, psi) in the world frame (z up);
+/// u = (t, phi_cmd, theta_cmd, psi_dot_cmd), t the mass-normalised thrust [m/s^2].
+/// Attitude is Z-Y-X Euler: R_WB = Rz(psi) Ry(theta) Rx(phi).
+class QuadrotorModel {
+ public:
+  static constexpr int nx = 9;
+  static constexpr int nu = 4;
+  using State = Vector<nx>;
+  using Input = Vector<nu>;
+  using StateJacobian = Matrix<nx, nx>;
+  using InputJacobian = Matrix<nx, nu>;
+
+  /// Named state indices (the paper's symbols in comments).
+  enum StateIndex : int {
+    kPx = 0, kPy, kPz,  ///< p_WB [m]
+    kVx, kVy, kVz,      ///< v_WB [m/s]
+    kRoll, kPitch, kYaw ///< phi, theta, psi [rad]
+  };
+  /// Named input indices, thrust first as in the paper.
+  enum InputIndex : int {
+    kThrust = 0,  ///< t [m/s^2]
+    kRollCmd,     ///< phi_cmd [rad]
+    kPitchCmd,    ///< theta_cmd [rad]
+    kYawRateCmd   ///< psi_dot_cmd [rad/s]
+  };
+
+  explicit QuadrotorModel(const QuadrotorParams& params = {}) : p_(params) { p_.validate(); }
+
+  [[nodiscard]] const QuadrotorParams& params() const noexcept { return p_; }
+
+  /// The input that holds a level hover: (g, 0, 0, 0).
+  [[nodiscard]] Input hover_input() const {
+    Input u = Input::Zero();
+    u[kThrust] = p_.gravity;
+    return u;
+  }
+
+  /// xdot = f(x, u).
+  void dynamics(const State& x, const Input& u, State& xdot) const {
+    const Trig c(x);
+    const double t = u[kThrust];
+    xdot.segment<3>(kPx) = x.segment<3>(kVx);
+    xdot[kVx] = (c.cy * c.sp * c.cr + c.sy * c.sr) * t;
+    xdot[kVy] = (c.sy * c.sp * c.cr - c.cy * c.sr) * t;
+    xdot[kVz] = c.cp * c.cr * t - p_.gravity;
+    xdot[kRoll] = (p_.k_roll * u[kRollCmd] - x[kRoll]) / p_.tau_roll;
+    xdot[kPitch] = (p_.k_pitch * u[kPitchCmd] - x[kPitch]) / p_.tau_pitch;
+    xdot[kYaw] = u[kYawRateCmd];
+  }
+
+  /// xdot = f(x, u) with A = df/dx and B = df/du (analytic).
+  void dynamics(const State& x, const Input& u, State& xdot, StateJacobian& A, InputJacobian& B) const {
+    const Trig c(x);
+    const double t = u[kThrust];
+    // Thrust direction R_WB e_z (third column) and its partials.
+    const double zx = c.cy * c.sp * c.cr + c.sy * c.sr;
+    const double zy = c.sy * c.sp * c.cr - c.cy * c.sr;
+    const double zz = c.cp * c.cr;
+    xdot.segment<3>(kPx) = x.segment<3>(kVx);
+    xdot[kVx] = zx * t;
+    xdot[kVy] = zy * t;
+    xdot[kVz] = zz * t - p_.gravity;
+    xdot[kRoll] = (p_.k_roll * u[kRollCmd] - x[kRoll]) / p_.tau_roll;
+    xdot[kPitch] = (p_.k_pitch * u[kPitchCmd] - x[kPitch]) / p_.tau_pitch;
+    xdot[kYaw] = u[kYawRateCmd];
+
+    A.setZero();
+    A.block<3, 3>(kPx, kVx).setIdentity();
+    A(kVx, kRoll) = (-c.cy * c.sp * c.sr + c.sy * c.cr) * t;
+    A(kVy, kRoll) = (-c.sy * c.sp * c.sr - c.cy * c.cr) * t;
+    A(kVz, kRoll) = -c.cp * c.sr * t;
+    A(kVx, kPitch) = c.cy * c.cp * c.cr * t;
+    A(kVy, kPitch) = c.sy * c.cp * c.cr * t;
+    A(kVz, kPitch) = -c.sp * c.cr * t;
+    A(kVx, kYaw) = -zy * t;
+    A(kVy, kYaw) = zx * t;
+    A(kRoll, kRoll) = -1.0 / p_.tau_roll;
+    A(kPitch, kPitch) = -1.0 / p_.tau_pitch;
+
+    B.setZero();
+    B(kVx, kThrust) = zx;
+    B(kVy, kThrust) = zy;
+    B(kVz, kThrust) = zz;
+    B(kRoll, kRollCmd) = p_.k_roll / p_.tau_roll;
+    B(kPitch, kPitchCmd) = p_.k_pitch / p_.tau_pitch;
+    B(kYaw, kYawRateCmd) = 1.0;
+  }
+
+ private:
+  struct Trig {
+    explicit Trig(const State& x)
+        : cr(std::cos(x[kRoll])), sr(std::sin(x[kRoll])), cp(std::cos(x[kPitch])), sp(std::sin(x[kPitch])),
+          cy(std::cos(x[kYaw])), sy(std::sin(x[kYaw])) {}
+    double cr, sr, cp, sp, cy, sy;
+  };
+  QuadrotorParams p_;
+};
+
+}  // namespace sightline
