@@ -1,0 +1,51 @@
+#pragma once
+// Avoidance objective c_o = sum_i w_i / (d_i' W_i d_i + eps), d_i = p_WB - o_i(t) with o_i(t)
+// predicted at constant velocity (paper Sec. II-C; eps keeps it finite at d = 0). As a
+// residual: r_i = sqrt(w_i / (q_i + eps)), one row per obstacle slot, zero for empty slots.
+
+#include <cmath>
+
+#include "sightline/costs/cost_term.hpp"
+#include "sightline/models/quadrotor_model.hpp"
+
+namespace sightline {
+
+class AvoidanceCost : public TermBase, public TermTypes<kMaxObstacles, 9, 4> {
+ public:
+  using Model = QuadrotorModel;
+  using State = Model::State;
+  using Input = Model::Input;
+
+  /// eps [-]: regulariser of 1/q; q = 1 on the ellipsoid, so the cost at d = 0 is w / eps.
+  explicit AvoidanceCost(double regularization = 0.01) : TermBase("avoidance") { set_regularization(regularization); }
+
+  void set_regularization(double eps) {
+    check::positive("AvoidanceCost.regularization", eps);
+    eps_ = eps;
+  }
+  [[nodiscard]] double regularization() const noexcept { return eps_; }
+
+  [[nodiscard]] bool active_at(const NodeContext& c) const noexcept { return !c.terminal; }
+
+  void evaluate(const NodeContext& c, const Environment& env, const State& x, const Input&, Residual& r,
+                JacobianX* Jx, JacobianU* Ju) const {
+    r.setZero();
+    if (Jx) Jx->setZero();
+    if (Ju) Ju->setZero();
+    const ObstacleSet& obs = env.obstacles;
+    for (int i = 0; i < obs.size(); ++i) {
+      const Vector3 d = x.segment<3>(Model::kPx) - obs.predicted_position(i, c.t);
+      const Vector3 Wd = obs.weights(i).cwiseProduct(d);
+      const double q = d.dot(Wd) + eps_;
+      const double ri = std::sqrt(obs[i].weight / q);
+      r[i] = ri;
+      // dr/dp = -1/2 sqrt(w) q^{-3/2} dq/dp, dq/dp = 2 W d.
+      if (Jx) Jx->block<1, 3>(i, Model::kPx) = (-ri / q) * Wd.transpose();
+    }
+  }
+
+ private:
+  double eps_ = 0.01;
+};
+
+}  // namespace sightline

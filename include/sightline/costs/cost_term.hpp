@@ -1,0 +1,62 @@
+#pragma once
+// The contract every cost term meets. A term is a weighted residual r(x, u) at a node; its
+// contribution to the objective is |r|^2, so the Gauss-Newton Hessian is 2 J'J. Weights are
+// folded into r (r = S (y - y_ref) with S'S = W), as Ceres folds them into its residuals.
+
+#include <concepts>
+#include <string>
+#include <string_view>
+#include <utility>
+
+#include "sightline/core/environment.hpp"
+
+namespace sightline {
+
+/// Name and on/off switch shared by the built-in terms.
+class TermBase {
+ public:
+  explicit TermBase(std::string name) : name_(std::move(name)) {}
+  [[nodiscard]] std::string_view name() const noexcept { return name_; }
+  [[nodiscard]] bool enabled() const noexcept { return enabled_; }
+  void set_enabled(bool on) noexcept { enabled_ = on; }
+
+ private:
+  std::string name_;
+  bool enabled_ = true;
+};
+
+/// A cost term for model M:
+///  - `nr`: residual rows (a compile-time capacity; unused rows are zero),
+///  - `active_at(ctx)`: whether it contributes at this node (stage nodes, terminal node or both),
+///  - `evaluate(ctx, env, x, u, r, Jx, Ju)`: the weighted residual, and its Jacobians when the
+///    pointers are non-null (at the terminal node u is meaningless and Ju is left zero).
+template <class T, class M>
+concept CostTerm = requires(const T& t, const NodeContext& c, const Environment& e, const typename M::State& x,
+                            const typename M::Input& u, typename T::Residual& r, typename T::JacobianX* jx,
+                            typename T::JacobianU* ju) {
+  { T::nr } -> std::convertible_to<int>;
+  { t.name() } -> std::convertible_to<std::string_view>;
+  { t.enabled() } -> std::convertible_to<bool>;
+  { t.active_at(c) } -> std::convertible_to<bool>;
+  t.evaluate(c, e, x, u, r, jx, ju);
+};
+
+/// Residual and Jacobian storage of a term, sized at compile time.
+template <int NR, int NX, int NU>
+struct TermTypes {
+  static constexpr int nr = NR;
+  using Residual = Vector<NR>;
+  using JacobianX = Matrix<NR, NX>;
+  using JacobianU = Matrix<NR, NU>;
+};
+
+/// Symmetric square root S of a symmetric positive semidefinite W (S S = W), validated.
+template <int N>
+Matrix<N, N> weight_sqrt(std::string_view field, const Matrix<N, N>& W) {
+  check::symmetric_psd(field, W);
+  Eigen::SelfAdjointEigenSolver<Matrix<N, N>> es(W);
+  const Vector<N> root = es.eigenvalues().cwiseMax(0.0).cwiseSqrt();
+  return es.eigenvectors() * root.asDiagonal() * es.eigenvectors().transpose();
+}
+
+}  // namespace sightline

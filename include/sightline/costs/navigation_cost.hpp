@@ -1,0 +1,76 @@
+#pragma once
+// Navigation objective c_n = (x - x_ref)' Q (x - x_ref) at every stage node and
+// c_f = (x_N - x_ref)' Q_N (x_N - x_ref) at the terminal node, with a per-node reference.
+
+#include <vector>
+
+#include "sightline/costs/cost_term.hpp"
+#include "sightline/models/quadrotor_model.hpp"
+
+namespace sightline {
+
+class NavigationCost : public TermBase, public TermTypes<9, 9, 4> {
+ public:
+  using Model = QuadrotorModel;
+  using State = Model::State;
+  using Input = Model::Input;
+  using Weight = Matrix<9, 9>;
+
+  /// Defaults: the reference's weights, 100 on every state at stages and at the end.
+  static Weight default_Q() { return Weight::Identity() * 100.0; }
+  static Weight default_QN() { return Weight::Identity() * 100.0; }
+
+  explicit NavigationCost(const Weight& Q = default_Q(), const Weight& QN = default_QN())
+      : TermBase("navigation"), refs_(1, State::Zero()) {
+    set_weights(Q, QN);
+  }
+
+  /// Called by the problem once: one reference per node 0..N (allocates; configuration time).
+  void set_horizon(int N) {
+    if (N < 1) throw InvalidArgument("NavigationCost.horizon", fmt::format("{}", N), "must be >= 1");
+    refs_.assign(static_cast<std::size_t>(N) + 1, refs_.front());
+  }
+  [[nodiscard]] int horizon() const noexcept { return static_cast<int>(refs_.size()) - 1; }
+
+  void set_weights(const Weight& Q, const Weight& QN) {
+    S_ = weight_sqrt<9>("NavigationCost.Q", Q);
+    SN_ = weight_sqrt<9>("NavigationCost.Q_N", QN);
+    Q_ = Q;
+    QN_ = QN;
+  }
+  [[nodiscard]] const Weight& Q() const noexcept { return Q_; }
+  [[nodiscard]] const Weight& QN() const noexcept { return QN_; }
+
+  /// The same reference at every node.
+  void set_reference(const State& x_ref) {
+    check::finite("NavigationCost.x_ref", x_ref);
+    for (auto& r : refs_) r = x_ref;
+  }
+  /// The reference of node k (time-varying references).
+  void set_reference(int k, const State& x_ref) {
+    if (k < 0 || k >= static_cast<int>(refs_.size()))
+      throw InvalidArgument("NavigationCost.node", fmt::format("{}", k),
+                            fmt::format("must lie in [0, {}]", refs_.size() - 1));
+    check::finite(fmt::format("NavigationCost.x_ref[node {}]", k), x_ref);
+    refs_[static_cast<std::size_t>(k)] = x_ref;
+  }
+  [[nodiscard]] const State& reference(int k) const {
+    return refs_[static_cast<std::size_t>(std::min(std::max(k, 0), horizon()))];
+  }
+
+  [[nodiscard]] bool active_at(const NodeContext&) const noexcept { return true; }
+
+  void evaluate(const NodeContext& c, const Environment&, const State& x, const Input&, Residual& r, JacobianX* Jx,
+                JacobianU* Ju) const {
+    const Weight& S = c.terminal ? SN_ : S_;
+    r.noalias() = S * (x - reference(c.k));
+    if (Jx) *Jx = S;
+    if (Ju) Ju->setZero();
+  }
+
+ private:
+  std::vector<State> refs_;
+  Weight Q_, QN_, S_, SN_;
+};
+
+}  // namespace sightline

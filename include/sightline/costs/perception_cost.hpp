@@ -1,0 +1,136 @@
+#pragma once
+// Perception objective c_p = s' H s, H = h diag(1/f_c, 1/f_r) (paper Sec. II-B): s is the
+// target's pinhole projection relative to the image centre. Beyond a bearing angle alpha_0 from
+// the optical axis (the target far outside the image, on or behind the camera plane) the
+// projection is continued along its tangent in alpha, so the residual stays finite, C^1, and
+// grows monotonically until the target is straight behind (docs/math.md, "Perception").
+
+#include <algorithm>
+#include <cmath>
+
+#include "sightline/core/camera.hpp"
+#include "sightline/costs/cost_term.hpp"
+#include "sightline/models/quadrotor_model.hpp"
+
+namespace sightline {
+
+/// The target in the camera: p_CL, its image coordinates s relative to the centre, and
+/// ds/dx when asked.
+struct TargetProjection {
+  Vector3 p_CL = Vector3::Zero();  ///< target in the camera frame [m]
+  Vector2 s = Vector2::Zero();     ///< image coordinates relative to the centre [px]
+  double bearing = 0.0;            ///< angle between the optical axis and the target [rad]
+  bool extended = false;           ///< true beyond alpha_0: s is the continued projection
+};
+
+/// Projects `target` (world) into the camera of a vehicle in state x. `extension_angle` is
+/// alpha_0 in (0, pi/2). With J non-null, writes ds/dx (2 x 9; velocity columns zero).
+inline TargetProjection project_target(const CameraParams& cam, const QuadrotorModel::State& x, const Vector3& target,
+                                       double extension_angle, Matrix<2, 9>* J = nullptr) {
+  using M = QuadrotorModel;
+  const double cr = std::cos(x[M::kRoll]), sr = std::sin(x[M::kRoll]);
+  const double cp = std::cos(x[M::kPitch]), sp = std::sin(x[M::kPitch]);
+  const double cy = std::cos(x[M::kYaw]), sy = std::sin(x[M::kYaw]);
+  Matrix3 R;  // R_WB = Rz(psi) Ry(theta) Rx(phi)
+  R << cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr,  //
+      sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr,   //
+      -sp, cp * sr, cp * cr;
+  const Vector3 b = R.transpose() * (target - x.segment<3>(M::kPx));  // target in the body frame
+  TargetProjection out;
+  out.p_CL.noalias() = cam.R_BC.transpose() * (b - cam.p_BC);
+  const double X = out.p_CL.x(), Y = out.p_CL.y(), Z = out.p_CL.z();
+  const double rho = std::hypot(X, Y);
+  out.bearing = std::atan2(rho, Z);
+
+  // ds/dp_CL (2 x 3), before the focal lengths.
+  Matrix<2, 3> D;
+  if (out.bearing <= extension_angle) {
+    const double iz = 1.0 / Z;  // Z >= |p_CL| cos(alpha_0) > 0 here
+    out.s = Vector2(cam.fx * X * iz, cam.fy * Y * iz);
+    D << iz, 0.0, -X * iz * iz,  //
+        0.0, iz, -Y * iz * iz;
+  } else {
+    out.extended = true;
+    const double c0 = std::cos(extension_angle);
+    const double slope = 1.0 / (c0 * c0);  // d tan(alpha)/d alpha at alpha_0
+    const double T = std::tan(extension_angle) + slope * (out.bearing - extension_angle);
+    // Straight behind (rho = 0) the direction is undefined; pick the image x axis there.
+    const double rs = std::max(rho, 1e-12);
+    const Vector2 n = rho > 1e-12 ? Vector2(X / rs, Y / rs) : Vector2(1.0, 0.0);
+    out.s = Vector2(cam.fx * n.x() * T, cam.fy * n.y() * T);
+    const double r2 = rho * rho + Z * Z;
+    const Eigen::Matrix2d dn = (Eigen::Matrix2d::Identity() - n * n.transpose()) / rs;
+    D.leftCols<2>() = dn * T + (slope * Z / r2) * n * n.transpose();
+    D.col(2) = -(slope * rho / r2) * n;
+  }
+  if (J) {
+    D.row(0) *= cam.fx;
+    D.row(1) *= cam.fy;
+    const Matrix<2, 3> DC = D * cam.R_BC.transpose();  // ds/db
+    J->setZero();
+    J->block<2, 3>(0, M::kPx).noalias() = -DC * R.transpose();
+    // d b / d angle = b x axis, with axis e_x (roll), Rx(phi)' e_y (pitch), R' e_z (yaw).
+    const Vector3 ax_roll = Vector3::UnitX();
+    const Vector3 ax_pitch(0.0, cr, -sr);
+    const Vector3 ax_yaw = R.row(2).transpose();
+    J->col(M::kRoll).noalias() = DC * b.cross(ax_roll);
+    J->col(M::kPitch).noalias() = DC * b.cross(ax_pitch);
+    J->col(M::kYaw).noalias() = DC * b.cross(ax_yaw);
+  }
+  return out;
+}
+
+struct PerceptionParams {
+  CameraParams camera{};
+  /// h [1/px]: 7.49 makes h/f_c * f_x^2 = 2000, the reference's weight on x/z.
+  double h = 7.49;
+  /// h at the terminal node [1/px]: the reference's 100 on x/z.
+  double h_terminal = 0.3745;
+  /// alpha_0 [rad]: where the projection is continued along its tangent (beyond the image).
+  double extension_angle = 1.2;
+
+  void validate() const {
+    camera.validate();
+    check::non_negative("PerceptionCost.h", h);
+    check::non_negative("PerceptionCost.h_terminal", h_terminal);
+    if (!(extension_angle > 0.0 && extension_angle < 1.5))
+      throw InvalidArgument("PerceptionCost.extension_angle", fmt::format("{}", extension_angle),
+                            "must lie in (0, 1.5) rad");
+  }
+};
+
+class PerceptionCost : public TermBase, public TermTypes<2, 9, 4> {
+ public:
+  using Model = QuadrotorModel;
+  using State = Model::State;
+  using Input = Model::Input;
+
+  using Params = PerceptionParams;
+
+  explicit PerceptionCost(const Params& p = Params{}) : TermBase("perception") { set_params(p); }
+
+  void set_params(const Params& p) {
+    p.validate();
+    p_ = p;
+    sqrt_stage_ = Vector2(std::sqrt(p.h / p.camera.cols), std::sqrt(p.h / p.camera.rows));
+    sqrt_terminal_ = Vector2(std::sqrt(p.h_terminal / p.camera.cols), std::sqrt(p.h_terminal / p.camera.rows));
+  }
+  [[nodiscard]] const Params& params() const noexcept { return p_; }
+
+  [[nodiscard]] bool active_at(const NodeContext&) const noexcept { return true; }
+
+  void evaluate(const NodeContext& c, const Environment& env, const State& x, const Input&, Residual& r,
+                JacobianX* Jx, JacobianU* Ju) const {
+    const Vector2& w = c.terminal ? sqrt_terminal_ : sqrt_stage_;
+    const TargetProjection pr = project_target(p_.camera, x, env.target, p_.extension_angle, Jx);
+    r = w.cwiseProduct(pr.s);
+    if (Jx) *Jx = w.asDiagonal() * (*Jx);
+    if (Ju) Ju->setZero();
+  }
+
+ private:
+  Params p_;
+  Vector2 sqrt_stage_, sqrt_terminal_;
+};
+
+}  // namespace sightline
