@@ -1,1 +1,2 @@
 # Tests for include/sightline/sim/
+sightline_add_test(test_multirotor_plant test_multirotor_plant.cpp)
