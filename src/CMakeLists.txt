@@ -9,6 +9,7 @@ add_library(sightline
 )
 if(SIGHTLINE_WITH_IPOPT)
   target_link_libraries(sightline PRIVATE PkgConfig::IPOPT)
+  target_sources(sightline PRIVATE ipopt_solver.cpp)
 endif()
 add_library(Sightline::sightline ALIAS sightline)
 target_compile_features(sightline PUBLIC cxx_std_20)
