@@ -1,1 +1,4 @@
 # Tests for include/sightline/solvers/
+if(SIGHTLINE_WITH_IPOPT)
+  sightline_add_test(test_ipopt_solver test_ipopt_solver.cpp)
+endif()
