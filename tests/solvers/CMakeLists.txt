@@ -2,3 +2,4 @@
 if(SIGHTLINE_WITH_IPOPT)
   sightline_add_test(test_ipopt_solver test_ipopt_solver.cpp)
 endif()
+sightline_add_test(test_dense_qp test_dense_qp.cpp)

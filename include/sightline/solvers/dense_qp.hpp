@@ -1,0 +1,646 @@
+#pragma once
+// DenseQp: a dense, strictly convex QP solved by the dual active-set method of Goldfarb and
+// Idnani, with the factorisation J = L^-T Q, R updated by Givens rotations. The maths, the
+// warm start, the degeneracy handling and the sign conventions are in docs/qp.md.
+//
+//   min 1/2 z'Hz + g'z   s.t.   lb <= z <= ub,   cl <= C z <= cu
+//
+// Settings / model / workspace / results as in ProxSuite's dense solver: everything is sized in
+// the constructor; set_matrices() (the RTI "preparation") and solve() (the "feedback") then run
+// without touching the heap.
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <string_view>
+
+#include <Eigen/Core>
+
+#include "sightline/core/error.hpp"
+#include "sightline/solvers/nlp_problem.hpp"
+
+namespace sightline {
+
+enum class QpStatus {
+  solved,             ///< KKT point found to the tolerances (set_matrices: H factorised)
+  max_iterations,     ///< DenseQpSettings::max_iterations dual steps taken without convergence
+  primal_infeasible,  ///< no z satisfies the constraints (also: some lb > ub or cl > cu)
+  not_convex,         ///< H is not positive definite to DenseQpSettings::pivot_tolerance
+  invalid_input,      ///< wrong dimensions, non-finite data, or no accepted set_matrices() yet
+};
+
+[[nodiscard]] constexpr std::string_view to_string(QpStatus s) noexcept {
+  switch (s) {
+    case QpStatus::solved: return "solved";
+    case QpStatus::max_iterations: return "max_iterations";
+    case QpStatus::primal_infeasible: return "primal_infeasible";
+    case QpStatus::not_convex: return "not_convex";
+    case QpStatus::invalid_input: return "invalid_input";
+  }
+  return "unknown";
+}
+
+/// Where a solve starts its working set of active constraints.
+enum class WarmStart {
+  cold,      ///< from the unconstrained minimiser -H^-1 g
+  previous,  ///< from the active set the previous solve ended with (cold before the first)
+  given,     ///< from the set passed to DenseQp::set_warm_start(active_set), on every solve
+};
+
+[[nodiscard]] constexpr std::string_view to_string(WarmStart w) noexcept {
+  switch (w) {
+    case WarmStart::cold: return "cold";
+    case WarmStart::previous: return "previous";
+    case WarmStart::given: return "given";
+  }
+  return "unknown";
+}
+
+struct DenseQpSettings {
+  int max_iterations = 0;               // dual steps per solve [-]; 0 = automatic, 10 (n + m) + 10
+  double primal_tolerance = 1e-9;       // largest accepted bound or row violation [units of z, C z]
+  double dual_tolerance = 1e-9;         // a warm-start multiplier below -this leaves the set [units of g]
+  double pivot_tolerance = 1e-12;       // Cholesky pivot of H below this x max diag(H): not_convex [-]
+  double dependence_tolerance = 1e-10;  // a normal whose part outside the active span is below this
+                                        //   x its size counts as linearly dependent [-]
+  double symmetry_tolerance = 1e-10;    // largest |H - H'| accepted, relative to max |H| [-]
+  WarmStart warm_start = WarmStart::previous;  // the working set each solve starts from
+
+  void validate() const {
+    check::non_negative("DenseQpSettings.max_iterations", static_cast<double>(max_iterations));
+    check::positive("DenseQpSettings.primal_tolerance", primal_tolerance);
+    check::non_negative("DenseQpSettings.dual_tolerance", dual_tolerance);
+    check::in_range("DenseQpSettings.pivot_tolerance", pivot_tolerance, 0.0, 1.0);
+    check::positive("DenseQpSettings.pivot_tolerance", pivot_tolerance);
+    check::in_range("DenseQpSettings.dependence_tolerance", dependence_tolerance, 0.0, 1.0);
+    check::positive("DenseQpSettings.dependence_tolerance", dependence_tolerance);
+    check::non_negative("DenseQpSettings.symmetry_tolerance", symmetry_tolerance);
+  }
+};
+
+/// One solve's outcome. Multipliers follow  H z + g + y_bound + C' y_row = 0  with y >= 0 where
+/// the upper side is active, y <= 0 where the lower side is active, y = 0 where inactive
+/// (equalities: either sign).
+struct DenseQpResults {
+  Eigen::VectorXd z;           // primal solution (last iterate unless solved), n
+  Eigen::VectorXd y_bound;     // multipliers of lb <= z <= ub, n
+  Eigen::VectorXd y_row;       // multipliers of cl <= C z <= cu, m
+  Eigen::VectorXi active_set;  // n + m, bounds then rows: +1 upper active, -1 lower active, 0 not;
+                               //   an active equality shows the sign of its multiplier (0 -> -1)
+  QpStatus status = QpStatus::invalid_input;
+  int iterations = 0;          // dual steps (each adds or drops one constraint) [-]
+  int active_set_changes = 0;  // constraints added to or dropped from the starting set [-]
+  double objective = std::numeric_limits<double>::quiet_NaN();     // 1/2 z'Hz + g'z
+  double primal_residual = std::numeric_limits<double>::infinity();  // max bound/row violation
+  double dual_residual = std::numeric_limits<double>::infinity();    // |H z + g + y_b + C'y_r|_inf
+  double solve_time_us = 0.0;  // wall time of the last solve() [us]
+  double setup_time_us = 0.0;  // wall time of the last set_matrices() [us]
+};
+
+class DenseQp {
+ public:
+  using MatRef = Eigen::Ref<const Eigen::MatrixXd>;
+  using VecRef = Eigen::Ref<const Eigen::VectorXd>;
+  using IVecRef = Eigen::Ref<const Eigen::VectorXi>;
+
+  /// Allocates everything for n >= 1 variables and m >= 0 general rows; throws InvalidArgument.
+  DenseQp(int n, int m, const DenseQpSettings& settings = {})
+      : n_(n), m_(m), settings_(validated(settings)) {
+    if (n < 1) throw InvalidArgument("DenseQp.n", fmt::format("{}", n), "must be >= 1");
+    if (m < 0) throw InvalidArgument("DenseQp.m", fmt::format("{}", m), "must be >= 0");
+    const int nc = n + m;
+    max_iterations_ = settings.max_iterations > 0 ? settings.max_iterations : 10 * nc + 10;
+    H_.setZero(n, n);
+    Ct_.setZero(n, m);
+    row_scale_.setOnes(m);
+    g_.setZero(n);
+    lo_.setZero(nc);
+    hi_.setZero(nc);
+    L_.setZero(n, n);
+    J0_.setZero(n, n);
+    J_.setZero(n, n);
+    R_.setZero(n, n);
+    z_.setZero(n);
+    u_.setZero(n);
+    d_.setZero(n);
+    r_.setZero(n);
+    w_.setZero(n);
+    v_.setZero(n);
+    step_.setZero(n);
+    hz_.setZero(n);
+    cz_.setZero(m);
+    act_idx_.setZero(n);
+    act_side_.setZero(n);
+    act_eq_.setZero(n);
+    tmp_idx_.setZero(n);
+    tmp_side_.setZero(n);
+    state_.setZero(nc);
+    given_.setZero(nc);
+    results_.z.setZero(n);
+    results_.y_bound.setZero(n);
+    results_.y_row.setZero(m);
+    results_.active_set.setZero(nc);
+  }
+
+  /// Preparation: stores and factorises H = L L' and C, then refactorises the working set the
+  /// next solve will start from. solved on success; not_convex when the Cholesky fails;
+  /// invalid_input on wrong dimensions (H n x n, C m x n), non-finite entries or asymmetric H.
+  QpStatus set_matrices(const MatRef& H, const MatRef& C) {
+    const auto t0 = std::chrono::steady_clock::now();
+    const QpStatus status = load_matrices(H, C);
+    matrix_status_ = status;
+    if (status == QpStatus::solved) {
+      switch (settings_.warm_start) {
+        case WarmStart::cold: clear_active(); break;
+        case WarmStart::previous: refactor_current(); break;
+        case WarmStart::given: factor_given(); break;
+      }
+    }
+    results_.setup_time_us = elapsed_us(t0);
+    return status;
+  }
+
+  /// Feedback: solves with the stored matrices. Bounds with |value| >= kInf are absent; a
+  /// present lb > ub or cl > cu gives primal_infeasible, a NaN anywhere or an infinite g
+  /// invalid_input. The outcome is in results().
+  QpStatus solve(const VecRef& g, const VecRef& lb, const VecRef& ub, const VecRef& cl,
+                 const VecRef& cu) {
+    const auto t0 = std::chrono::steady_clock::now();
+    results_.iterations = 0;
+    results_.active_set_changes = 0;
+    QpStatus status = load_vectors(g, lb, ub, cl, cu);
+    if (status == QpStatus::solved) {
+      switch (settings_.warm_start) {
+        case WarmStart::cold: clear_active(); break;
+        case WarmStart::previous: break;  // the factorisation already holds the last active set
+        case WarmStart::given:
+          if (!factor_is_given_) factor_given();
+          break;
+      }
+      status = run();
+      if (results_.active_set_changes > 0) factor_is_given_ = false;
+      extract_results(status);
+    } else {
+      results_.status = status;
+      results_.z.setZero();
+      results_.y_bound.setZero();
+      results_.y_row.setZero();
+      results_.active_set.setZero();
+      results_.objective = std::numeric_limits<double>::quiet_NaN();
+      results_.primal_residual = std::numeric_limits<double>::infinity();
+      results_.dual_residual = std::numeric_limits<double>::infinity();
+    }
+    results_.solve_time_us = elapsed_us(t0);
+    return status;
+  }
+
+  /// Switches to WarmStart::given with this set (n + m entries in {-1, 0, +1}, bounds then rows,
+  /// as in DenseQpResults::active_set) and factorises it now if the matrices are set.
+  /// invalid_input (and nothing changes) on a wrong length or value.
+  QpStatus set_warm_start(const IVecRef& active_set) {
+    if (active_set.size() != n_ + m_) return QpStatus::invalid_input;
+    for (Eigen::Index k = 0; k < active_set.size(); ++k)
+      if (active_set[k] < -1 || active_set[k] > 1) return QpStatus::invalid_input;
+    given_ = active_set;
+    settings_.warm_start = WarmStart::given;
+    factor_is_given_ = false;
+    if (matrix_status_ == QpStatus::solved) factor_given();
+    return QpStatus::solved;
+  }
+
+  /// Chooses the warm-start mode for the following solves (the given set is kept).
+  void set_warm_start(WarmStart mode) noexcept { settings_.warm_start = mode; }
+
+  /// Forgets the previous and the given active set: the next solve starts cold.
+  void reset() {
+    clear_active();
+    given_.setZero();
+    factor_is_given_ = true;  // the empty set is now both the current and the given one
+  }
+
+  [[nodiscard]] const DenseQpResults& results() const noexcept { return results_; }
+  [[nodiscard]] const DenseQpSettings& settings() const noexcept { return settings_; }
+  [[nodiscard]] int num_variables() const noexcept { return n_; }
+  [[nodiscard]] int num_rows() const noexcept { return m_; }
+  /// Number of constraints in the current working set (the factorised one).
+  [[nodiscard]] int working_set_size() const noexcept { return q_; }
+
+ private:
+  static const DenseQpSettings& validated(const DenseQpSettings& settings) {
+    settings.validate();
+    return settings;
+  }
+  static double elapsed_us(std::chrono::steady_clock::time_point t0) {
+    return std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count();
+  }
+
+  // ---- model ----
+  QpStatus load_matrices(const MatRef& H, const MatRef& C) {
+    if (H.rows() != n_ || H.cols() != n_ || C.rows() != m_ || C.cols() != n_)
+      return QpStatus::invalid_input;
+    if (!H.allFinite() || !C.allFinite()) return QpStatus::invalid_input;
+    const double hmax = H.cwiseAbs().maxCoeff();
+    if ((H - H.transpose()).cwiseAbs().maxCoeff() > settings_.symmetry_tolerance * hmax)
+      return QpStatus::invalid_input;
+    H_ = H;
+    Ct_ = C.transpose();
+    for (int i = 0; i < m_; ++i) {
+      const double norm = Ct_.col(i).norm();
+      row_scale_[i] = norm > 0.0 ? 1.0 / norm : 1.0;  // rank violations by distance, not value
+    }
+    if (!cholesky()) return QpStatus::not_convex;
+    // J0 = L^-T, upper triangular: column k solves L' y = e_k in its first k + 1 entries.
+    J0_.setZero();
+    for (int k = 0; k < n_; ++k) {
+      auto y = J0_.col(k).head(k + 1);
+      y[k] = 1.0;
+      L_.topLeftCorner(k + 1, k + 1).transpose().triangularView<Eigen::Upper>().solveInPlace(y);
+    }
+    return QpStatus::solved;
+  }
+
+  // Left-looking Cholesky of H_ into the lower triangle of L_ (level-2 only: no blocking buffers).
+  bool cholesky() {
+    const double dmax = H_.diagonal().maxCoeff();
+    if (!(dmax > 0.0)) return false;
+    const double tol = settings_.pivot_tolerance * dmax;
+    for (int j = 0; j < n_; ++j) {
+      auto col = L_.col(j).tail(n_ - j);
+      col = H_.col(j).tail(n_ - j);
+      if (j > 0) col.noalias() -= L_.block(j, 0, n_ - j, j) * L_.row(j).head(j).transpose();
+      if (!(col[0] > tol)) return false;
+      col[0] = std::sqrt(col[0]);
+      col.tail(n_ - j - 1) /= col[0];
+    }
+    return true;
+  }
+
+  QpStatus load_vectors(const VecRef& g, const VecRef& lb, const VecRef& ub, const VecRef& cl,
+                        const VecRef& cu) {
+    if (matrix_status_ != QpStatus::solved)
+      return matrix_status_ == QpStatus::not_convex ? QpStatus::not_convex : QpStatus::invalid_input;
+    if (g.size() != n_ || lb.size() != n_ || ub.size() != n_ || cl.size() != m_ || cu.size() != m_)
+      return QpStatus::invalid_input;
+    if (!g.allFinite()) return QpStatus::invalid_input;
+    bool crossed = false;
+    const auto load = [&](double l, double u, int k) {
+      if (std::isnan(l) || std::isnan(u)) return false;
+      // Absent sides become +-inf, so that no test below ever sees them as violated.
+      lo_[k] = std::abs(l) < kInf ? l : -std::numeric_limits<double>::infinity();
+      hi_[k] = std::abs(u) < kInf ? u : std::numeric_limits<double>::infinity();
+      crossed = crossed || lo_[k] > hi_[k];
+      return true;
+    };
+    for (int j = 0; j < n_; ++j)
+      if (!load(lb[j], ub[j], j)) return QpStatus::invalid_input;
+    for (int i = 0; i < m_; ++i)
+      if (!load(cl[i], cu[i], n_ + i)) return QpStatus::invalid_input;
+    if (crossed) return QpStatus::primal_infeasible;
+    g_ = g;
+    return QpStatus::solved;
+  }
+
+  // ---- constraints: k < n is the bound on z_k, k >= n the row k - n. In the GI form every
+  // active constraint reads  n_k' z >= b_k  with n_k = -side a_k, b_k = lo (side -1) or -hi (+1).
+  [[nodiscard]] double value(int k) const {
+    return k < n_ ? z_[k] : Ct_.col(k - n_).dot(z_);
+  }
+  [[nodiscard]] double rhs(int k, int side) const { return side < 0 ? lo_[k] : -hi_[k]; }
+  [[nodiscard]] bool is_equality(int k) const { return lo_[k] == hi_[k]; }
+
+  // d = J' n_k: the new normal in the J basis; d1 = d.head(q) lies in the active span.
+  void compute_d(int k, int side) {
+    if (k < n_)
+      d_ = J_.row(k).transpose();
+    else
+      d_.noalias() = J_.transpose() * Ct_.col(k - n_);
+    if (side > 0) d_ = -d_;
+  }
+  [[nodiscard]] double free_part_sq() const {
+    return q_ < n_ ? d_.tail(n_ - q_).squaredNorm() : 0.0;
+  }
+  [[nodiscard]] bool independent(double free_sq) const {
+    const double tol = settings_.dependence_tolerance;
+    return free_sq > tol * tol * d_.squaredNorm();
+  }
+
+  static void givens(double a, double b, double& c, double& s, double& h) {
+    h = std::sqrt(a * a + b * b);
+    c = a / h;
+    s = b / h;
+  }
+  // (x, y) <- (c x + s y, c y - s x) on columns a and b of J.
+  void rotate_j(int a, int b, double c, double s) {
+    double* x = J_.col(a).data();
+    double* y = J_.col(b).data();
+    for (int i = 0; i < n_; ++i) {
+      const double xi = x[i];
+      const double yi = y[i];
+      x[i] = c * xi + s * yi;
+      y[i] = c * yi - s * xi;
+    }
+  }
+
+  // Appends constraint k (d_ = J' n_k must be current and independent) to the working set.
+  void add_active(int k, int side, double multiplier, bool equality) {
+    double c = 1.0;
+    double s = 0.0;
+    double h = 0.0;
+    for (int j = n_ - 1; j > q_; --j) {  // zero d below position q, rotating J alike
+      if (d_[j] == 0.0) continue;
+      givens(d_[j - 1], d_[j], c, s, h);
+      d_[j - 1] = h;
+      d_[j] = 0.0;
+      rotate_j(j - 1, j, c, s);
+    }
+    R_.col(q_).head(q_ + 1) = d_.head(q_ + 1);
+    act_idx_[q_] = k;
+    act_side_[q_] = side;
+    act_eq_[q_] = equality ? 1 : 0;
+    u_[q_] = multiplier;
+    state_[k] = side;
+    ++q_;
+  }
+
+  // Removes the working-set entry at position l and restores R to upper triangular.
+  void drop_active(int l) {
+    const int q = q_;
+    state_[act_idx_[l]] = 0;
+    for (int j = l; j < q - 1; ++j) {
+      act_idx_[j] = act_idx_[j + 1];
+      act_side_[j] = act_side_[j + 1];
+      act_eq_[j] = act_eq_[j + 1];
+      u_[j] = u_[j + 1];
+      R_.col(j).head(j + 2) = R_.col(j + 1).head(j + 2);
+    }
+    double c = 1.0;
+    double s = 0.0;
+    double h = 0.0;
+    for (int j = l; j < q - 1; ++j) {  // R is Hessenberg from column l: zero its subdiagonal
+      if (R_(j + 1, j) == 0.0) continue;
+      givens(R_(j, j), R_(j + 1, j), c, s, h);
+      R_(j, j) = h;
+      R_(j + 1, j) = 0.0;
+      for (int col = j + 1; col < q - 1; ++col) {
+        const double x = R_(j, col);
+        const double y = R_(j + 1, col);
+        R_(j, col) = c * x + s * y;
+        R_(j + 1, col) = c * y - s * x;
+      }
+      rotate_j(j, j + 1, c, s);
+    }
+    --q_;
+  }
+
+  void clear_active() {
+    for (int j = 0; j < q_; ++j) state_[act_idx_[j]] = 0;
+    q_ = 0;
+    J_ = J0_;
+  }
+
+  // Rebuilds the factorisation of the current working set for new matrices, in the same order,
+  // leaving out constraints that have become dependent.
+  void refactor_current() {
+    const int q = q_;
+    tmp_idx_.head(q) = act_idx_.head(q);
+    tmp_side_.head(q) = act_side_.head(q);
+    clear_active();
+    for (int j = 0; j < q; ++j) try_add(tmp_idx_[j], tmp_side_[j]);
+  }
+
+  void factor_given() {
+    clear_active();
+    for (int k = 0; k < n_ + m_; ++k)
+      if (given_[k] != 0) try_add(k, given_[k]);
+    factor_is_given_ = true;
+  }
+
+  bool try_add(int k, int side) {
+    compute_d(k, side);
+    if (!independent(free_part_sq())) return false;
+    add_active(k, side, 0.0, false);
+    return true;
+  }
+
+  // z and u from scratch for the working set held as equalities:
+  //   z = J1 R^-T b - J2 J2' g,   u = R^-1 (R^-T b + J1' g).
+  void recompute_primal_dual() {
+    const int q = q_;
+    const int f = n_ - q;
+    w_.noalias() = J_.transpose() * g_;
+    if (q > 0) {
+      for (int j = 0; j < q; ++j) v_[j] = rhs(act_idx_[j], act_side_[j]);
+      const auto R1 = R_.topLeftCorner(q, q);
+      R1.transpose().triangularView<Eigen::Lower>().solveInPlace(v_.head(q));
+      z_.noalias() = J_.leftCols(q) * v_.head(q);
+      u_.head(q) = v_.head(q) + w_.head(q);
+      R1.triangularView<Eigen::Upper>().solveInPlace(u_.head(q));
+    } else {
+      z_.setZero();
+    }
+    if (f > 0) z_.noalias() -= J_.rightCols(f) * w_.tail(f);
+  }
+  void clamp_multipliers() {
+    for (int j = 0; j < q_; ++j)
+      if (act_eq_[j] == 0) u_[j] = std::max(u_[j], 0.0);
+  }
+
+  // Most violated constraint outside the working set, by distance to its bound; false if none
+  // is violated by more than primal_tolerance.
+  bool most_violated(int& p, int& side) {
+    if (m_ > 0) cz_.noalias() = Ct_.transpose() * z_;
+    const double tol = settings_.primal_tolerance;
+    double best = 0.0;
+    p = -1;
+    const auto consider = [&](int k, double val, double scale) {
+      if (state_[k] != 0) return;
+      const double below = lo_[k] - val;
+      const double above = val - hi_[k];
+      if (below > tol && below * scale > best) {
+        best = below * scale;
+        p = k;
+        side = -1;
+      } else if (above > tol && above * scale > best) {
+        best = above * scale;
+        p = k;
+        side = 1;
+      }
+    };
+    for (int j = 0; j < n_; ++j) consider(j, z_[j], 1.0);
+    for (int i = 0; i < m_; ++i) consider(n_ + i, cz_[i], row_scale_[i]);
+    return p >= 0;
+  }
+
+  // ---- the dual active-set method ----
+  QpStatus run() {
+    int& iterations = results_.iterations;
+    int& changes = results_.active_set_changes;
+
+    // 1. The starting set loses sides that are now absent and learns which entries are equalities.
+    for (int j = q_ - 1; j >= 0; --j) {
+      const int k = act_idx_[j];
+      if (!std::isfinite(act_side_[j] < 0 ? lo_[k] : hi_[k])) {
+        drop_active(j);
+        ++changes;
+      } else {
+        act_eq_[j] = is_equality(k) ? 1 : 0;
+      }
+    }
+    // 2. Equalities join it (a dependent one is left to the dual steps, which prove it
+    //    consistent or the QP infeasible).
+    for (int k = 0; k < n_ + m_; ++k) {
+      if (state_[k] != 0 || !is_equality(k)) continue;
+      compute_d(k, -1);
+      if (!independent(free_part_sq())) continue;
+      add_active(k, -1, 0.0, true);
+      ++changes;
+    }
+    // 3. Minimise on the set as equalities; while an inequality's multiplier is clearly
+    //    negative, drop the worst. What remains is dual feasible: a valid start for the method.
+    for (;;) {
+      recompute_primal_dual();
+      int worst = -1;
+      double lowest = -settings_.dual_tolerance;
+      for (int j = 0; j < q_; ++j) {
+        if (act_eq_[j] == 0 && u_[j] < lowest) {
+          lowest = u_[j];
+          worst = j;
+        }
+      }
+      if (worst < 0) break;
+      drop_active(worst);
+      ++changes;
+      ++iterations;
+    }
+    clamp_multipliers();
+
+    // 4. Dual steps: add the most violated constraint p, dropping blocking ones on the way.
+    const double inf = std::numeric_limits<double>::infinity();
+    bool fresh = true;  // z, u recomputed from the factorisation since the last step
+    for (;;) {
+      int p = -1;
+      int side = 0;
+      if (!most_violated(p, side)) {
+        if (fresh) return QpStatus::solved;
+        // Steps update z and u incrementally; confirm on values recomputed from the factors.
+        recompute_primal_dual();
+        clamp_multipliers();
+        fresh = true;
+        continue;
+      }
+      fresh = false;
+      double up = 0.0;  // multiplier p has gathered so far
+      for (;;) {
+        if (iterations >= max_iterations_) return QpStatus::max_iterations;
+        ++iterations;
+        compute_d(p, side);
+        const int q = q_;
+        const double free_sq = free_part_sq();
+        if (q > 0) {
+          r_.head(q) = d_.head(q);  // dual direction r = R^-1 d1
+          R_.topLeftCorner(q, q).triangularView<Eigen::Upper>().solveInPlace(r_.head(q));
+        }
+        int block = -1;  // first inequality whose multiplier reaches zero along the step
+        double t1 = inf;
+        for (int j = 0; j < q; ++j) {
+          if (act_eq_[j] == 0 && r_[j] > 0.0) {
+            const double t = std::max(u_[j], 0.0) / r_[j];
+            if (t < t1) {
+              t1 = t;
+              block = j;
+            }
+          }
+        }
+        if (!independent(free_sq)) {
+          // No primal direction: p is a combination of active normals. Only a dual step
+          // remains; if nothing can block it, p can never be satisfied.
+          if (block < 0) return QpStatus::primal_infeasible;
+          u_.head(q) -= t1 * r_.head(q);
+          up += t1;
+          drop_active(block);
+          ++changes;
+          continue;
+        }
+        step_.noalias() = J_.rightCols(n_ - q) * d_.tail(n_ - q);
+        const double slack = side < 0 ? value(p) - lo_[p] : hi_[p] - value(p);
+        const double t2 = std::max(-slack / free_sq, 0.0);  // full step: p becomes active
+        const double t = std::min(t1, t2);
+        z_ += t * step_;
+        if (q > 0) u_.head(q) -= t * r_.head(q);
+        up += t;
+        if (t2 <= t1) {
+          add_active(p, side, up, is_equality(p));
+          ++changes;
+          break;
+        }
+        drop_active(block);
+        ++changes;
+      }
+    }
+  }
+
+  void extract_results(QpStatus status) {
+    DenseQpResults& res = results_;
+    res.status = status;
+    res.z = z_;
+    res.y_bound.setZero();
+    res.y_row.setZero();
+    res.active_set.setZero();
+    hz_.noalias() = H_ * z_;
+    res.objective = 0.5 * z_.dot(hz_) + g_.dot(z_);
+    hz_ += g_;  // from here on: the stationarity residual
+    for (int j = 0; j < q_; ++j) {
+      const int k = act_idx_[j];
+      const double y = act_side_[j] * u_[j];
+      if (k < n_) {
+        res.y_bound[k] = y;
+        hz_[k] += y;
+      } else {
+        res.y_row[k - n_] = y;
+        hz_ += y * Ct_.col(k - n_);
+      }
+      res.active_set[k] = act_eq_[j] != 0 ? (y > 0.0 ? 1 : -1) : act_side_[j];
+    }
+    res.dual_residual = hz_.lpNorm<Eigen::Infinity>();
+    if (m_ > 0) cz_.noalias() = Ct_.transpose() * z_;
+    double viol = 0.0;
+    for (int k = 0; k < n_ + m_; ++k) {
+      const double val = k < n_ ? z_[k] : cz_[k - n_];
+      viol = std::max({viol, lo_[k] - val, val - hi_[k]});
+    }
+    res.primal_residual = viol;
+  }
+
+  // sizes and settings
+  int n_;
+  int m_;
+  DenseQpSettings settings_;
+  int max_iterations_ = 0;
+  QpStatus matrix_status_ = QpStatus::invalid_input;  // of the last set_matrices()
+  bool factor_is_given_ = true;  // the working set is exactly the factorised given set
+
+  // model
+  Eigen::MatrixXd H_;          // n x n
+  Eigen::MatrixXd Ct_;         // C', n x m: rows of C as contiguous columns
+  Eigen::VectorXd row_scale_;  // 1 / |C_i|
+  Eigen::VectorXd g_;
+  Eigen::VectorXd lo_;  // lb then cl, absent sides -inf
+  Eigen::VectorXd hi_;  // ub then cu, absent sides +inf
+
+  // workspace
+  Eigen::MatrixXd L_;   // Cholesky factor of H (lower)
+  Eigen::MatrixXd J0_;  // L^-T
+  Eigen::MatrixXd J_;   // L^-T Q; its first q columns span the active normals
+  Eigen::MatrixXd R_;   // J1' N = R, upper triangular q x q
+  Eigen::VectorXd z_, u_, d_, r_, w_, v_, step_, hz_, cz_;
+  Eigen::VectorXi act_idx_, act_side_, act_eq_;  // working set, in factorisation order
+  Eigen::VectorXi tmp_idx_, tmp_side_;
+  Eigen::VectorXi state_;  // per constraint: side if in the working set, else 0
+  Eigen::VectorXi given_;  // the WarmStart::given set
+  int q_ = 0;
+
+  DenseQpResults results_;
+};
+
+}  // namespace sightline

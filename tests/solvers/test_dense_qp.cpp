@@ -1,0 +1,988 @@
+// Tests for sightline::DenseQp. Properties, not stored answers: KKT conditions on seeded random
+// QPs, planted solutions recovered, degenerate and infeasible cases, warm start, invalid input,
+// and no heap allocation in set_matrices()/solve() after construction.
+
+#include <atomic>
+#include <cstdio>
+#include <cstdlib>
+#include <new>
+
+// Eigen's assertions are compiled out in Release, and with them the EIGEN_RUNTIME_NO_MALLOC
+// check. Route every Eigen assertion in this file to a counter so the guard stays armed (and
+// index checks too); the fixture fails any test during which one fired.
+namespace dense_qp_test {
+inline std::atomic<int> eigen_assert_failures{0};
+inline void on_eigen_assert(const char* what) noexcept {
+  ++eigen_assert_failures;
+  std::fprintf(stderr, "eigen_assert failed: %s\n", what);
+}
+// Counting global operator new: catches allocations outside Eigen as well.
+inline std::atomic<bool> counting_new{false};
+inline std::atomic<long> new_calls{0};
+}  // namespace dense_qp_test
+
+#define EIGEN_RUNTIME_NO_MALLOC
+#define eigen_assert(x) ((x) ? static_cast<void>(0) : ::dense_qp_test::on_eigen_assert(#x))
+
+[[gnu::noinline]] void* operator new(std::size_t size) {
+  if (dense_qp_test::counting_new.load(std::memory_order_relaxed)) ++dense_qp_test::new_calls;
+  if (void* p = std::malloc(size == 0 ? 1 : size)) return p;
+  throw std::bad_alloc();
+}
+[[gnu::noinline]] void operator delete(void* p) noexcept { std::free(p); }
+[[gnu::noinline]] void operator delete(void* p, std::size_t /*size*/) noexcept { std::free(p); }
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <random>
+#include <set>
+#include <string>
+#include <vector>
+
+#include <Eigen/Cholesky>
+#include <Eigen/Core>
+#include <gtest/gtest.h>
+
+#include "sightline/solvers/dense_qp.hpp"
+
+namespace {
+
+using Eigen::MatrixXd;
+using Eigen::VectorXd;
+using Eigen::VectorXi;
+using sightline::DenseQp;
+using sightline::DenseQpResults;
+using sightline::DenseQpSettings;
+using sightline::kInf;
+using sightline::QpStatus;
+using sightline::WarmStart;
+
+constexpr double kTol = 1e-8;
+
+class DenseQpTest : public ::testing::Test {
+ protected:
+  void SetUp() override { asserts_at_start_ = dense_qp_test::eigen_assert_failures.load(); }
+  void TearDown() override {
+    EXPECT_EQ(dense_qp_test::eigen_assert_failures.load(), asserts_at_start_)
+        << "an Eigen assertion fired (index out of range or forbidden heap allocation)";
+  }
+
+ private:
+  int asserts_at_start_ = 0;
+};
+
+struct Qp {
+  MatrixXd H, C;
+  VectorXd g, lb, ub, cl, cu;
+  [[nodiscard]] int n() const { return static_cast<int>(H.rows()); }
+  [[nodiscard]] int m() const { return static_cast<int>(C.rows()); }
+};
+
+QpStatus prepare_and_solve(DenseQp& qp, const Qp& p) {
+  const QpStatus s = qp.set_matrices(p.H, p.C);
+  if (s != QpStatus::solved) return s;
+  return qp.solve(p.g, p.lb, p.ub, p.cl, p.cu);
+}
+QpStatus solve(DenseQp& qp, const Qp& p) { return qp.solve(p.g, p.lb, p.ub, p.cl, p.cu); }
+
+class Rng {
+ public:
+  explicit Rng(unsigned seed) : gen_(seed) {}
+  double normal() { return std::normal_distribution<double>(0.0, 1.0)(gen_); }
+  double uniform(double a, double b) { return std::uniform_real_distribution<double>(a, b)(gen_); }
+  bool chance(double p) { return uniform(0.0, 1.0) < p; }
+  int index(int n) { return std::uniform_int_distribution<int>(0, n - 1)(gen_); }
+  MatrixXd normal(int r, int c) {
+    MatrixXd a(r, c);
+    for (int j = 0; j < c; ++j)
+      for (int i = 0; i < r; ++i) a(i, j) = normal();
+    return a;
+  }
+  VectorXd normal_vec(int n) { return normal(n, 1); }
+  MatrixXd spd(int n) {
+    const MatrixXd a = normal(n, n);
+    return a * a.transpose() / n + 0.1 * MatrixXd::Identity(n, n);
+  }
+
+ private:
+  std::mt19937 gen_;
+};
+
+// Feasible by construction (z_feas satisfies every constraint), with absent sides, equalities,
+// and a gradient that pulls the unconstrained minimiser well outside: many constraints active.
+Qp random_qp(int n, int m, unsigned seed, double p_absent = 0.2, double p_equality = 0.1) {
+  Rng rng(seed);
+  Qp p;
+  p.H = rng.spd(n);
+  p.C = rng.normal(m, n);
+  const VectorXd zf = rng.normal_vec(n);
+  p.lb.resize(n);
+  p.ub.resize(n);
+  for (int j = 0; j < n; ++j) {
+    p.lb[j] = rng.chance(p_absent) ? -kInf : zf[j] - rng.uniform(0.1, 1.0);
+    p.ub[j] = rng.chance(p_absent) ? kInf : zf[j] + rng.uniform(0.1, 1.0);
+  }
+  const VectorXd czf = p.C * zf;
+  p.cl.resize(m);
+  p.cu.resize(m);
+  for (int i = 0; i < m; ++i) {
+    if (rng.chance(p_equality)) {
+      p.cl[i] = p.cu[i] = czf[i];
+      continue;
+    }
+    p.cl[i] = rng.chance(p_absent) ? -kInf : czf[i] - rng.uniform(0.1, 2.0);
+    p.cu[i] = rng.chance(p_absent) ? kInf : czf[i] + rng.uniform(0.1, 2.0);
+  }
+  p.g = -p.H * (zf + 3.0 * rng.normal_vec(n));
+  return p;
+}
+
+struct Kkt {
+  double stationarity = 0.0;     // |H z + g + y_b + C' y_r|_inf, relative
+  double primal = 0.0;           // worst violation of a present bound
+  double complementarity = 0.0;  // worst y+ (hi - a) or y- (a - lo), relative to |y|
+  double dual_sign = 0.0;        // worst multiplier on an absent side
+};
+
+Kkt kkt(const Qp& p, const DenseQpResults& r) {
+  Kkt k;
+  const VectorXd res = p.H * r.z + p.g + r.y_bound + p.C.transpose() * r.y_row;
+  const double scale = std::max({1.0, p.g.lpNorm<Eigen::Infinity>(),
+                                 (p.H * r.z).lpNorm<Eigen::Infinity>()});
+  k.stationarity = res.lpNorm<Eigen::Infinity>() / scale;
+  const VectorXd cz = p.C * r.z;
+  const auto one = [&k](double a, double lo, double hi, double y) {
+    const bool has_lo = std::abs(lo) < kInf;
+    const bool has_hi = std::abs(hi) < kInf;
+    if (has_lo) k.primal = std::max(k.primal, (lo - a) / std::max(1.0, std::abs(lo)));
+    if (has_hi) k.primal = std::max(k.primal, (a - hi) / std::max(1.0, std::abs(hi)));
+    const double yp = std::max(y, 0.0);
+    const double ym = std::max(-y, 0.0);
+    if (!has_hi) k.dual_sign = std::max(k.dual_sign, yp);
+    if (!has_lo) k.dual_sign = std::max(k.dual_sign, ym);
+    const double weight = std::max(1.0, std::abs(y));
+    if (has_hi) k.complementarity = std::max(k.complementarity, yp * std::abs(hi - a) / weight);
+    if (has_lo) k.complementarity = std::max(k.complementarity, ym * std::abs(a - lo) / weight);
+  };
+  for (int j = 0; j < p.n(); ++j) one(r.z[j], p.lb[j], p.ub[j], r.y_bound[j]);
+  for (int i = 0; i < p.m(); ++i) one(cz[i], p.cl[i], p.cu[i], r.y_row[i]);
+  return k;
+}
+
+void expect_kkt(const Qp& p, const DenseQpResults& r, const std::string& what) {
+  ASSERT_EQ(r.status, QpStatus::solved) << what << ": " << sightline::to_string(r.status);
+  const Kkt k = kkt(p, r);
+  EXPECT_LE(k.stationarity, kTol) << what;
+  EXPECT_LE(k.primal, kTol) << what;
+  EXPECT_LE(k.complementarity, kTol) << what;
+  EXPECT_LE(k.dual_sign, kTol) << what;
+  // The solver's own report agrees with the independent check.
+  EXPECT_LE(r.dual_residual, kTol * std::max(1.0, p.g.lpNorm<Eigen::Infinity>()) * 10) << what;
+  EXPECT_LE(r.primal_residual, 1e-8) << what;
+  EXPECT_NEAR(r.objective, 0.5 * r.z.dot(p.H * r.z) + p.g.dot(r.z), 1e-9 * (1 + std::abs(r.objective)))
+      << what;
+}
+
+int count_active(const DenseQpResults& r) { return static_cast<int>((r.active_set.array() != 0).count()); }
+
+// A planted QP: choose z*, the active set and multipliers of the right signs, then g.
+struct Planted {
+  Qp qp;
+  VectorXd z, y_bound, y_row;
+  VectorXi active;  // expected DenseQpResults::active_set (equalities by multiplier sign)
+};
+
+Planted planted_qp(int n, int m, unsigned seed, int active_bounds, int active_rows,
+                   int equality_rows = 0, int weak = 0) {
+  Rng rng(seed);
+  Planted pl;
+  Qp& p = pl.qp;
+  p.H = rng.spd(n);
+  p.C = rng.normal(m, n);
+  pl.z = rng.normal_vec(n);
+  pl.y_bound = VectorXd::Zero(n);
+  pl.y_row = VectorXd::Zero(m);
+  pl.active = VectorXi::Zero(n + m);
+  std::vector<int> bounds(static_cast<std::size_t>(n));
+  std::vector<int> rows(static_cast<std::size_t>(m));
+  for (int j = 0; j < n; ++j) bounds[static_cast<std::size_t>(j)] = j;
+  for (int i = 0; i < m; ++i) rows[static_cast<std::size_t>(i)] = i;
+  std::shuffle(bounds.begin(), bounds.end(), std::mt19937(seed + 1));
+  std::shuffle(rows.begin(), rows.end(), std::mt19937(seed + 2));
+  p.lb.resize(n);
+  p.ub.resize(n);
+  int weak_left = weak;
+  for (int t = 0; t < n; ++t) {
+    const int j = bounds[static_cast<std::size_t>(t)];
+    const double zj = pl.z[j];
+    if (t < active_bounds) {
+      const int side = rng.chance(0.5) ? 1 : -1;
+      const double y = weak_left-- > 0 ? 0.0 : side * rng.uniform(0.5, 2.0);
+      (side > 0 ? p.ub[j] : p.lb[j]) = zj;
+      (side > 0 ? p.lb[j] : p.ub[j]) = rng.chance(0.3) ? -side * kInf : zj - side * rng.uniform(0.5, 2.0);
+      pl.y_bound[j] = y;
+      pl.active[j] = y == 0.0 ? 0 : side;
+    } else {
+      p.lb[j] = rng.chance(0.3) ? -kInf : zj - rng.uniform(0.2, 1.0);
+      p.ub[j] = rng.chance(0.3) ? kInf : zj + rng.uniform(0.2, 1.0);
+    }
+  }
+  const VectorXd cz = p.C * pl.z;
+  p.cl.resize(m);
+  p.cu.resize(m);
+  for (int t = 0; t < m; ++t) {
+    const int i = rows[static_cast<std::size_t>(t)];
+    if (t < equality_rows) {
+      p.cl[i] = p.cu[i] = cz[i];
+      pl.y_row[i] = rng.uniform(0.5, 2.0) * (rng.chance(0.5) ? 1 : -1);
+      pl.active[n + i] = pl.y_row[i] > 0 ? 1 : -1;
+    } else if (t < equality_rows + active_rows) {
+      const int side = rng.chance(0.5) ? 1 : -1;
+      const double y = weak_left-- > 0 ? 0.0 : side * rng.uniform(0.5, 2.0);
+      (side > 0 ? p.cu[i] : p.cl[i]) = cz[i];
+      (side > 0 ? p.cl[i] : p.cu[i]) = rng.chance(0.3) ? -side * kInf : cz[i] - side * rng.uniform(0.5, 2.0);
+      pl.y_row[i] = y;
+      pl.active[n + i] = y == 0.0 ? 0 : side;
+    } else {
+      p.cl[i] = rng.chance(0.3) ? -kInf : cz[i] - rng.uniform(0.2, 2.0);
+      p.cu[i] = rng.chance(0.3) ? kInf : cz[i] + rng.uniform(0.2, 2.0);
+    }
+  }
+  p.g = -(p.H * pl.z + pl.y_bound + p.C.transpose() * pl.y_row);
+  return pl;
+}
+
+double max_abs_diff(const VectorXd& a, const VectorXd& b) { return (a - b).lpNorm<Eigen::Infinity>(); }
+
+// ---------------------------------------------------------------------------------------------
+// Random QPs: KKT conditions hold.
+
+TEST_F(DenseQpTest, RandomQpsSatisfyKkt) {
+  const std::vector<std::pair<int, int>> sizes = {{1, 0},  {1, 3},   {2, 2},   {5, 0},   {5, 12},
+                                                  {10, 5}, {20, 40}, {44, 30}, {40, 200}, {80, 120}};
+  int with_active = 0;
+  for (const auto& [n, m] : sizes) {
+    for (unsigned seed = 0; seed < 8; ++seed) {
+      const Qp p = random_qp(n, m, 1000 * static_cast<unsigned>(n + m) + seed);
+      DenseQp qp(n, m);
+      prepare_and_solve(qp, p);
+      expect_kkt(p, qp.results(), fmt::format("n={} m={} seed={}", n, m, seed));
+      if (count_active(qp.results()) > 0) ++with_active;
+    }
+  }
+  EXPECT_GT(with_active, 70);  // the generator does exercise the constraints
+}
+
+TEST_F(DenseQpTest, AbsentSidesAsInfinityOrBeyondKInf) {
+  // +-kInf, beyond it, and IEEE infinity are all "no bound": the unconstrained minimiser.
+  const int n = 6;
+  const Qp base = random_qp(n, 4, 7);
+  for (double big : {kInf, 10 * kInf, std::numeric_limits<double>::infinity()}) {
+    Qp p = base;
+    p.lb.setConstant(-big);
+    p.ub.setConstant(big);
+    p.cl.setConstant(-big);
+    p.cu.setConstant(big);
+    DenseQp qp(n, 4);
+    ASSERT_EQ(prepare_and_solve(qp, p), QpStatus::solved);
+    const VectorXd expected = -p.H.llt().solve(p.g);
+    EXPECT_LE(max_abs_diff(qp.results().z, expected), 1e-10);
+    EXPECT_EQ(count_active(qp.results()), 0);
+    EXPECT_EQ(qp.results().y_bound.norm() + qp.results().y_row.norm(), 0.0);
+  }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Planted solutions are recovered (unique: strict complementarity, independent active normals).
+
+TEST_F(DenseQpTest, RecoversPlantedSolution) {
+  struct Case {
+    int n, m, bounds, rows, equalities;
+  };
+  const std::vector<Case> cases = {{1, 0, 1, 0, 0},  {3, 2, 1, 1, 0},   {8, 6, 3, 2, 1},
+                                   {20, 15, 6, 6, 2}, {44, 30, 10, 12, 4}, {60, 100, 20, 25, 5},
+                                   {30, 10, 0, 0, 10}, {30, 30, 30, 0, 0}};
+  for (const Case& c : cases) {
+    for (unsigned seed = 0; seed < 5; ++seed) {
+      const Planted pl = planted_qp(c.n, c.m, 77 * seed + static_cast<unsigned>(c.n), c.bounds,
+                                    c.rows, c.equalities);
+      DenseQp qp(c.n, c.m);
+      prepare_and_solve(qp, pl.qp);
+      const DenseQpResults& r = qp.results();
+      const std::string what = fmt::format("n={} m={} seed={}", c.n, c.m, seed);
+      expect_kkt(pl.qp, r, what);
+      EXPECT_LE(max_abs_diff(r.z, pl.z), 1e-8) << what;
+      EXPECT_LE(max_abs_diff(r.y_bound, pl.y_bound), 1e-7) << what;
+      EXPECT_LE(max_abs_diff(r.y_row, pl.y_row), 1e-7) << what;
+      EXPECT_EQ(r.active_set, pl.active) << what;
+    }
+  }
+}
+
+TEST_F(DenseQpTest, RowsFullyDetermineZ) {
+  // n independent equality rows: z = C^-1 c whatever the objective.
+  const int n = 12;
+  Rng rng(3);
+  Qp p;
+  p.H = rng.spd(n);
+  p.C = rng.normal(n, n);
+  p.g = rng.normal_vec(n);
+  p.lb = VectorXd::Constant(n, -kInf);
+  p.ub = VectorXd::Constant(n, kInf);
+  const VectorXd zstar = rng.normal_vec(n);
+  p.cl = p.cu = p.C * zstar;
+  DenseQp qp(n, n);
+  prepare_and_solve(qp, p);
+  expect_kkt(p, qp.results(), "square equality system");
+  EXPECT_LE(max_abs_diff(qp.results().z, zstar), 1e-9);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Degenerate cases.
+
+TEST_F(DenseQpTest, RedundantRowsShareTheMultiplier) {
+  Planted pl = planted_qp(15, 10, 11, 4, 5);
+  Qp& p = pl.qp;
+  // Append a copy of every active row: same normal, same bounds, both active at z*.
+  std::vector<int> dup;
+  for (int i = 0; i < p.m(); ++i)
+    if (pl.y_row[i] != 0.0) dup.push_back(i);
+  ASSERT_FALSE(dup.empty());
+  const int m0 = p.m();
+  const int m = m0 + static_cast<int>(dup.size());
+  p.C.conservativeResize(m, Eigen::NoChange);
+  p.cl.conservativeResize(m);
+  p.cu.conservativeResize(m);
+  for (std::size_t t = 0; t < dup.size(); ++t) {
+    const int i = m0 + static_cast<int>(t);
+    p.C.row(i) = p.C.row(dup[t]);
+    p.cl[i] = p.cl[dup[t]];
+    p.cu[i] = p.cu[dup[t]];
+  }
+  DenseQp qp(p.n(), m);
+  prepare_and_solve(qp, p);
+  const DenseQpResults& r = qp.results();
+  expect_kkt(p, r, "duplicated active rows");
+  EXPECT_LE(max_abs_diff(r.z, pl.z), 1e-8);
+  for (std::size_t t = 0; t < dup.size(); ++t)
+    EXPECT_NEAR(r.y_row[dup[t]] + r.y_row[m0 + static_cast<int>(t)], pl.y_row[dup[t]], 1e-7);
+}
+
+TEST_F(DenseQpTest, LinearlyDependentActiveConstraints) {
+  // More active constraints than variables: rows that are combinations of active bounds and
+  // rows, with bounds that make them active at z* as well.
+  for (unsigned seed = 0; seed < 5; ++seed) {
+    const int n = 10;
+    Planted pl = planted_qp(n, 6, 200 + seed, 6, 4);  // n active constraints already
+    Qp& p = pl.qp;
+    Rng rng(seed);
+    const int extra = 5;
+    const int m0 = p.m();
+    p.C.conservativeResize(m0 + extra, Eigen::NoChange);
+    p.cl.conservativeResize(m0 + extra);
+    p.cu.conservativeResize(m0 + extra);
+    for (int e = 0; e < extra; ++e) {
+      // A positive combination of active "upper" normals (and negated "lower" ones) is an
+      // upper-active row too; its bound is its value at z*.
+      Eigen::RowVectorXd row = Eigen::RowVectorXd::Zero(n);
+      for (int k = 0; k < n + m0; ++k) {
+        if (pl.active[k] == 0) continue;
+        const double w = rng.uniform(0.0, 1.0) * pl.active[k];
+        if (k < n)
+          row[k] += w;
+        else
+          row += w * p.C.row(k - n);
+      }
+      p.C.row(m0 + e) = row;
+      p.cu[m0 + e] = row.dot(pl.z);
+      p.cl[m0 + e] = -kInf;
+    }
+    DenseQp qp(n, m0 + extra);
+    prepare_and_solve(qp, p);
+    expect_kkt(p, qp.results(), fmt::format("dependent seed={}", seed));
+    EXPECT_LE(max_abs_diff(qp.results().z, pl.z), 1e-8);
+  }
+}
+
+TEST_F(DenseQpTest, WeaklyActiveConstraints) {
+  for (unsigned seed = 0; seed < 5; ++seed) {
+    const Planted pl = planted_qp(20, 12, 300 + seed, 5, 5, 1, /*weak=*/3);
+    DenseQp qp(20, 12);
+    prepare_and_solve(qp, pl.qp);
+    expect_kkt(pl.qp, qp.results(), fmt::format("weak seed={}", seed));
+    EXPECT_LE(max_abs_diff(qp.results().z, pl.z), 1e-8);
+    // From its own solution it must not move, weakly active constraints included.
+    solve(qp, pl.qp);
+    EXPECT_EQ(qp.results().active_set_changes, 0);
+    EXPECT_EQ(qp.results().iterations, 0);
+  }
+}
+
+TEST_F(DenseQpTest, EqualityRowsAndFixedVariables) {
+  for (unsigned seed = 0; seed < 5; ++seed) {
+    Planted pl = planted_qp(16, 10, 400 + seed, 3, 2, 4);
+    Qp& p = pl.qp;
+    // Fix two inactive variables at z* too (lb == ub): an equality bound.
+    int fixed = 0;
+    for (int j = 0; j < p.n() && fixed < 2; ++j) {
+      if (pl.active[j] != 0) continue;
+      p.lb[j] = p.ub[j] = pl.z[j];
+      ++fixed;
+    }
+    DenseQp qp(p.n(), p.m());
+    prepare_and_solve(qp, p);
+    const DenseQpResults& r = qp.results();
+    expect_kkt(p, r, fmt::format("equalities seed={}", seed));
+    EXPECT_LE(max_abs_diff(r.z, pl.z), 1e-8);
+    for (int i = 0; i < p.m(); ++i) {
+      if (p.cl[i] == p.cu[i]) {
+        EXPECT_NE(r.active_set[p.n() + i], 0);
+      }
+    }
+  }
+}
+
+TEST_F(DenseQpTest, ConsistentDependentEqualities) {
+  // c'z = 1 twice and 2c'z = 2: redundant but consistent.
+  const int n = 4;
+  Rng rng(5);
+  Qp p;
+  p.H = rng.spd(n);
+  p.g = rng.normal_vec(n);
+  const Eigen::RowVectorXd c = rng.normal(1, n);
+  p.C.resize(3, n);
+  p.C << c, c, 2 * c;
+  p.cl = p.cu = VectorXd::Constant(3, 1.0);
+  p.cl[2] = p.cu[2] = 2.0;
+  p.lb = VectorXd::Constant(n, -kInf);
+  p.ub = VectorXd::Constant(n, kInf);
+  DenseQp qp(n, 3);
+  prepare_and_solve(qp, p);
+  expect_kkt(p, qp.results(), "dependent equalities");
+  EXPECT_NEAR(c.dot(qp.results().z), 1.0, 1e-10);
+}
+
+TEST_F(DenseQpTest, BoundAndRowOnTheSameVariable) {
+  const int n = 5;
+  Rng rng(6);
+  Qp p;
+  p.H = rng.spd(n);
+  p.g = -p.H * VectorXd::Constant(n, 10.0);  // pulls every z_j up to 10
+  p.lb = VectorXd::Constant(n, -kInf);
+  p.ub = VectorXd::Constant(n, kInf);
+  p.ub[0] = 1.0;
+  p.ub[1] = 1.0;
+  p.C = MatrixXd::Zero(3, n);
+  p.C(0, 0) = 1.0;  // z0 <= 1, exactly the bound
+  p.C(1, 1) = 2.0;  // 2 z1 <= 1, tighter than the bound
+  p.C(2, 0) = 3.0;  // 3 z0 <= 3, the bound again, scaled
+  p.cl = VectorXd::Constant(3, -kInf);
+  p.cu = VectorXd(3);
+  p.cu << 1.0, 1.0, 3.0;
+  DenseQp qp(n, 3);
+  prepare_and_solve(qp, p);
+  const DenseQpResults& r = qp.results();
+  expect_kkt(p, r, "bound and row on one variable");
+  EXPECT_NEAR(r.z[0], 1.0, 1e-12);
+  EXPECT_NEAR(r.z[1], 0.5, 1e-12);
+  EXPECT_EQ(r.y_bound[1], 0.0);  // the looser bound on z1 is inactive
+}
+
+TEST_F(DenseQpTest, WithoutRows) {
+  for (unsigned seed = 0; seed < 10; ++seed) {
+    const Qp p = random_qp(12, 0, 500 + seed);
+    DenseQp qp(12, 0);
+    prepare_and_solve(qp, p);
+    expect_kkt(p, qp.results(), fmt::format("m=0 seed={}", seed));
+  }
+}
+
+TEST_F(DenseQpTest, ScalarQpIsTheClampedMinimiser) {
+  // n = 1: z = clamp(-g/h, lo, hi) with [lo, hi] the intersection of the bound and the rows.
+  constexpr double inf = std::numeric_limits<double>::infinity();
+  Rng rng(8);
+  for (int t = 0; t < 200; ++t) {
+    const int m = t % 3;
+    Qp p;
+    p.H = MatrixXd::Constant(1, 1, rng.uniform(0.1, 10.0));
+    p.g = VectorXd::Constant(1, 5 * rng.normal());
+    p.lb = VectorXd::Constant(1, rng.chance(0.3) ? -kInf : rng.uniform(-2.0, 0.0));
+    p.ub = VectorXd::Constant(1, rng.chance(0.3) ? kInf : rng.uniform(0.0, 2.0));
+    double lo = p.lb[0] > -kInf ? p.lb[0] : -inf;
+    double hi = p.ub[0] < kInf ? p.ub[0] : inf;
+    p.C.resize(m, 1);
+    p.cl.resize(m);
+    p.cu.resize(m);
+    for (int i = 0; i < m; ++i) {
+      // The row c z in [cl, cu] is z in [zlo, zhi]; every interval contains 0.
+      const double zlo = rng.chance(0.3) ? -inf : rng.uniform(-1.5, 0.0);
+      const double zhi = rng.chance(0.3) ? inf : rng.uniform(0.0, 1.5);
+      const double c = rng.uniform(0.5, 2.0) * (rng.chance(0.5) ? 1 : -1);
+      p.C(i, 0) = c;
+      p.cl[i] = c > 0 ? (std::isfinite(zlo) ? c * zlo : -kInf) : (std::isfinite(zhi) ? c * zhi : -kInf);
+      p.cu[i] = c > 0 ? (std::isfinite(zhi) ? c * zhi : kInf) : (std::isfinite(zlo) ? c * zlo : kInf);
+      lo = std::max(lo, zlo);
+      hi = std::min(hi, zhi);
+    }
+    DenseQp qp(1, m);
+    prepare_and_solve(qp, p);
+    ASSERT_EQ(qp.results().status, QpStatus::solved) << t;
+    const double expected = std::clamp(-p.g[0] / p.H(0, 0), lo, hi);
+    EXPECT_NEAR(qp.results().z[0], expected, 1e-12 * (1 + std::abs(expected))) << t;
+    expect_kkt(p, qp.results(), fmt::format("n=1 case {}", t));
+  }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Infeasible, not convex, iteration cap.
+
+TEST_F(DenseQpTest, ContradictingRowsArePrimalInfeasible) {
+  const int n = 6;
+  Rng rng(9);
+  const MatrixXd H = rng.spd(n);
+  const VectorXd g = rng.normal_vec(n);
+  const VectorXd lb = VectorXd::Constant(n, -kInf);
+  const VectorXd ub = VectorXd::Constant(n, kInf);
+  const Eigen::RowVectorXd c = rng.normal(1, n);
+  {  // c'z >= 1 and c'z <= 0 as two rows
+    MatrixXd C(2, n);
+    C << c, c;
+    DenseQp qp(n, 2);
+    ASSERT_EQ(qp.set_matrices(H, C), QpStatus::solved);
+    EXPECT_EQ(qp.solve(g, lb, ub, VectorXd{{1.0, -kInf}}, VectorXd{{kInf, 0.0}}),
+              QpStatus::primal_infeasible);
+  }
+  {  // c'z = 1 and 2 c'z = 3: dependent, inconsistent equalities
+    MatrixXd C(2, n);
+    C << c, 2 * c;
+    DenseQp qp(n, 2);
+    ASSERT_EQ(qp.set_matrices(H, C), QpStatus::solved);
+    EXPECT_EQ(qp.solve(g, lb, ub, VectorXd{{1.0, 3.0}}, VectorXd{{1.0, 3.0}}),
+              QpStatus::primal_infeasible);
+  }
+  {  // z0 <= 0, z1 <= 1, z0 + z1 >= 5: bounds against a row
+    MatrixXd C = MatrixXd::Zero(1, n);
+    C(0, 0) = C(0, 1) = 1.0;
+    VectorXd ub2 = ub;
+    ub2[0] = 0.0;
+    ub2[1] = 1.0;
+    DenseQp qp(n, 1);
+    ASSERT_EQ(qp.set_matrices(H, C), QpStatus::solved);
+    EXPECT_EQ(qp.solve(g, lb, ub2, VectorXd{{5.0}}, VectorXd{{kInf}}), QpStatus::primal_infeasible);
+  }
+}
+
+TEST_F(DenseQpTest, RandomFarkasInfeasibleQps) {
+  // a_i'z >= 1 for random a_i, and -(sum a_i)'z >= 1: summing gives 0 >= k + 1.
+  for (unsigned seed = 0; seed < 10; ++seed) {
+    Rng rng(600 + seed);
+    const int n = 8 + static_cast<int>(seed);
+    const int k = 3 + static_cast<int>(seed % 4);
+    Qp p;
+    p.H = rng.spd(n);
+    p.g = rng.normal_vec(n);
+    p.lb = VectorXd::Constant(n, -kInf);
+    p.ub = VectorXd::Constant(n, kInf);
+    p.C.resize(k + 1, n);
+    p.C.topRows(k) = rng.normal(k, n);
+    p.C.row(k) = -p.C.topRows(k).colwise().sum();
+    p.cl = VectorXd::Ones(k + 1);
+    p.cu = VectorXd::Constant(k + 1, kInf);
+    DenseQp qp(n, k + 1);
+    EXPECT_EQ(prepare_and_solve(qp, p), QpStatus::primal_infeasible) << seed;
+    EXPECT_EQ(qp.results().status, QpStatus::primal_infeasible);
+    // The solver recovers: the same matrices with a feasible right-hand side solve.
+    p.cl.setConstant(-1.0);
+    EXPECT_EQ(solve(qp, p), QpStatus::solved) << seed;
+    expect_kkt(p, qp.results(), fmt::format("after infeasible seed={}", seed));
+  }
+}
+
+TEST_F(DenseQpTest, CrossedBoundsArePrimalInfeasible) {
+  Qp p = random_qp(5, 3, 10, 0.0, 0.0);
+  DenseQp qp(5, 3);
+  ASSERT_EQ(prepare_and_solve(qp, p), QpStatus::solved);
+  Qp q = p;
+  q.lb[2] = q.ub[2] + 1e-6;
+  EXPECT_EQ(solve(qp, q), QpStatus::primal_infeasible);
+  q = p;
+  q.cl[1] = q.cu[1] + 1.0;
+  EXPECT_EQ(solve(qp, q), QpStatus::primal_infeasible);
+  // An absent side never crosses: lb = +kInf means "no lower bound".
+  q = p;
+  q.lb[0] = kInf;
+  EXPECT_EQ(solve(qp, q), QpStatus::solved);
+  EXPECT_EQ(solve(qp, p), QpStatus::solved);
+  expect_kkt(p, qp.results(), "after crossed bounds");
+}
+
+TEST_F(DenseQpTest, NonConvexHessianIsRejected) {
+  const int n = 6;
+  Rng rng(12);
+  const MatrixXd C = rng.normal(2, n);
+  MatrixXd indefinite = rng.spd(n);
+  indefinite(3, 3) = -1.0;
+  const MatrixXd a = rng.normal(n, n - 2);
+  const MatrixXd singular = a * a.transpose();  // PSD, rank n - 2
+  const MatrixXd negative = -rng.spd(n);
+  for (const MatrixXd* H : std::vector<const MatrixXd*>{&indefinite, &singular, &negative}) {
+    DenseQp qp(n, 2);
+    EXPECT_EQ(qp.set_matrices(*H, C), QpStatus::not_convex);
+    const VectorXd inf = VectorXd::Constant(n, kInf);
+    EXPECT_EQ(qp.solve(VectorXd::Ones(n), -inf, inf, VectorXd::Zero(2), VectorXd::Ones(2)),
+              QpStatus::not_convex);
+    EXPECT_EQ(qp.results().status, QpStatus::not_convex);
+    // A convex H afterwards is accepted.
+    EXPECT_EQ(qp.set_matrices(rng.spd(n), C), QpStatus::solved);
+    EXPECT_EQ(qp.solve(VectorXd::Ones(n), -inf, inf, VectorXd::Zero(2), VectorXd::Ones(2)),
+              QpStatus::solved);
+  }
+}
+
+TEST_F(DenseQpTest, IterationCapIsReported) {
+  const Planted pl = planted_qp(20, 10, 13, 6, 4);
+  DenseQp uncapped(20, 10);
+  ASSERT_EQ(prepare_and_solve(uncapped, pl.qp), QpStatus::solved);
+  ASSERT_GT(uncapped.results().iterations, 2);
+  DenseQpSettings s;
+  s.max_iterations = 2;
+  DenseQp capped(20, 10, s);
+  EXPECT_EQ(prepare_and_solve(capped, pl.qp), QpStatus::max_iterations);
+  EXPECT_EQ(capped.results().status, QpStatus::max_iterations);
+  EXPECT_EQ(capped.results().iterations, 2);
+  EXPECT_GT(capped.results().primal_residual, 1e-6);
+  // Continuing from where the cap stopped (previous mode) eventually solves.
+  int solves = 1;
+  while (solve(capped, pl.qp) == QpStatus::max_iterations && solves < 50) ++solves;
+  EXPECT_EQ(capped.results().status, QpStatus::solved);
+  EXPECT_LE(max_abs_diff(capped.results().z, pl.z), 1e-8);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Warm start.
+
+TEST_F(DenseQpTest, WarmStartFromTheSolutionTakesNoSteps) {
+  for (unsigned seed = 0; seed < 6; ++seed) {
+    const Qp p = random_qp(44, 30, 700 + seed);
+    DenseQp qp(44, 30);
+    prepare_and_solve(qp, p);
+    const DenseQpResults first = qp.results();
+    ASSERT_EQ(first.status, QpStatus::solved);
+    ASSERT_GT(first.iterations, 0);
+    ASSERT_GT(count_active(first), 0);
+
+    // Feedback only: the same factorisation, so the same numbers, bit for bit.
+    ASSERT_EQ(solve(qp, p), QpStatus::solved);
+    EXPECT_EQ(qp.results().active_set_changes, 0) << seed;
+    EXPECT_EQ(qp.results().iterations, 0) << seed;
+    EXPECT_EQ(qp.results().z, first.z) << seed;
+    EXPECT_EQ(qp.results().y_bound, first.y_bound) << seed;
+    EXPECT_EQ(qp.results().y_row, first.y_row) << seed;
+    EXPECT_EQ(qp.results().active_set, first.active_set) << seed;
+
+    // Preparation again with the same matrices refactorises the set: same result to rounding.
+    ASSERT_EQ(prepare_and_solve(qp, p), QpStatus::solved);
+    EXPECT_EQ(qp.results().active_set_changes, 0) << seed;
+    EXPECT_EQ(qp.results().iterations, 0) << seed;
+    EXPECT_LE(max_abs_diff(qp.results().z, first.z), 1e-12) << seed;
+    EXPECT_EQ(qp.results().active_set, first.active_set) << seed;
+
+    // A fresh solver given the active set, before or after its matrices.
+    DenseQp given(44, 30);
+    ASSERT_EQ(given.set_warm_start(first.active_set), QpStatus::solved);
+    ASSERT_EQ(prepare_and_solve(given, p), QpStatus::solved);
+    EXPECT_EQ(given.results().active_set_changes, 0) << seed;
+    EXPECT_LE(max_abs_diff(given.results().z, first.z), 1e-12) << seed;
+    DenseQp given_late(44, 30);
+    ASSERT_EQ(given_late.set_matrices(p.H, p.C), QpStatus::solved);
+    ASSERT_EQ(given_late.set_warm_start(first.active_set), QpStatus::solved);
+    ASSERT_EQ(solve(given_late, p), QpStatus::solved);
+    EXPECT_EQ(given_late.results().active_set_changes, 0) << seed;
+    EXPECT_EQ(given_late.settings().warm_start, WarmStart::given);
+  }
+}
+
+TEST_F(DenseQpTest, WarmStartFromANearbyQpIsCheaperThanCold) {
+  long warm_total = 0;
+  long cold_total = 0;
+  for (unsigned seed = 0; seed < 8; ++seed) {
+    const Qp a = random_qp(44, 30, 800 + seed);
+    Qp b = a;
+    Rng rng(900 + seed);
+    b.g += 1e-2 * a.g.norm() / std::sqrt(44.0) * rng.normal_vec(44);
+    const MatrixXd dh = 1e-3 * rng.normal(44, 44);
+    b.H += dh + dh.transpose();
+    b.C += 1e-3 * rng.normal(30, 44);
+
+    DenseQp warm(44, 30);
+    prepare_and_solve(warm, a);
+    ASSERT_EQ(warm.results().status, QpStatus::solved);
+    prepare_and_solve(warm, b);
+    expect_kkt(b, warm.results(), fmt::format("warm seed={}", seed));
+
+    DenseQpSettings cs;
+    cs.warm_start = WarmStart::cold;
+    DenseQp cold(44, 30, cs);
+    prepare_and_solve(cold, b);
+    expect_kkt(b, cold.results(), fmt::format("cold seed={}", seed));
+    EXPECT_LE(max_abs_diff(warm.results().z, cold.results().z), 1e-8);
+    EXPECT_LT(warm.results().iterations, cold.results().iterations) << seed;
+    EXPECT_LT(warm.results().active_set_changes, cold.results().active_set_changes) << seed;
+    warm_total += warm.results().iterations;
+    cold_total += cold.results().iterations;
+  }
+  EXPECT_LT(2 * warm_total, cold_total);
+}
+
+TEST_F(DenseQpTest, ColdModeAndResetForgetTheActiveSet) {
+  const Qp p = random_qp(30, 20, 14);
+  DenseQp qp(30, 20);
+  prepare_and_solve(qp, p);
+  const int cold_iterations = qp.results().iterations;
+  ASSERT_GT(cold_iterations, 0);
+
+  qp.set_warm_start(WarmStart::cold);
+  solve(qp, p);
+  EXPECT_EQ(qp.results().iterations, cold_iterations);
+  prepare_and_solve(qp, p);
+  EXPECT_EQ(qp.results().iterations, cold_iterations);
+
+  qp.set_warm_start(WarmStart::previous);
+  solve(qp, p);
+  EXPECT_EQ(qp.results().iterations, 0);
+  qp.reset();
+  EXPECT_EQ(qp.working_set_size(), 0);
+  solve(qp, p);
+  EXPECT_EQ(qp.results().iterations, cold_iterations);
+  expect_kkt(p, qp.results(), "after reset");
+}
+
+TEST_F(DenseQpTest, WarmStartSurvivesChangedBoundsAndWrongGuesses) {
+  for (unsigned seed = 0; seed < 6; ++seed) {
+    Qp p = random_qp(25, 15, 1100 + seed, 0.0, 0.1);
+    DenseQp qp(25, 15);
+    prepare_and_solve(qp, p);
+    ASSERT_EQ(qp.results().status, QpStatus::solved);
+    const VectorXi active = qp.results().active_set;
+    // Remove the sides the solution sits on: the warm set now names absent sides.
+    for (int j = 0; j < 25; ++j) {
+      if (active[j] > 0) p.ub[j] = kInf;
+      if (active[j] < 0) p.lb[j] = -kInf;
+    }
+    for (int i = 0; i < 15; ++i) {
+      if (p.cl[i] == p.cu[i]) continue;
+      if (active[25 + i] > 0) p.cu[i] = kInf;
+      if (active[25 + i] < 0) p.cl[i] = -kInf;
+    }
+    solve(qp, p);
+    expect_kkt(p, qp.results(), fmt::format("sides removed seed={}", seed));
+
+    // A random guess, including sides that are wrong and normals that are dependent.
+    Rng rng(seed);
+    VectorXi guess(40);
+    for (int k = 0; k < 40; ++k) guess[k] = rng.index(3) - 1;
+    ASSERT_EQ(qp.set_warm_start(guess), QpStatus::solved);
+    solve(qp, p);
+    expect_kkt(p, qp.results(), fmt::format("random guess seed={}", seed));
+  }
+}
+
+TEST_F(DenseQpTest, RtiSequenceOfSlowlyVaryingQps) {
+  // Prepare (set_matrices) and feedback (solve) every step on a drifting QP.
+  const int n = 44;
+  const int m = 30;
+  Qp p = random_qp(n, m, 15);
+  Rng rng(16);
+  DenseQp qp(n, m);
+  int warm_iterations = 0;
+  int steps = 0;
+  for (int k = 0; k < 40; ++k) {
+    const MatrixXd dh = 2e-3 * rng.normal(n, n);
+    p.H += dh * dh.transpose();
+    p.C += 2e-3 * rng.normal(m, n);
+    p.g += 2e-2 * rng.normal_vec(n);
+    ASSERT_EQ(prepare_and_solve(qp, p), QpStatus::solved) << k;
+    expect_kkt(p, qp.results(), fmt::format("RTI step {}", k));
+    if (k > 0) {
+      warm_iterations += qp.results().iterations;
+      ++steps;
+    }
+  }
+  EXPECT_LT(warm_iterations, 3 * steps);  // a handful of changes per step, not a cold solve
+}
+
+// ---------------------------------------------------------------------------------------------
+// Invalid input and configuration.
+
+TEST_F(DenseQpTest, SettingsValidationNamesTheField) {
+  const auto field_of = [](const DenseQpSettings& s) {
+    try {
+      s.validate();
+    } catch (const sightline::InvalidArgument& e) {
+      return e.field();
+    }
+    return std::string("(none)");
+  };
+  EXPECT_EQ(field_of(DenseQpSettings{}), "(none)");
+  DenseQpSettings s;
+  s.max_iterations = -1;
+  EXPECT_EQ(field_of(s), "DenseQpSettings.max_iterations");
+  s = {};
+  s.primal_tolerance = 0.0;
+  EXPECT_EQ(field_of(s), "DenseQpSettings.primal_tolerance");
+  s = {};
+  s.dual_tolerance = std::nan("");
+  EXPECT_EQ(field_of(s), "DenseQpSettings.dual_tolerance");
+  s = {};
+  s.pivot_tolerance = 2.0;
+  EXPECT_EQ(field_of(s), "DenseQpSettings.pivot_tolerance");
+  s = {};
+  s.dependence_tolerance = -1e-3;
+  EXPECT_EQ(field_of(s), "DenseQpSettings.dependence_tolerance");
+  s = {};
+  s.symmetry_tolerance = -1.0;
+  EXPECT_EQ(field_of(s), "DenseQpSettings.symmetry_tolerance");
+  s = {};
+  s.pivot_tolerance = 0.0;
+  EXPECT_THROW(DenseQp(3, 1, s), sightline::InvalidArgument);
+  EXPECT_THROW(DenseQp(0, 1), sightline::InvalidArgument);
+  EXPECT_THROW(DenseQp(3, -1), sightline::InvalidArgument);
+}
+
+TEST_F(DenseQpTest, InvalidInputIsAStatusNotACrash) {
+  const Qp p = random_qp(6, 4, 17);
+  DenseQp qp(6, 4);
+  EXPECT_EQ(solve(qp, p), QpStatus::invalid_input);  // no matrices yet
+
+  EXPECT_EQ(qp.set_matrices(MatrixXd::Identity(5, 5), p.C), QpStatus::invalid_input);
+  EXPECT_EQ(qp.set_matrices(p.H, MatrixXd::Zero(4, 5)), QpStatus::invalid_input);
+  EXPECT_EQ(qp.set_matrices(p.H, MatrixXd::Zero(3, 6)), QpStatus::invalid_input);
+  MatrixXd bad = p.H;
+  bad(1, 2) = std::nan("");
+  EXPECT_EQ(qp.set_matrices(bad, p.C), QpStatus::invalid_input);
+  bad = p.H;
+  bad(1, 2) += 1e-3;  // not symmetric
+  EXPECT_EQ(qp.set_matrices(bad, p.C), QpStatus::invalid_input);
+  MatrixXd badc = p.C;
+  badc(0, 0) = std::numeric_limits<double>::infinity();
+  EXPECT_EQ(qp.set_matrices(p.H, badc), QpStatus::invalid_input);
+  EXPECT_EQ(solve(qp, p), QpStatus::invalid_input);  // the failed matrices are not used
+
+  ASSERT_EQ(qp.set_matrices(p.H, p.C), QpStatus::solved);
+  EXPECT_EQ(qp.solve(VectorXd::Zero(5), p.lb, p.ub, p.cl, p.cu), QpStatus::invalid_input);
+  EXPECT_EQ(qp.solve(p.g, VectorXd::Zero(7), p.ub, p.cl, p.cu), QpStatus::invalid_input);
+  EXPECT_EQ(qp.solve(p.g, p.lb, p.ub, VectorXd::Zero(3), p.cu), QpStatus::invalid_input);
+  EXPECT_EQ(qp.solve(p.g, p.lb, p.ub, p.cl, VectorXd::Zero(5)), QpStatus::invalid_input);
+  VectorXd g = p.g;
+  g[0] = std::numeric_limits<double>::infinity();
+  EXPECT_EQ(qp.solve(g, p.lb, p.ub, p.cl, p.cu), QpStatus::invalid_input);
+  g[0] = std::nan("");
+  EXPECT_EQ(qp.solve(g, p.lb, p.ub, p.cl, p.cu), QpStatus::invalid_input);
+  VectorXd cu = p.cu;
+  cu[2] = std::nan("");
+  EXPECT_EQ(qp.solve(p.g, p.lb, p.ub, p.cl, cu), QpStatus::invalid_input);
+  EXPECT_EQ(qp.results().status, QpStatus::invalid_input);
+  EXPECT_FALSE(std::isfinite(qp.results().dual_residual));
+
+  EXPECT_EQ(qp.set_warm_start(VectorXi::Zero(9)), QpStatus::invalid_input);
+  EXPECT_EQ(qp.set_warm_start(VectorXi::Constant(10, 2)), QpStatus::invalid_input);
+  EXPECT_EQ(qp.settings().warm_start, WarmStart::previous);  // unchanged by the rejected sets
+
+  EXPECT_EQ(solve(qp, p), QpStatus::solved);  // and it still works
+  expect_kkt(p, qp.results(), "after invalid input");
+}
+
+TEST_F(DenseQpTest, StatusNames) {
+  const std::set<std::string_view> names = {
+      sightline::to_string(QpStatus::solved), sightline::to_string(QpStatus::max_iterations),
+      sightline::to_string(QpStatus::primal_infeasible), sightline::to_string(QpStatus::not_convex),
+      sightline::to_string(QpStatus::invalid_input)};
+  EXPECT_EQ(names.size(), 5u);
+  EXPECT_EQ(names.count("unknown"), 0u);
+  EXPECT_EQ(sightline::to_string(QpStatus::primal_infeasible), "primal_infeasible");
+  EXPECT_EQ(sightline::to_string(WarmStart::given), "given");
+}
+
+// ---------------------------------------------------------------------------------------------
+// No heap allocation after construction.
+
+struct AllocationGuard {
+  AllocationGuard() {
+    asserts = dense_qp_test::eigen_assert_failures.load();
+    dense_qp_test::new_calls = 0;
+    dense_qp_test::counting_new = true;
+    Eigen::internal::set_is_malloc_allowed(false);
+  }
+  ~AllocationGuard() { release(); }
+  void release() {
+    Eigen::internal::set_is_malloc_allowed(true);
+    dense_qp_test::counting_new = false;
+  }
+  [[nodiscard]] int eigen_allocations() const { return dense_qp_test::eigen_assert_failures.load() - asserts; }
+  int asserts = 0;
+};
+
+TEST_F(DenseQpTest, AllocationGuardCatchesAllocations) {
+  // The guard used below can fail: an Eigen allocation and an operator new are both seen.
+  AllocationGuard guard;
+  Eigen::VectorXd v(16);
+  std::vector<int>* w = new std::vector<int>(4);
+  guard.release();
+  EXPECT_EQ(guard.eigen_allocations(), 1);
+  EXPECT_GE(dense_qp_test::new_calls.load(), 1);
+  delete w;
+  v.setZero();
+  dense_qp_test::eigen_assert_failures -= guard.eigen_allocations();  // expected, not a failure
+}
+
+TEST_F(DenseQpTest, NoHeapAllocationInSetMatricesAndSolve) {
+  const std::vector<std::pair<int, int>> sizes = {{1, 0}, {1, 2}, {44, 30}, {120, 240}, {330, 700}};
+  for (const auto& [n, m] : sizes) {
+    const Qp p = random_qp(n, m, 1200 + static_cast<unsigned>(n));
+    Qp infeasible = p;  // rows 0 and 1 made contradicting: C_0 z >= 1 and C_0 z <= 0
+    if (m >= 2) {
+      infeasible.C.row(1) = infeasible.C.row(0);
+      infeasible.cl.head(2) << 1.0, -kInf;
+      infeasible.cu.head(2) << kInf, 0.0;
+    }
+    const VectorXd g_bad = VectorXd::Constant(n, std::nan(""));
+    const MatrixXd not_convex = -p.H;
+    VectorXi given = VectorXi::Zero(n + m);
+    given[0] = 1;
+    DenseQp qp(n, m);  // allocates here, and only here
+    std::vector<QpStatus> st(14, QpStatus::invalid_input);
+    {
+      AllocationGuard guard;
+      st[0] = qp.set_matrices(p.H, p.C);
+      st[1] = solve(qp, p);               // cold: first solve
+      st[2] = solve(qp, p);               // warm from the previous solve
+      st[3] = qp.set_matrices(p.H, p.C);  // preparation refactorises the set
+      st[4] = solve(qp, p);
+      st[5] = qp.set_warm_start(given);  // warm from a given set
+      st[6] = solve(qp, p);
+      qp.set_warm_start(WarmStart::cold);
+      st[7] = solve(qp, p);
+      qp.set_warm_start(WarmStart::previous);
+      qp.reset();
+      st[8] = solve(qp, p);
+      st[9] = qp.solve(g_bad, p.lb, p.ub, p.cl, p.cu);
+      st[10] = qp.set_matrices(infeasible.H, infeasible.C);
+      st[11] = solve(qp, infeasible);
+      st[12] = qp.set_matrices(not_convex, p.C);
+      st[13] = solve(qp, p);
+      guard.release();
+      EXPECT_EQ(guard.eigen_allocations(), 0) << "n=" << n << " m=" << m;
+      EXPECT_EQ(dense_qp_test::new_calls.load(), 0) << "n=" << n << " m=" << m;
+      dense_qp_test::eigen_assert_failures -= guard.eigen_allocations();  // reported just above
+    }
+    for (std::size_t k = 0; k <= 8; ++k) EXPECT_EQ(st[k], QpStatus::solved) << "call " << k;
+    EXPECT_EQ(st[9], QpStatus::invalid_input);
+    EXPECT_EQ(st[10], QpStatus::solved);
+    EXPECT_EQ(st[11], m >= 2 ? QpStatus::primal_infeasible : QpStatus::solved);
+    EXPECT_EQ(st[12], QpStatus::not_convex);
+    EXPECT_EQ(st[13], QpStatus::not_convex);
+  }
+}
+
+}  // namespace
