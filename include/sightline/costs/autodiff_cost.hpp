@@ -16,6 +16,7 @@
 #include <string>
 #include <utility>
 
+#include <Eigen/Core>  // before the unsupported module, which does not include it itself
 #include <unsupported/Eigen/AutoDiff>
 
 #include "sightline/costs/cost_term.hpp"
