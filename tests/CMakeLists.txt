@@ -42,7 +42,8 @@ add_test(NAME package.install
 add_test(NAME package.consumer_configure
          COMMAND ${CMAKE_COMMAND} -S ${CMAKE_CURRENT_SOURCE_DIR}/consumer -B ${consumer_build}
                  -DCMAKE_PREFIX_PATH=${consumer_prefix} -DCMAKE_BUILD_TYPE=Release
-                 -DCMAKE_CXX_COMPILER=${CMAKE_CXX_COMPILER})
+                 -DCMAKE_CXX_COMPILER=${CMAKE_CXX_COMPILER}
+                 -DSIGHTLINE_CONSUMER_WERROR=${SIGHTLINE_WARNINGS_AS_ERRORS})
 add_test(NAME package.consumer_build COMMAND ${CMAKE_COMMAND} --build ${consumer_build})
 add_test(NAME package.consumer_run COMMAND ${consumer_build}/sightline_consumer)
 set_tests_properties(package.install PROPERTIES FIXTURES_SETUP sl_installed LABELS "package")
@@ -52,3 +53,62 @@ set_tests_properties(package.consumer_build PROPERTIES FIXTURES_REQUIRED "sl_ins
                      FIXTURES_SETUP sl_built LABELS "package")
 set_tests_properties(package.consumer_run PROPERTIES FIXTURES_REQUIRED "sl_installed;sl_built"
                      LABELS "package" PASS_REGULAR_EXPRESSION "consumer ok")
+
+# ---- The installed version file and config: SameMinorVersion, find_dependency, config.hpp ----
+# A generated probe project asks the scratch prefix (and nothing else) for a version and
+# checks the answer: 0.1 is accepted and brings Eigen3::Eigen, fmt::fmt and the generated
+# sightline/config.hpp along; 0.2 and 1.0 are rejected although the config was found, and so
+# is 0.0: only that one tells SameMinorVersion from SameMajorVersion or AnyNewerVersion.
+# (Variables are prefixed: a plain PREFIX breaks CMake's compiler identification.)
+set(probe_src ${CMAKE_CURRENT_BINARY_DIR}/consumer/version_probe)
+file(CONFIGURE OUTPUT ${probe_src}/CMakeLists.txt @ONLY CONTENT [=[
+cmake_minimum_required(VERSION 3.22)
+project(SightlineVersionProbe LANGUAGES CXX)
+find_package(Sightline ${PROBE_REQUEST} CONFIG QUIET PATHS ${PROBE_PREFIX} NO_DEFAULT_PATH)
+if(PROBE_EXPECT_FOUND)
+  if(NOT Sightline_FOUND)
+    message(FATAL_ERROR "find_package(Sightline ${PROBE_REQUEST}) failed (considered: ${Sightline_CONSIDERED_VERSIONS})")
+  endif()
+  foreach(target IN ITEMS Sightline::sightline Eigen3::Eigen fmt::fmt)
+    if(NOT TARGET ${target})
+      message(FATAL_ERROR "${target} is not defined after find_package(Sightline)")
+    endif()
+  endforeach()
+  get_target_property(dirs Sightline::sightline INTERFACE_INCLUDE_DIRECTORIES)
+  set(config_header "")
+  foreach(dir IN LISTS dirs)
+    if(EXISTS ${dir}/sightline/config.hpp)
+      set(config_header ${dir}/sightline/config.hpp)
+    endif()
+  endforeach()
+  if(NOT config_header)
+    message(FATAL_ERROR "sightline/config.hpp is not installed under ${dirs}")
+  endif()
+  message(STATUS "probe: Sightline ${Sightline_VERSION} accepted for ${PROBE_REQUEST}")
+else()
+  if(Sightline_FOUND)
+    message(FATAL_ERROR "find_package(Sightline ${PROBE_REQUEST}) accepted version ${Sightline_VERSION}")
+  endif()
+  if(NOT Sightline_CONSIDERED_VERSIONS)
+    message(FATAL_ERROR "no Sightline config under ${PROBE_PREFIX}: the rejection proves nothing")
+  endif()
+  message(STATUS "probe: request ${PROBE_REQUEST} rejected (considered ${Sightline_CONSIDERED_VERSIONS})")
+endif()
+]=])
+set(probe_fresh)
+if(CMAKE_VERSION VERSION_GREATER_EQUAL 3.24)
+  set(probe_fresh --fresh)  # no cached Sightline_DIR from an earlier run decides the answer
+endif()
+foreach(request IN ITEMS 0.1 0.0 0.2 1.0)
+  string(REPLACE "." "_" id ${request})
+  if(request STREQUAL "0.1")
+    set(expect ON)
+  else()
+    set(expect OFF)
+  endif()
+  add_test(NAME package.version_${id}
+           COMMAND ${CMAKE_COMMAND} ${probe_fresh} -S ${probe_src} -B ${CMAKE_CURRENT_BINARY_DIR}/consumer/probe_${id}
+                   -DPROBE_PREFIX=${consumer_prefix} -DPROBE_REQUEST=${request} -DPROBE_EXPECT_FOUND=${expect}
+                   -DCMAKE_CXX_COMPILER=${CMAKE_CXX_COMPILER})
+  set_tests_properties(package.version_${id} PROPERTIES FIXTURES_REQUIRED sl_installed LABELS "package")
+endforeach()
