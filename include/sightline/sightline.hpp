@@ -22,3 +22,19 @@
 #include "sightline/constraints/obstacle_constraint.hpp"
 
 #include "sightline/diff/derivative_checker.hpp"
+
+#include "sightline/ocp/ocp.hpp"
+#include "sightline/ocp/paper_problem.hpp"
+
+#include "sightline/solvers/condensing.hpp"
+#include "sightline/solvers/dense_qp.hpp"
+#include "sightline/solvers/nlp_problem.hpp"
+#include "sightline/solvers/ocp_nlp.hpp"
+#include "sightline/solvers/rti_solver.hpp"
+#include "sightline/solvers/solver_status.hpp"
+#if SIGHTLINE_HAS_IPOPT
+#include "sightline/solvers/ipopt_solver.hpp"
+#endif
+
+#include "sightline/sim/attitude_controller.hpp"
+#include "sightline/sim/multirotor_plant.hpp"

@@ -63,6 +63,11 @@ class QuadrotorModel {
     return u;
   }
 
+  /// The reference's run-time input box: t in [5, 20] m/s^2, roll and pitch commands in
+  /// [-0.45, 0.45] rad, yaw rate in [-1, 1] rad/s.
+  [[nodiscard]] static Input input_lower_bound() { return Input(5.0, -0.45, -0.45, -1.0); }
+  [[nodiscard]] static Input input_upper_bound() { return Input(20.0, 0.45, 0.45, 1.0); }
+
   /// xdot = f(x, u).
   void dynamics(const State& x, const Input& u, State& xdot) const {
     const Trig c(x);

@@ -1,0 +1,397 @@
+#pragma once
+// sightline::Ocp: the paper's optimal control problem in multiple-shooting form,
+//   min  sum_{k<N} sum_terms |r(x_k, u_k)|^2 + sum_terms |r_N(x_N)|^2 + sum_s (rho1 s + rho2 s^2)
+//   s.t. x_0 = x0,  x_{k+1} = Phi(x_k, u_k),  u_lb <= u_k <= u_ub,  |u_k - u_{k-1}| <= du_max,
+//        path rows  lower <= g(x_k) <= upper  (k = 1..N): obstacle distances, field of view,
+// each path family hard or softened by one slack s >= 0 per obstacle / image axis.
+// It only evaluates; RtiSolver and IpoptSolver (through OcpNlp) solve it.
+
+#include <array>
+#include <numbers>
+#include <tuple>
+#include <type_traits>
+#include <utility>
+
+#include "sightline/constraints/obstacle_constraint.hpp"
+#include "sightline/core/camera.hpp"
+#include "sightline/core/environment.hpp"
+#include "sightline/costs/cost_term.hpp"
+#include "sightline/costs/perception_cost.hpp"
+#include "sightline/models/rk4.hpp"
+#include "sightline/solvers/nlp_problem.hpp"
+
+namespace sightline {
+
+/// How a constraint family enters the problem.
+enum class ConstraintMode {
+  off,   ///< not imposed
+  hard,  ///< imposed exactly (the QP may be infeasible)
+  soft,  ///< imposed with a slack s >= 0 penalised by rho1 s + rho2 s^2 (always feasible)
+};
+
+[[nodiscard]] constexpr std::string_view to_string(ConstraintMode m) noexcept {
+  switch (m) {
+    case ConstraintMode::off: return "off";
+    case ConstraintMode::hard: return "hard";
+    case ConstraintMode::soft: return "soft";
+  }
+  return "unknown";
+}
+
+/// Penalty on one slack: exact (L1) rho1 s plus quadratic rho2 s^2.
+struct SlackPenalty {
+  double l1 = 1e3;  ///< rho1 [cost per unit of slack]; exact when above the constraint's multiplier
+  double l2 = 1e2;  ///< rho2 [cost per unit of slack^2]; > 0 keeps the QP strictly convex
+
+  void validate(std::string_view field) const {
+    check::non_negative(fmt::format("{}.l1", field), l1);
+    check::positive(fmt::format("{}.l2", field), l2);
+  }
+};
+
+/// Keeps the target's projection inside the image, `margin` pixels from its border.
+struct FieldOfViewSettings {
+  ConstraintMode mode = ConstraintMode::off;  ///< off by default: the perception cost already centres it
+  double margin = 20.0;                       ///< distance kept from the image border [px]
+  CameraParams camera{};                      ///< the camera whose image is meant
+  SlackPenalty penalty{1e-1, 1e-3};           ///< per pixel of excursion (pixels are large units)
+
+  void validate() const {
+    camera.validate();
+    check::non_negative("FieldOfViewSettings.margin", margin);
+    if (2.0 * margin >= std::min(camera.cols, camera.rows))
+      throw InvalidArgument("FieldOfViewSettings.margin", fmt::format("{}", margin), "leaves no image inside");
+    penalty.validate("FieldOfViewSettings.penalty");
+  }
+};
+
+template <class Model>
+struct OcpSettings {
+  using Input = typename Model::Input;
+
+  int horizon = 10;            ///< N, shooting intervals [-]
+  double dt = 0.2;             ///< shooting interval [s] (T_H = N dt = 2 s)
+  Rk4Settings integrator{};    ///< RK4 sub-steps per interval
+  Input u_lb = lower_default();  ///< input lower bounds u_lb
+  Input u_ub = upper_default();  ///< input upper bounds u_ub
+  /// Input-rate bound |u_k - u_{k-1}| <= du_max per entry (kInf: none); u_{-1} is the last
+  /// applied command (Ocp::set_last_input).
+  Input du_max = Input::Constant(kInf);
+  ConstraintMode obstacle_mode = ConstraintMode::soft;  ///< minimum-distance constraints
+  SlackPenalty obstacle_penalty{};                      ///< per unit of d'Wd below d_min
+  FieldOfViewSettings field_of_view{};
+
+  void validate() const {
+    if (horizon < 1 || horizon > 1000)
+      throw InvalidArgument("OcpSettings.horizon", fmt::format("{}", horizon), "must lie in [1, 1000]");
+    check::positive("OcpSettings.dt", dt);
+    integrator.validate();
+    for (int i = 0; i < Model::nu; ++i) {
+      if (std::isnan(u_lb[i]) || std::isnan(u_ub[i]) || !(u_lb[i] <= u_ub[i]))
+        throw InvalidArgument(fmt::format("OcpSettings.u_lb[{}]", i), fmt::format("{} (u_ub {})", u_lb[i], u_ub[i]),
+                              "must not exceed u_ub");
+      if (std::isnan(du_max[i]) || !(du_max[i] > 0.0))
+        throw InvalidArgument(fmt::format("OcpSettings.du_max[{}]", i), fmt::format("{}", du_max[i]), "must be > 0");
+    }
+    obstacle_penalty.validate("OcpSettings.obstacle_penalty");
+    field_of_view.validate();
+  }
+
+ private:
+  static Input lower_default() {
+    if constexpr (requires { Model::input_lower_bound(); }) return Model::input_lower_bound();
+    else return Input::Constant(-kInf);
+  }
+  static Input upper_default() {
+    if constexpr (requires { Model::input_upper_bound(); }) return Model::input_upper_bound();
+    else return Input::Constant(kInf);
+  }
+};
+
+/// Gauss-Newton quadratic model of the cost at one node:
+/// 1/2 [dx; du]' [Q S'; S R] [dx; du] + [q; r]' [dx; du] + cost.
+template <int NX, int NU>
+struct NodeQuadratic {
+  Matrix<NX, NX> Q;
+  Matrix<NU, NX> S;
+  Matrix<NU, NU> R;
+  Vector<NX> q;
+  Vector<NU> r;
+  double cost = 0.0;
+};
+
+/// The linearised path rows of one node, lower <= g + J dx (+- slack) <= upper.
+template <int NX>
+struct PathRows {
+  static constexpr int capacity = kMaxObstacles + 2;
+  int count = 0;
+  std::array<double, capacity> g{}, lower{}, upper{};
+  std::array<int, capacity> slack{};  ///< slack index, -1 for hard rows
+  Matrix<capacity, NX> J;
+};
+
+template <class Model, class... Terms>
+class Ocp {
+ public:
+  static constexpr int nx = Model::nx;
+  static constexpr int nu = Model::nu;
+  static constexpr bool is_quadrotor = std::is_same_v<Model, QuadrotorModel>;
+  /// Slack capacity: one per obstacle slot, then one per image axis.
+  static constexpr int max_slacks = is_quadrotor ? kMaxObstacles + 2 : 1;
+  static constexpr int fov_slack = kMaxObstacles;
+  using ModelType = Model;
+  using State = typename Model::State;
+  using Input = typename Model::Input;
+  using StateJacobian = typename Model::StateJacobian;
+  using InputJacobian = typename Model::InputJacobian;
+  using Settings = OcpSettings<Model>;
+  using Quadratic = NodeQuadratic<nx, nu>;
+  using Rows = PathRows<nx>;
+  using Slacks = Vector<max_slacks>;
+
+  static_assert((CostTerm<Terms, Model> && ...), "every term must satisfy sightline::CostTerm for this model");
+
+  explicit Ocp(Model model = Model{}, std::tuple<Terms...> terms = {}, const Settings& settings = {})
+      : model_(std::move(model)), terms_(std::move(terms)), rk_(settings.integrator) {
+    settings.validate();
+    s_ = settings;
+    std::apply([&](auto&... t) { (set_term_horizon(t), ...); }, terms_);
+    u_prev_ = hover();
+  }
+
+  // ------------------------------------------------------------------ configuration
+  [[nodiscard]] const Model& model() const noexcept { return model_; }
+  [[nodiscard]] const Settings& settings() const noexcept { return s_; }
+  [[nodiscard]] int horizon() const noexcept { return s_.horizon; }
+  [[nodiscard]] double dt() const noexcept { return s_.dt; }
+  [[nodiscard]] const Environment& environment() const noexcept { return env_; }
+
+  /// Terms by position or by type (weights, references, on/off).
+  template <std::size_t I>
+  [[nodiscard]] auto& term() noexcept { return std::get<I>(terms_); }
+  template <std::size_t I>
+  [[nodiscard]] const auto& term() const noexcept { return std::get<I>(terms_); }
+  template <class T>
+  [[nodiscard]] T& term() noexcept { return std::get<T>(terms_); }
+  template <class T>
+  [[nodiscard]] const T& term() const noexcept { return std::get<T>(terms_); }
+  [[nodiscard]] std::tuple<Terms...>& terms() noexcept { return terms_; }
+
+  /// The hover input of the model if it has one, else zero.
+  [[nodiscard]] Input hover() const {
+    if constexpr (requires { model_.hover_input(); }) return model_.hover_input();
+    else return Input::Zero();
+  }
+
+  // ------------------------------------------------------------------ run-time setters
+  // None allocates; invalid values throw InvalidArgument naming the field and leave the
+  // problem as it was.
+  void set_target(const Vector3& p_WL) {
+    check::finite("Ocp.target", p_WL);
+    env_.target = p_WL;
+  }
+  void set_obstacle(int i, const Obstacle& o) { env_.obstacles.set(i, o); }
+  void add_obstacle(const Obstacle& o) { env_.obstacles.push_back(o); }
+  void clear_obstacles() noexcept { env_.obstacles.clear(); }
+  /// Replaces all obstacles at once (validated before anything changes).
+  template <class Range>
+  void set_obstacles(const Range& obstacles) {
+    ObstacleSet next(env_.obstacles.shaping());
+    for (const Obstacle& o : obstacles) next.push_back(o);
+    env_.obstacles = next;
+  }
+  void set_ellipsoid_shaping(const EllipsoidShaping& s) { env_.obstacles.set_shaping(s); }
+
+  void set_input_bounds(const Input& lb, const Input& ub) {
+    Settings next = s_;
+    next.u_lb = lb;
+    next.u_ub = ub;
+    next.validate();
+    s_ = next;
+  }
+  void set_rate_bounds(const Input& du_max) {
+    Settings next = s_;
+    next.du_max = du_max;
+    next.validate();
+    s_ = next;
+  }
+  void set_obstacle_mode(ConstraintMode m, const SlackPenalty& p) {
+    p.validate("Ocp.obstacle_penalty");
+    s_.obstacle_mode = m;
+    s_.obstacle_penalty = p;
+  }
+  void set_field_of_view(const FieldOfViewSettings& f) {
+    f.validate();
+    s_.field_of_view = f;
+  }
+  /// u_{-1}: the command applied last, for the input-rate bound on u_0.
+  void set_last_input(const Input& u) {
+    check::finite("Ocp.last_input", u);
+    u_prev_ = u;
+  }
+  [[nodiscard]] const Input& last_input() const noexcept { return u_prev_; }
+
+  // ------------------------------------------------------------------ evaluation
+  [[nodiscard]] NodeContext node(int k) const noexcept { return NodeContext{k, k * s_.dt, k == s_.horizon}; }
+
+  void integrate(const State& x, const Input& u, State& x_next) const { rk_.integrate(model_, x, u, s_.dt, x_next); }
+  void integrate(const State& x, const Input& u, State& x_next, StateJacobian& A, InputJacobian& B) const {
+    rk_.integrate(model_, x, u, s_.dt, x_next, A, B);
+  }
+
+  /// Cost of node k (0..N; u ignored at N).
+  [[nodiscard]] double node_cost(int k, const State& x, const Input& u) const {
+    const NodeContext c = node(k);
+    double sum = 0.0;
+    std::apply([&](const auto&... t) { ((sum += term_cost(t, c, x, u)), ...); }, terms_);
+    return sum;
+  }
+
+  /// Gauss-Newton model of node k's cost (Hessian 2 J'J, gradient 2 J'r). Allocation-free.
+  void node_quadratic(int k, const State& x, const Input& u, Quadratic& out) const {
+    const NodeContext c = node(k);
+    out.Q.setZero();
+    out.S.setZero();
+    out.R.setZero();
+    out.q.setZero();
+    out.r.setZero();
+    out.cost = 0.0;
+    std::apply([&](const auto&... t) { (accumulate(t, c, x, u, out), ...); }, terms_);
+  }
+
+  /// Number of slack variables in use (the rest are fixed at zero).
+  [[nodiscard]] int slack_in_use(int s) const noexcept {
+    if constexpr (!is_quadrotor) {
+      (void)s;
+      return 0;
+    } else {
+      if (s < kMaxObstacles) return s_.obstacle_mode == ConstraintMode::soft && s < env_.obstacles.size();
+      return s_.field_of_view.mode == ConstraintMode::soft;
+    }
+  }
+  [[nodiscard]] const SlackPenalty& slack_penalty(int s) const noexcept {
+    return s < kMaxObstacles ? s_.obstacle_penalty : s_.field_of_view.penalty;
+  }
+  [[nodiscard]] double slack_cost(const Slacks& sl) const {
+    double c = 0.0;
+    for (int s = 0; s < max_slacks; ++s)
+      if (slack_in_use(s)) c += slack_penalty(s).l1 * sl[s] + slack_penalty(s).l2 * sl[s] * sl[s];
+    return c;
+  }
+
+  /// Path rows at node k (1..N), with their Jacobian when `jacobian`.
+  void path_rows(int k, const State& x, Rows& rows, bool jacobian = true) const {
+    rows.count = 0;
+    if constexpr (is_quadrotor) {
+      const NodeContext c = node(k);
+      if (s_.obstacle_mode != ConstraintMode::off && env_.obstacles.size() > 0) {
+        ObstacleConstraint::Values g;
+        ObstacleConstraint::Jacobian J;
+        ObstacleConstraint::evaluate(c, env_, x, g, jacobian ? &J : nullptr);
+        const bool soft = s_.obstacle_mode == ConstraintMode::soft;
+        for (int i = 0; i < env_.obstacles.size(); ++i) {
+          const int r = rows.count++;
+          rows.g[r] = g[i] + env_.obstacles[i].d_min;  // d'Wd itself
+          rows.lower[r] = env_.obstacles[i].d_min;
+          rows.upper[r] = kInf;
+          rows.slack[r] = soft ? i : -1;
+          if (jacobian) rows.J.row(r) = J.row(i);
+        }
+      }
+      const FieldOfViewSettings& f = s_.field_of_view;
+      if (f.mode != ConstraintMode::off) {
+        Matrix<2, 9> Js;
+        const TargetProjection pr =
+            project_target(f.camera, x, env_.target, kFovExtensionAngle, jacobian ? &Js : nullptr);
+        const double lim[2] = {0.5 * f.camera.cols - f.margin, 0.5 * f.camera.rows - f.margin};
+        for (int a = 0; a < 2; ++a) {
+          const int r = rows.count++;
+          rows.g[r] = pr.s[a];
+          rows.lower[r] = -lim[a];
+          rows.upper[r] = lim[a];
+          rows.slack[r] = f.mode == ConstraintMode::soft ? fov_slack + a : -1;
+          if (jacobian) rows.J.row(r) = Js.row(a);
+        }
+      }
+    } else {
+      (void)k;
+      (void)x;
+      (void)jacobian;
+    }
+  }
+
+  /// Worst violation of the hard path rows and of the soft rows beyond their slack at node k.
+  [[nodiscard]] double path_violation(int k, const State& x, const Slacks& sl) const {
+    Rows rows;
+    path_rows(k, x, rows, false);
+    double v = 0.0;
+    for (int r = 0; r < rows.count; ++r) {
+      const double s = rows.slack[r] >= 0 ? sl[rows.slack[r]] : 0.0;
+      v = std::max({v, rows.lower[r] - s - rows.g[r], rows.g[r] - rows.upper[r] - s});
+    }
+    return v;
+  }
+
+  /// Bounds of u_k, intersected with the rate bound around u_{-1} for k = 0.
+  void input_bounds(int k, Input& lb, Input& ub) const {
+    lb = s_.u_lb;
+    ub = s_.u_ub;
+    if (k == 0) {
+      for (int i = 0; i < nu; ++i) {
+        if (s_.du_max[i] >= kInf) continue;
+        // u_{-1} is clamped into the box first, so the intersection is never empty.
+        const double up = std::clamp(u_prev_[i], s_.u_lb[i], s_.u_ub[i]);
+        lb[i] = std::max(lb[i], up - s_.du_max[i]);
+        ub[i] = std::min(ub[i], up + s_.du_max[i]);
+      }
+    }
+  }
+  [[nodiscard]] bool has_rate_bounds() const noexcept { return (s_.du_max.array() < kInf).any(); }
+
+  /// Bearing beyond which the FOV row uses the continued projection (outside any image).
+  static constexpr double kFovExtensionAngle = 1.2;
+
+ private:
+  template <class T>
+  void set_term_horizon(T& t) {
+    if constexpr (requires { t.set_horizon(1); }) t.set_horizon(s_.horizon);
+  }
+
+  template <class T>
+  static double term_cost(const T& t, const NodeContext& c, const State& x, const Input& u, const Environment& env) {
+    if (!t.enabled() || !t.active_at(c)) return 0.0;
+    typename T::Residual r;
+    t.evaluate(c, env, x, u, r, nullptr, nullptr);
+    return r.squaredNorm();
+  }
+  template <class T>
+  double term_cost(const T& t, const NodeContext& c, const State& x, const Input& u) const {
+    return term_cost(t, c, x, u, env_);
+  }
+
+  template <class T>
+  void accumulate(const T& t, const NodeContext& c, const State& x, const Input& u, Quadratic& out) const {
+    if (!t.enabled() || !t.active_at(c)) return;
+    typename T::Residual r;
+    typename T::JacobianX Jx;
+    typename T::JacobianU Ju;
+    t.evaluate(c, env_, x, u, r, &Jx, &Ju);
+    out.cost += r.squaredNorm();
+    out.Q.noalias() += 2.0 * Jx.transpose() * Jx;
+    out.q.noalias() += 2.0 * Jx.transpose() * r;
+    if (!c.terminal) {
+      out.S.noalias() += 2.0 * Ju.transpose() * Jx;
+      out.R.noalias() += 2.0 * Ju.transpose() * Ju;
+      out.r.noalias() += 2.0 * Ju.transpose() * r;
+    }
+  }
+
+  Model model_;
+  std::tuple<Terms...> terms_;
+  Rk4<Model> rk_;
+  Settings s_;
+  Environment env_;
+  Input u_prev_;
+};
+
+}  // namespace sightline

@@ -1,0 +1,230 @@
+#pragma once
+// Full condensing of the multiple-shooting Gauss-Newton QP onto the inputs (plus slacks):
+//   dx_k = Phi_k dx0 + abar_k + sum_{j<k} G_kj du_j,
+// built in O(N^2) by backward recursions. Everything that does not depend on the new initial
+// state is done in condense(); the x0-dependent parts are kept as matrices F (gradient) and
+// E (row bounds), so that feedback costs two matrix-vector products.
+
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "sightline/ocp/ocp.hpp"
+
+namespace sightline {
+
+template <int NX, int NU, int NS>
+class Condenser {
+ public:
+  using StateMat = Matrix<NX, NX>;
+  using InputMat = Matrix<NX, NU>;
+  using Quadratic = NodeQuadratic<NX, NU>;
+  using Rows = PathRows<NX>;
+
+  /// Rows of the dense QP that path constraints can take at one node: a soft two-sided row
+  /// becomes two one-sided rows.
+  static constexpr int rows_per_node = Rows::capacity + 2;
+
+  explicit Condenser(int N) : N_(N) {
+    nU_ = NU * N;
+    n_ = nU_ + NS;
+    m_ = N * rows_per_node + NU * (N - 1);
+    A.resize(N);
+    B.resize(N);
+    d.resize(N);
+    quad.resize(N + 1);
+    rows.resize(N + 1);
+    Phi_.resize(N + 1);
+    abar_.resize(N + 1);
+    G_.resize(static_cast<std::size_t>(N) * N);
+    lam_.resize(N + 1);
+    H.setZero(n_, n_);
+    g0.setZero(n_);
+    F.setZero(n_, NX);
+    C.setZero(m_, n_);
+    cl0.setZero(m_);
+    cu0.setZero(m_);
+    E.setZero(m_, NX);
+    row_node_.setZero(m_);
+    row_index_.setZero(m_);
+  }
+
+  [[nodiscard]] int num_variables() const noexcept { return n_; }
+  [[nodiscard]] int num_rows() const noexcept { return m_; }
+  [[nodiscard]] int num_inputs() const noexcept { return nU_; }
+  [[nodiscard]] int rows_used() const noexcept { return m_used_; }
+
+  // ---- inputs of condense(), filled by the solver's linearisation
+  std::vector<StateMat> A;   ///< dPhi/dx at node k
+  std::vector<InputMat> B;   ///< dPhi/du at node k
+  std::vector<Vector<NX>> d; ///< defects Phi(x_k, u_k) - x_{k+1}
+  std::vector<Quadratic> quad;  ///< GN cost model per node 0..N
+  std::vector<Rows> rows;       ///< path rows per node 1..N
+  Vector<NS> slack_l1 = Vector<NS>::Zero(), slack_l2 = Vector<NS>::Ones();
+  Eigen::Matrix<bool, NS, 1> slack_used = Eigen::Matrix<bool, NS, 1>::Constant(false);
+  Vector<NS> slack0 = Vector<NS>::Zero();  ///< current slack values (rows are written in absolute slack)
+  Vector<NU> du_max = Vector<NU>::Constant(kInf);
+  double levenberg_marquardt = 0.0;
+
+  // ---- outputs: the dense QP  min 1/2 z'Hz + g'z, cl <= C z <= cu, with
+  //      g = g0 + F dx0, cl = cl0 - E dx0, cu = cu0 - E dx0
+  Eigen::MatrixXd H, F, C, E;
+  Eigen::VectorXd g0, cl0, cu0;
+
+  /// Builds H, g0, F, C, cl0, cu0, E from the inputs above; `u` are the current inputs (for
+  /// the rate rows). Allocation-free.
+  template <class InputSeq>
+  void condense(const InputSeq& u) {
+    const int N = N_;
+    // Forward: Phi_k, abar_k (defect propagation) and the sensitivity blocks G_kj.
+    Phi_[0].setIdentity();
+    abar_[0].setZero();
+    for (int k = 0; k < N; ++k) {
+      Phi_[k + 1].noalias() = A[k] * Phi_[k];
+      abar_[k + 1].noalias() = A[k] * abar_[k];
+      abar_[k + 1] += d[k];
+      G(k + 1, k) = B[k];
+      for (int j = 0; j < k; ++j) G(k + 1, j).noalias() = A[k] * G(k, j);
+    }
+    // Hessian, column block by column block: lam = sum_{i>k} (A...)' Q_i G_ij.
+    H.setZero();
+    for (int j = 0; j < N; ++j) {
+      lamG_.noalias() = quad[N].Q * G(N, j);
+      for (int k = N - 1; k > j; --k) {
+        Hb_.noalias() = B[k].transpose() * lamG_;
+        Hb_.noalias() += quad[k].S * G(k, j);
+        H.block<NU, NU>(NU * k, NU * j) = Hb_;
+        H.block<NU, NU>(NU * j, NU * k) = Hb_.transpose();
+        tmpG_.noalias() = quad[k].Q * G(k, j);
+        tmpG_.noalias() += A[k].transpose() * lamG_;
+        lamG_ = tmpG_;
+      }
+      Hb_ = quad[j].R;
+      Hb_.noalias() += B[j].transpose() * lamG_;
+      H.block<NU, NU>(NU * j, NU * j) = 0.5 * (Hb_ + Hb_.transpose());
+    }
+    for (int i = 0; i < nU_; ++i) H(i, i) += levenberg_marquardt;
+    // Gradient and its x0 part: nu_k = Q_k c_k + q_k + A_k' nu_{k+1} with c_k = abar_k (+ Phi_k dx0).
+    lam_[N].noalias() = quad[N].Q * abar_[N];
+    lam_[N] += quad[N].q;
+    lamPhi_.noalias() = quad[N].Q * Phi_[N];
+    for (int k = N - 1; k >= 0; --k) {
+      auto gk = g0.segment<NU>(NU * k);
+      gk = quad[k].r;
+      gk.noalias() += quad[k].S * abar_[k];
+      gk.noalias() += B[k].transpose() * lam_[k + 1];
+      auto Fk = F.block<NU, NX>(NU * k, 0);
+      Fk.noalias() = quad[k].S * Phi_[k];
+      Fk.noalias() += B[k].transpose() * lamPhi_;
+      if (k > 0) {
+        lam_[k].noalias() = quad[k].Q * abar_[k];
+        lam_[k] += quad[k].q;
+        lam_[k].noalias() += A[k].transpose() * lam_[k + 1];
+        tmpPhi_.noalias() = quad[k].Q * Phi_[k];
+        tmpPhi_.noalias() += A[k].transpose() * lamPhi_;
+        lamPhi_ = tmpPhi_;
+      }
+    }
+    // Slacks: 1/2 (2 rho2) s^2 + rho1 s, or fixed at zero when unused (a unit diagonal keeps H
+    // positive definite).
+    for (int s = 0; s < NS; ++s) {
+      H(nU_ + s, nU_ + s) = slack_used[s] ? 2.0 * slack_l2[s] : 1.0;
+      g0[nU_ + s] = slack_used[s] ? slack_l1[s] : 0.0;
+    }
+    F.bottomRows<NS>().setZero();
+    // Path rows: lower - g - J abar_k <= J G_k U (+- s) <= upper - g - J abar_k, E = J Phi_k.
+    C.topRows(m_used_).setZero();
+    m_used_ = 0;
+    for (int k = 1; k <= N; ++k) {
+      const Rows& R = rows[k];
+      for (int r = 0; r < R.count; ++r) {
+        const bool two_sided = R.lower[r] > -kInf && R.upper[r] < kInf;
+        const int s = R.slack[r];
+        const int copies = (s >= 0 && two_sided) ? 2 : 1;
+        for (int c = 0; c < copies; ++c) {
+          const int row = m_used_++;
+          auto Crow = C.row(row);
+          for (int j = 0; j < k; ++j) Crow.segment<NU>(NU * j).noalias() = R.J.row(r) * G(k, j);
+          E.row(row).noalias() = R.J.row(r) * Phi_[k];
+          const double base = R.g[r] + R.J.row(r).dot(abar_[k]);
+          double lo = R.lower[r] > -kInf ? R.lower[r] - base : -kInf;
+          double hi = R.upper[r] < kInf ? R.upper[r] - base : kInf;
+          if (s >= 0) {
+            // soft: lower <= row + s (copy 0) and row - s <= upper (copy 1 of two-sided rows).
+            const bool lower_side = two_sided ? c == 0 : R.lower[r] > -kInf;
+            C(row, nU_ + s) = lower_side ? 1.0 : -1.0;
+            if (lower_side) hi = kInf;
+            else lo = -kInf;
+          }
+          cl0[row] = lo;
+          cu0[row] = hi;
+          row_node_[row] = k;
+          row_index_[row] = r;
+        }
+      }
+    }
+    // Input-rate rows: -du - (u_k - u_{k-1}) <= du_k - du_{k-1} <= du - (u_k - u_{k-1}).
+    for (int k = 1; k < N; ++k) {
+      for (int i = 0; i < NU; ++i) {
+        if (du_max[i] >= kInf) continue;
+        const int row = m_used_++;
+        C(row, NU * k + i) = 1.0;
+        C(row, NU * (k - 1) + i) = -1.0;
+        E.row(row).setZero();
+        const double diff = u[k][i] - u[k - 1][i];
+        cl0[row] = -du_max[i] - diff;
+        cu0[row] = du_max[i] - diff;
+        row_node_[row] = -1;
+        row_index_[row] = i;
+      }
+    }
+    for (int row = m_used_; row < m_; ++row) {
+      E.row(row).setZero();
+      cl0[row] = -kInf;
+      cu0[row] = kInf;
+    }
+  }
+
+  /// g = g0 + F dx0 and the row bounds for this dx0 (into preallocated vectors).
+  void feedback_vectors(const Vector<NX>& dx0, Eigen::VectorXd& g, Eigen::VectorXd& cl, Eigen::VectorXd& cu) const {
+    g = g0;
+    g.noalias() += F * dx0;
+    cl = cl0;
+    cu = cu0;
+    for (int row = 0; row < m_used_; ++row) {
+      const double e = E.row(row).dot(dx0);
+      if (cl[row] > -kInf) cl[row] -= e;
+      if (cu[row] < kInf) cu[row] -= e;
+    }
+  }
+
+  /// State steps from the input steps: dx_0 = dx0, dx_{k+1} = A_k dx_k + B_k du_k + d_k.
+  template <class StepSeq>
+  void expand(const Vector<NX>& dx0, const Eigen::VectorXd& z, StepSeq& dx) const {
+    dx[0] = dx0;
+    for (int k = 0; k < N_; ++k) {
+      dx[k + 1].noalias() = A[k] * dx[k];
+      dx[k + 1].noalias() += B[k] * z.segment<NU>(NU * k);
+      dx[k + 1] += d[k];
+    }
+  }
+
+  /// Node and row of a dense row (node -1 for rate rows).
+  [[nodiscard]] int row_node(int row) const { return row_node_[row]; }
+  [[nodiscard]] int row_index(int row) const { return row_index_[row]; }
+
+ private:
+  InputMat& G(int k, int j) { return G_[static_cast<std::size_t>(k - 1) * N_ + j]; }
+  const InputMat& G(int k, int j) const { return G_[static_cast<std::size_t>(k - 1) * N_ + j]; }
+
+  int N_, nU_, n_, m_, m_used_ = 0;
+  std::vector<StateMat> Phi_;
+  std::vector<Vector<NX>> abar_, lam_;
+  std::vector<InputMat> G_;
+  InputMat lamG_, tmpG_;
+  Matrix<NU, NU> Hb_;
+  StateMat lamPhi_, tmpPhi_;
+  Eigen::VectorXi row_node_, row_index_;
+};
+
+}  // namespace sightline

@@ -1,0 +1,530 @@
+#pragma once
+// sightline::RtiSolver: Gauss-Newton SQP on the multiple-shooting OCP, with full condensing
+// onto the inputs and the dense active-set QP.
+//  - Real-time iteration: prepare() linearises and condenses around the current trajectory
+//    (everything that does not need the new state); feedback(x0) solves the condensed QP for the
+//    measured state and returns u_0. One feedback + one prepare per control step.
+//  - solve(x0): SQP iterations to convergence with an L1-merit line search, an iteration cap
+//    and a wall-clock budget.
+//  - Warm start: the trajectory is shifted by the control period between steps (one node when
+//    the control period equals dt) and the QP starts from the previous active set.
+//  - Failure policy (docs/solver.md): the QP's solution if it solved; else the last good plan
+//    advanced in time; else hover. The command is always finite and inside the input bounds.
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <vector>
+
+#include "sightline/ocp/ocp.hpp"
+#include "sightline/solvers/condensing.hpp"
+#include "sightline/solvers/dense_qp.hpp"
+#include "sightline/solvers/solver_status.hpp"
+
+namespace sightline {
+
+struct RtiSettings {
+  double control_period = 0.01;      ///< time between feedback calls [s]; the warm start shifts by it
+  double tolerance = 1e-6;           ///< solve(): bound on step, defect and violation [-]
+  int max_iterations = 200;          ///< solve(): SQP iterations [-] (GN converges linearly on active
+                                     ///< non-convex constraints: docs/solver.md)
+  double time_budget_us = 0.0;       ///< solve(): wall-clock budget [us]; 0 = none
+  bool line_search = true;           ///< solve(): backtracking on the L1 merit function
+  double armijo = 1e-4;              ///< sufficient-decrease constant of the line search [-]
+  double backtrack = 0.5;            ///< step reduction per backtrack [-]
+  int max_backtracks = 30;           ///< backtracks before the step is taken anyway [-]
+  double levenberg_marquardt = 1e-8; ///< added to the condensed Hessian's input diagonal [-]
+  DenseQpSettings qp{};              ///< the dense QP's settings
+
+  void validate() const {
+    check::non_negative("RtiSettings.control_period", control_period);
+    check::positive("RtiSettings.tolerance", tolerance);
+    if (max_iterations < 1)
+      throw InvalidArgument("RtiSettings.max_iterations", fmt::format("{}", max_iterations), "must be >= 1");
+    check::non_negative("RtiSettings.time_budget_us", time_budget_us);
+    check::in_range("RtiSettings.armijo", armijo, 0.0, 0.5);
+    if (!(backtrack > 0.0 && backtrack < 1.0))
+      throw InvalidArgument("RtiSettings.backtrack", fmt::format("{}", backtrack), "must lie in (0, 1)");
+    if (max_backtracks < 0)
+      throw InvalidArgument("RtiSettings.max_backtracks", fmt::format("{}", max_backtracks), "must be >= 0");
+    check::non_negative("RtiSettings.levenberg_marquardt", levenberg_marquardt);
+    qp.validate();
+  }
+};
+
+/// The result of one feedback() or solve() call.
+template <int NU>
+struct RtiSummary {
+  SolverStatus status = SolverStatus::invalid_input;
+  CommandSource source = CommandSource::hover;
+  QpStatus qp_status = QpStatus::invalid_input;  ///< of the last QP
+  Vector<NU> command = Vector<NU>::Zero();       ///< u_0 to apply: finite, inside the bounds
+  int sqp_iterations = 0;        ///< QPs solved in this call
+  int qp_iterations = 0;         ///< active-set iterations, summed
+  int active_set_changes = 0;    ///< active-set changes, summed
+  double objective = 0.0;        ///< NLP objective at the returned trajectory (solve) or before the step
+  double stationarity = 0.0;     ///< |reduced gradient of the Lagrangian|_inf (solve only)
+  double defect = 0.0;           ///< max |Phi(x_k, u_k) - x_{k+1}|_inf
+  double constraint_violation = 0.0;  ///< worst hard-constraint violation
+  double max_slack = 0.0;        ///< largest slack in use
+  double step_norm = 0.0;        ///< |step|_inf of the last QP
+  SolverTimings timing{};
+};
+
+template <class OcpT>
+class RtiSolver {
+ public:
+  static constexpr int nx = OcpT::nx;
+  static constexpr int nu = OcpT::nu;
+  static constexpr int ns = OcpT::max_slacks;
+  using State = typename OcpT::State;
+  using Input = typename OcpT::Input;
+  using Slacks = typename OcpT::Slacks;
+  using Summary = RtiSummary<nu>;
+
+  explicit RtiSolver(OcpT ocp, const RtiSettings& settings = {})
+      : ocp_(std::move(ocp)), s_(validated(settings)), N_(ocp_.horizon()), cond_(N_),
+        qp_(cond_.num_variables(), cond_.num_rows(), s_.qp) {
+    x_.assign(N_ + 1, State::Zero());
+    u_.assign(N_, ocp_.hover());
+    dx_.assign(N_ + 1, State::Zero());
+    xt_ = x_;
+    ut_ = u_;
+    plan_ = u_;
+    const int n = cond_.num_variables(), m = cond_.num_rows();
+    g_.setZero(n);
+    lb_.setZero(n);
+    ub_.setZero(n);
+    cl_.setZero(m);
+    cu_.setZero(m);
+    z_.setZero(n);
+    resid_.setZero(n);
+    sl_.setZero();
+  }
+
+  [[nodiscard]] OcpT& ocp() noexcept { return ocp_; }
+  [[nodiscard]] const OcpT& ocp() const noexcept { return ocp_; }
+  [[nodiscard]] const RtiSettings& settings() const noexcept { return s_; }
+  [[nodiscard]] const Summary& summary() const noexcept { return sum_; }
+  [[nodiscard]] const DenseQp& qp() const noexcept { return qp_; }
+  [[nodiscard]] const std::vector<State>& states() const noexcept { return x_; }
+  [[nodiscard]] const std::vector<Input>& inputs() const noexcept { return u_; }
+  [[nodiscard]] const Slacks& slacks() const noexcept { return sl_; }
+  [[nodiscard]] bool initialized() const noexcept { return initialized_; }
+
+  /// Forgets the trajectory and the QP's active set: hover at x0 on every node.
+  void reset(const State& x0) {
+    check::finite("RtiSolver.reset.x0", x0);
+    for (auto& x : x_) x = x0;
+    for (auto& u : u_) u = clamp_input(0, ocp_.hover());
+    sl_.setZero();
+    plan_ = u_;
+    plan_valid_ = false;
+    qp_.reset();
+    initialized_ = true;
+    prepared_ = false;
+    step_pending_ = false;
+  }
+
+  /// Preparation phase: applies the last feedback's step, shifts by the control period,
+  /// linearises and condenses. Does nothing before the first reset()/feedback().
+  void prepare() {
+    const auto t0 = Clock::now();
+    if (!initialized_) return;
+    SolverTimings& tm = sum_.timing;
+    tm = SolverTimings{};
+    if (step_pending_) {
+      const auto te = Clock::now();
+      apply_step(1.0);
+      step_pending_ = false;
+      tm.expand_us = us_since(te);
+    }
+    shift(s_.control_period / ocp_.dt());
+    linearize_and_condense(tm);
+    prepared_ = true;
+    tm.total_us = us_since(t0);
+  }
+
+  /// Feedback phase: the QP for the measured state x0, and u_0. Never throws on bad data:
+  /// a non-finite x0 gives invalid_input and a fallback command.
+  const Summary& feedback(const State& x0) {
+    const auto t0 = Clock::now();
+    SolverTimings prep = sum_.timing;
+    reset_summary();
+    plan_age_ += s_.control_period;
+    if (!x0.allFinite()) {
+      sum_.status = SolverStatus::invalid_input;
+      fall_back();
+      sum_.timing.total_us = us_since(t0);
+      return sum_;
+    }
+    if (!initialized_) reset(x0);
+    if (!prepared_) {
+      prepare();
+      prep = SolverTimings{};  // counted in this call's total
+    }
+    const State dx0 = x0 - x_[0];
+    const auto tq = Clock::now();
+    const QpStatus qs = solve_qp(dx0);
+    sum_.timing.qp_us = us_since(tq);
+    sum_.timing.linearize_us = prep.linearize_us;
+    sum_.timing.condense_us = prep.condense_us;
+    sum_.timing.expand_us = prep.expand_us;
+    prepared_ = false;
+    if (qs == QpStatus::solved) {
+      dx0_ = dx0;
+      step_pending_ = true;
+      Input u0 = u_[0] + z_.template head<nu>();
+      sum_.command = clamp_input(0, u0);
+      sum_.source = CommandSource::optimal;
+      sum_.status = SolverStatus::solved;
+      sum_.max_slack = max_slack(z_.template tail<ns>());
+      record_plan();
+      ocp_.set_last_input(sum_.command);
+    } else {
+      sum_.status = qs == QpStatus::primal_infeasible ? SolverStatus::infeasible : SolverStatus::qp_failed;
+      recover_after_failure(x0);
+      fall_back();
+    }
+    sum_.timing.total_us = us_since(t0);
+    return sum_;
+  }
+
+  /// Full SQP from the current trajectory (or hover at x0 if none) to convergence.
+  const Summary& solve(const State& x0) {
+    const auto t0 = Clock::now();
+    reset_summary();
+    sum_.timing = SolverTimings{};
+    if (!x0.allFinite()) {
+      sum_.status = SolverStatus::invalid_input;
+      fall_back();
+      return sum_;
+    }
+    if (!initialized_) reset(x0);
+    if (step_pending_) {
+      apply_step(1.0);
+      step_pending_ = false;
+    }
+    x_[0] = x0;
+    double nu_merit = 1.0;
+    sum_.status = SolverStatus::max_iterations;
+    const State zero = State::Zero();
+    bool have_multipliers = false;
+    for (int it = 0;; ++it) {
+      linearize_and_condense(sum_.timing);
+      // Converged when the new point is feasible and stationary with the last multipliers.
+      if (have_multipliers && current_infeasibility() <= s_.tolerance && stationarity() <= s_.tolerance) {
+        sum_.status = SolverStatus::solved;
+        break;
+      }
+      if (it == s_.max_iterations) break;
+      if (s_.time_budget_us > 0.0 && us_since(t0) > s_.time_budget_us) {
+        sum_.status = SolverStatus::time_budget;
+        break;
+      }
+      const auto tq = Clock::now();
+      const QpStatus qs = solve_qp(zero);
+      sum_.timing.qp_us += us_since(tq);
+      if (qs != QpStatus::solved) {
+        sum_.status = qs == QpStatus::primal_infeasible ? SolverStatus::infeasible : SolverStatus::qp_failed;
+        break;
+      }
+      have_multipliers = true;
+      const auto te = Clock::now();
+      dx0_ = zero;
+      cond_.expand(dx0_, z_, dx_);
+      sum_.step_norm = step_norm();
+      const double alpha = s_.line_search ? line_search(nu_merit) : 1.0;
+      apply_step(alpha);
+      sum_.timing.expand_us += us_since(te);
+    }
+    prepared_ = false;
+    finish_solve();
+    if (sum_.status == SolverStatus::solved || sum_.status == SolverStatus::max_iterations ||
+        sum_.status == SolverStatus::time_budget) {
+      sum_.command = clamp_input(0, u_[0]);
+      sum_.source = CommandSource::optimal;
+      record_plan();
+      ocp_.set_last_input(sum_.command);
+    } else {
+      recover_after_failure(x0);
+      fall_back();
+    }
+    sum_.timing.total_us = us_since(t0);
+    return sum_;
+  }
+
+  /// NLP objective of the current trajectory (costs plus slack penalties).
+  [[nodiscard]] double objective() const { return objective_of(x_, u_, sl_); }
+
+ private:
+  using Clock = std::chrono::steady_clock;
+  static double us_since(Clock::time_point t0) {
+    return std::chrono::duration<double, std::micro>(Clock::now() - t0).count();
+  }
+  static const RtiSettings& validated(const RtiSettings& s) {
+    s.validate();
+    return s;
+  }
+
+  void reset_summary() {
+    const SolverTimings t = sum_.timing;
+    sum_ = Summary{};
+    sum_.timing = t;
+  }
+
+  Input clamp_input(int k, const Input& u) const {
+    Input lb, ub;
+    ocp_.input_bounds(k, lb, ub);
+    return u.cwiseMax(lb).cwiseMin(ub);
+  }
+
+  static double max_slack(const Vector<ns>& s) { return s.size() ? std::max(0.0, s.maxCoeff()) : 0.0; }
+
+  /// Linear interpolation of the trajectory `f` nodes forward (f = 1: the classic shift).
+  void shift(double f) {
+    if (f <= 0.0) return;
+    const int whole = static_cast<int>(std::floor(f));
+    const double frac = f - whole;
+    auto at = [&](auto& seq, int i) -> auto& { return seq[std::min<int>(i, static_cast<int>(seq.size()) - 1)]; };
+    for (int k = 0; k < N_; ++k) ut_[k] = (1.0 - frac) * at(u_, k + whole) + frac * at(u_, k + whole + 1);
+    for (int k = 0; k <= N_; ++k) xt_[k] = (1.0 - frac) * at(x_, k + whole) + frac * at(x_, k + whole + 1);
+    std::swap(u_, ut_);
+    std::swap(x_, xt_);
+  }
+
+  void linearize_and_condense(SolverTimings& tm) {
+    const auto t0 = Clock::now();
+    for (int k = 0; k < N_; ++k) {
+      State xn;
+      ocp_.integrate(x_[k], u_[k], xn, cond_.A[k], cond_.B[k]);
+      cond_.d[k] = xn - x_[k + 1];
+      ocp_.node_quadratic(k, x_[k], u_[k], cond_.quad[k]);
+      if (k > 0) ocp_.path_rows(k, x_[k], cond_.rows[k]);
+    }
+    ocp_.node_quadratic(N_, x_[N_], u_[N_ - 1], cond_.quad[N_]);
+    ocp_.path_rows(N_, x_[N_], cond_.rows[N_]);
+    for (int s = 0; s < ns; ++s) {
+      cond_.slack_used[s] = ocp_.slack_in_use(s);
+      cond_.slack_l1[s] = ocp_.slack_penalty(s).l1;
+      cond_.slack_l2[s] = ocp_.slack_penalty(s).l2;
+      if (!cond_.slack_used[s]) sl_[s] = 0.0;
+    }
+    cond_.du_max = ocp_.settings().du_max;
+    cond_.levenberg_marquardt = s_.levenberg_marquardt;
+    const auto t1 = Clock::now();
+    tm.linearize_us += std::chrono::duration<double, std::micro>(t1 - t0).count();
+    cond_.condense(u_);
+    matrix_status_ = qp_.set_matrices(cond_.H, cond_.C);
+    tm.condense_us += us_since(t1);
+  }
+
+  QpStatus solve_qp(const State& dx0) {
+    if (matrix_status_ != QpStatus::solved) {
+      sum_.qp_status = matrix_status_;
+      return matrix_status_;
+    }
+    cond_.feedback_vectors(dx0, g_, cl_, cu_);
+    const int nU = cond_.num_inputs();
+    for (int k = 0; k < N_; ++k) {
+      Input lb, ub;
+      ocp_.input_bounds(k, lb, ub);
+      lb_.template segment<nu>(nu * k) = lb - u_[k];
+      ub_.template segment<nu>(nu * k) = ub - u_[k];
+    }
+    for (int s = 0; s < ns; ++s) {
+      lb_[nU + s] = 0.0;
+      ub_[nU + s] = cond_.slack_used[s] ? kInf : 0.0;
+    }
+    const QpStatus qs = qp_.solve(g_, lb_, ub_, cl_, cu_);
+    const DenseQpResults& r = qp_.results();
+    sum_.qp_status = qs;
+    sum_.sqp_iterations += 1;
+    sum_.qp_iterations += r.iterations;
+    sum_.active_set_changes += r.active_set_changes;
+    if (qs == QpStatus::solved) {
+      if (!r.z.allFinite()) return sum_.qp_status = QpStatus::invalid_input;
+      z_ = r.z;
+    }
+    return qs;
+  }
+
+  /// x += alpha dx, u += alpha du, s += alpha (s_qp - s).
+  void apply_step(double alpha) {
+    if (step_pending_) cond_.expand(dx0_, z_, dx_);
+    for (int k = 0; k <= N_; ++k) x_[k] += alpha * dx_[k];
+    for (int k = 0; k < N_; ++k) u_[k] += alpha * z_.template segment<nu>(nu * k);
+    sl_ += alpha * (z_.template tail<ns>() - sl_);
+  }
+
+  double step_norm() const {
+    double n = z_.head(cond_.num_inputs()).cwiseAbs().maxCoeff();
+    for (const auto& d : dx_) n = std::max(n, d.cwiseAbs().maxCoeff());
+    return std::max(n, (z_.template tail<ns>() - sl_).cwiseAbs().maxCoeff());
+  }
+
+  double objective_of(const std::vector<State>& x, const std::vector<Input>& u, const Slacks& sl) const {
+    double f = 0.0;
+    for (int k = 0; k < N_; ++k) f += ocp_.node_cost(k, x[k], u[k]);
+    return f + ocp_.node_cost(N_, x[N_], u[N_ - 1]) + ocp_.slack_cost(sl);
+  }
+
+  /// L1 norm of the defects and of the path-row violations (x_0 is fixed in solve()).
+  double infeasibility_l1(const std::vector<State>& x, const std::vector<Input>& u, const Slacks& sl) const {
+    double c = 0.0;
+    for (int k = 0; k < N_; ++k) {
+      State xn;
+      ocp_.integrate(x[k], u[k], xn);
+      c += (xn - x[k + 1]).template lpNorm<1>();
+      c += std::max(0.0, ocp_.path_violation(k + 1, x[k + 1], sl));
+    }
+    return c;
+  }
+
+  double current_infeasibility() const {
+    double v = 0.0;
+    for (int k = 0; k < N_; ++k) {
+      State xn;
+      ocp_.integrate(x_[k], u_[k], xn);
+      v = std::max(v, (xn - x_[k + 1]).cwiseAbs().maxCoeff());
+      v = std::max(v, ocp_.path_violation(k + 1, x_[k + 1], sl_));
+    }
+    return v;
+  }
+
+  /// Armijo backtracking on phi = f + nu |c|_1 along the QP step.
+  double line_search(double& nu_merit) {
+    const DenseQpResults& r = qp_.results();
+    const double ymax = std::max(r.y_row.size() ? r.y_row.cwiseAbs().maxCoeff() : 0.0,
+                                 dynamics_multiplier_bound());
+    nu_merit = std::max(nu_merit, 1.5 * ymax + 1.0);
+    // Directional derivative of f along the step: the GN model's gradient is exact.
+    double df = 0.0;
+    for (int k = 0; k < N_; ++k)
+      df += cond_.quad[k].q.dot(dx_[k]) + cond_.quad[k].r.dot(z_.template segment<nu>(nu * k));
+    df += cond_.quad[N_].q.dot(dx_[N_]);
+    for (int s = 0; s < ns; ++s)
+      if (cond_.slack_used[s])
+        df += (cond_.slack_l1[s] + 2.0 * cond_.slack_l2[s] * sl_[s]) * (z_[cond_.num_inputs() + s] - sl_[s]);
+    const double c0 = infeasibility_l1(x_, u_, sl_);
+    const double phi0 = objective_of(x_, u_, sl_) + nu_merit * c0;
+    const double D = df - nu_merit * c0;
+    double alpha = 1.0;
+    for (int i = 0; i < s_.max_backtracks; ++i) {
+      for (int k = 0; k <= N_; ++k) xt_[k] = x_[k] + alpha * dx_[k];
+      for (int k = 0; k < N_; ++k) ut_[k] = u_[k] + alpha * z_.template segment<nu>(nu * k);
+      const Slacks st = sl_ + alpha * (z_.template tail<ns>() - sl_);
+      const double phi = objective_of(xt_, ut_, st) + nu_merit * infeasibility_l1(xt_, ut_, st);
+      if (std::isfinite(phi) && phi <= phi0 + s_.armijo * alpha * std::min(D, 0.0)) break;
+      alpha *= s_.backtrack;
+    }
+    return alpha;
+  }
+
+  /// |lambda|_inf of the dynamics multipliers, by the backward recursion of the full QP's
+  /// stationarity: lambda_k = Q dx + S' du + q + A' lambda_{k+1} + J' y.
+  double dynamics_multiplier_bound() {
+    const DenseQpResults& r = qp_.results();
+    State lam = cond_.quad[N_].Q * dx_[N_] + cond_.quad[N_].q;
+    add_row_multipliers(N_, r, lam);
+    double m = lam.cwiseAbs().maxCoeff();
+    for (int k = N_ - 1; k >= 1; --k) {
+      State next = cond_.quad[k].Q * dx_[k] + cond_.quad[k].S.transpose() * z_.template segment<nu>(nu * k) +
+                   cond_.quad[k].q + cond_.A[k].transpose() * lam;
+      add_row_multipliers(k, r, next);
+      lam = next;
+      m = std::max(m, lam.cwiseAbs().maxCoeff());
+    }
+    return m;
+  }
+  void add_row_multipliers(int k, const DenseQpResults& r, State& lam) const {
+    for (int row = 0; row < cond_.rows_used(); ++row)
+      if (cond_.row_node(row) == k) lam += r.y_row[row] * cond_.rows[k].J.row(cond_.row_index(row)).transpose();
+  }
+
+  /// |reduced gradient of the Lagrangian|_inf at the current linearisation, with the last QP's
+  /// multipliers: g0 (+ the slack gradient) + C' y_row + y_bound over the inputs and slacks.
+  double stationarity() {
+    const DenseQpResults& r = qp_.results();
+    if (r.y_row.size() != cond_.C.rows()) return kInf;
+    resid_ = cond_.g0;
+    for (int s = 0; s < ns; ++s)
+      if (cond_.slack_used[s]) resid_[cond_.num_inputs() + s] += 2.0 * cond_.slack_l2[s] * sl_[s];
+    resid_.noalias() += cond_.C.transpose() * r.y_row;
+    resid_ += r.y_bound;
+    return resid_.cwiseAbs().maxCoeff();
+  }
+
+  /// Final KKT figures of solve(), at the last linearisation (the returned trajectory).
+  void finish_solve() {
+    double defect = 0.0;
+    for (int k = 0; k < N_; ++k) defect = std::max(defect, cond_.d[k].cwiseAbs().maxCoeff());
+    sum_.defect = defect;
+    double viol = 0.0;
+    for (int k = 1; k <= N_; ++k) viol = std::max(viol, ocp_.path_violation(k, x_[k], sl_));
+    sum_.constraint_violation = viol;
+    sum_.stationarity = stationarity();
+    sum_.objective = objective();
+    sum_.max_slack = max_slack(sl_);
+  }
+
+  void record_plan() {
+    for (int k = 0; k < N_; ++k) plan_[k] = u_[k] + (step_pending_ ? Input(z_.template segment<nu>(nu * k)) : Input::Zero());
+    plan_valid_ = plan_[0].allFinite();
+    plan_age_ = 0.0;
+  }
+
+  /// After a failed QP: keep the trajectory if it is finite, else restart from hover at x0;
+  /// either way the QP starts cold next time so a bad active set is not inherited.
+  void recover_after_failure(const State& x0) {
+    step_pending_ = false;
+    bool finite = true;
+    for (const auto& x : x_) finite = finite && x.allFinite();
+    for (const auto& u : u_) finite = finite && u.allFinite();
+    if (!finite || !sl_.allFinite()) {
+      const bool had_plan = plan_valid_;
+      reset(x0);
+      plan_valid_ = had_plan;
+    }
+    qp_.reset();
+  }
+
+  /// The failure policy's command: the last good plan at its current age, else hover.
+  void fall_back() {
+    const double pos = plan_age_ / ocp_.dt();
+    if (plan_valid_ && pos < N_) {
+      const int k = static_cast<int>(pos);
+      const double f = pos - k;
+      const Input u = k + 1 < N_ ? Input((1.0 - f) * plan_[k] + f * plan_[k + 1]) : plan_[k];
+      if (u.allFinite()) {
+        sum_.command = clamp_input(0, u);
+        sum_.source = CommandSource::previous_plan;
+        ocp_.set_last_input(sum_.command);
+        return;
+      }
+    }
+    sum_.command = clamp_input(0, ocp_.hover());
+    sum_.source = CommandSource::hover;
+    ocp_.set_last_input(sum_.command);
+  }
+
+  OcpT ocp_;
+  RtiSettings s_;
+  int N_;
+  Condenser<nx, nu, ns> cond_;
+  DenseQp qp_;
+  QpStatus matrix_status_ = QpStatus::invalid_input;
+  std::vector<State> x_, xt_, dx_;
+  std::vector<Input> u_, ut_, plan_;
+  Slacks sl_;
+  State dx0_ = State::Zero();
+  Eigen::VectorXd g_, lb_, ub_, cl_, cu_, z_, resid_;
+  Summary sum_{};
+  double plan_age_ = 0.0;
+  bool plan_valid_ = false;
+  bool initialized_ = false;
+  bool prepared_ = false;
+  bool step_pending_ = false;
+};
+
+}  // namespace sightline
