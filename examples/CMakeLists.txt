@@ -1,1 +1,24 @@
-# Examples
+# Examples: compiled programs that the docs link to, so that none of them can rot.
+
+# sightline_add_example(<name> <source>): one example program against the library, built with
+# the project's warning policy.
+function(sightline_add_example name source)
+  add_executable(${name} ${source})
+  target_link_libraries(${name} PRIVATE Sightline::sightline)
+  sightline_set_warnings(${name})
+endfunction()
+
+# A user-defined cost term through AutoDiffCost, checked by the derivative checker.
+sightline_add_example(sightline_custom_cost custom_cost.cpp)
+
+# The closed-loop demo that `bash cmake/quickstart.sh demo` builds and runs (reserved: the
+# target appears once examples/quickstart.cpp exists).
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/quickstart.cpp)
+  sightline_add_example(sightline_quickstart quickstart.cpp)
+endif()
+
+if(SIGHTLINE_BUILD_TESTS AND (NOT DEFINED BUILD_TESTING OR BUILD_TESTING))
+  # Exits non-zero when a derivative check fails.
+  add_test(NAME example.custom_cost COMMAND sightline_custom_cost)
+  set_tests_properties(example.custom_cost PROPERTIES LABELS "example")
+endif()
