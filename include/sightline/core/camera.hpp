@@ -46,7 +46,8 @@ struct CameraParams {
     check::finite("CameraParams.R_BC", R_BC);
     const double ortho = (R_BC.transpose() * R_BC - Matrix3::Identity()).cwiseAbs().maxCoeff();
     if (ortho > 1e-9 || R_BC.determinant() < 0.0)
-      throw InvalidArgument("CameraParams.R_BC", fmt::format("(orthogonality error {:.3g})", ortho),
+      throw InvalidArgument("CameraParams.R_BC",
+                            fmt::format("(orthogonality error {:.3g}, determinant {:.3g})", ortho, R_BC.determinant()),
                             "must be a rotation matrix");
   }
 };

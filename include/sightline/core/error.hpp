@@ -83,8 +83,10 @@ void symmetric_psd(std::string_view field, const Eigen::MatrixBase<Derived>& m) 
   using Mat = typename Derived::PlainObject;
   const Mat a = m;
   const double scale = std::max(1.0, a.cwiseAbs().maxCoeff());
-  if ((a - a.transpose()).cwiseAbs().maxCoeff() > 1e-12 * scale)
-    throw InvalidArgument(field, "(matrix)", "must be symmetric");
+  Eigen::Index i = 0, j = 0;
+  if ((a - a.transpose()).cwiseAbs().maxCoeff(&i, &j) > 1e-12 * scale)
+    throw InvalidArgument(fmt::format("{}({}, {})", field, i, j), fmt::format("{}", a(i, j)),
+                          fmt::format("must be symmetric, but entry ({}, {}) is {}", j, i, a(j, i)));
   Eigen::SelfAdjointEigenSolver<Mat> es(a, Eigen::EigenvaluesOnly);
   const double lmin = es.eigenvalues().minCoeff();
   if (lmin < -1e-12 * scale)
