@@ -32,9 +32,12 @@ class NavigationCost : public TermBase, public TermTypes<9, 9, 4> {
   }
   [[nodiscard]] int horizon() const noexcept { return static_cast<int>(refs_.size()) - 1; }
 
+  /// Validates both before changing anything: a rejected Q_N leaves the old Q in force.
   void set_weights(const Weight& Q, const Weight& QN) {
-    S_ = weight_sqrt<9>("NavigationCost.Q", Q);
-    SN_ = weight_sqrt<9>("NavigationCost.Q_N", QN);
+    const Weight S = weight_sqrt<9>("NavigationCost.Q", Q);
+    const Weight SN = weight_sqrt<9>("NavigationCost.Q_N", QN);
+    S_ = S;
+    SN_ = SN;
     Q_ = Q;
     QN_ = QN;
   }
