@@ -1,1 +1,2 @@
 # Tests for include/sightline/core/
+sightline_add_test(test_validation test_validation.cpp)
