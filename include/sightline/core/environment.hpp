@@ -19,7 +19,15 @@ struct Obstacle {
   double d_min = 1.0;                           ///< bound d' W d >= d_min [-] (1 = the ellipsoid's surface)
   double weight = 5.0;                          ///< weight of the inverse-ellipsoid cost term [-]
 
+  /// True when every field is in its domain (cheap, allocation-free).
+  [[nodiscard]] bool is_valid() const noexcept {
+    return position.allFinite() && velocity.allFinite() && size.allFinite() && (size.array() > 0.0).all() &&
+           std::isfinite(uncertainty) && uncertainty >= 0.0 && std::isfinite(d_min) && d_min > 0.0 &&
+           std::isfinite(weight) && weight >= 0.0;
+  }
+  /// Throws InvalidArgument naming `field`.member and the value.
   void validate(std::string_view field = "Obstacle") const {
+    if (is_valid()) return;
     check::finite(fmt::format("{}.position", field), position);
     check::finite(fmt::format("{}.velocity", field), velocity);
     check::positive(fmt::format("{}.size", field), size);
@@ -79,7 +87,7 @@ class ObstacleSet {
       throw InvalidArgument("ObstacleSet.index", fmt::format("{}", i),
                             fmt::format("must lie in [0, {}] (size {}, capacity {})",
                                         std::min(count_, capacity - 1), count_, capacity));
-    o.validate(fmt::format("obstacles[{}]", i));
+    if (!o.is_valid()) o.validate(fmt::format("obstacles[{}]", i));  // formats only to throw
     items_[static_cast<std::size_t>(i)] = o;
     w_[static_cast<std::size_t>(i)] = shaping_.weights(o);
     if (i == count_) ++count_;

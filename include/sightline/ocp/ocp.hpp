@@ -44,6 +44,7 @@ struct SlackPenalty {
   double l2 = 1e2;  ///< rho2 [cost per unit of slack^2]; > 0 keeps the QP strictly convex
 
   void validate(std::string_view field) const {
+    if (std::isfinite(l1) && l1 >= 0.0 && std::isfinite(l2) && l2 > 0.0) return;  // no formatting when valid
     check::non_negative(fmt::format("{}.l1", field), l1);
     check::positive(fmt::format("{}.l2", field), l2);
   }

@@ -25,7 +25,8 @@ namespace sightline {
 
 struct RtiSettings {
   double control_period = 0.01;      ///< time between feedback calls [s]; the warm start shifts by it
-  double tolerance = 1e-6;           ///< solve(): bound on step, defect and violation [-]
+  double tolerance = 1e-6;           ///< solve(): bound on infeasibility and on the reduced gradient
+                                     ///< of the Lagrangian, in the problem's units [-]
   int max_iterations = 200;          ///< solve(): SQP iterations [-] (GN converges linearly on active
                                      ///< non-convex constraints: docs/solver.md)
   double time_budget_us = 0.0;       ///< solve(): wall-clock budget [us]; 0 = none
@@ -62,10 +63,12 @@ struct RtiSummary {
   int sqp_iterations = 0;        ///< QPs solved in this call
   int qp_iterations = 0;         ///< active-set iterations, summed
   int active_set_changes = 0;    ///< active-set changes, summed
-  double objective = 0.0;        ///< NLP objective at the returned trajectory (solve) or before the step
-  double stationarity = 0.0;     ///< |reduced gradient of the Lagrangian|_inf (solve only)
+  // The KKT figures below are computed by solve() only (feedback() leaves them 0: computing
+  // them would cost a second linearisation inside the latency-critical phase).
+  double objective = 0.0;        ///< NLP objective at the returned trajectory
+  double stationarity = 0.0;     ///< |reduced gradient of the Lagrangian|_inf
   double defect = 0.0;           ///< max |Phi(x_k, u_k) - x_{k+1}|_inf
-  double constraint_violation = 0.0;  ///< worst hard-constraint violation
+  double constraint_violation = 0.0;  ///< worst path-row violation beyond its slack
   double max_slack = 0.0;        ///< largest slack in use
   double step_norm = 0.0;        ///< |step|_inf of the last QP
   SolverTimings timing{};
@@ -415,7 +418,9 @@ class RtiSolver {
       for (int k = 0; k < N_; ++k) ut_[k] = u_[k] + alpha * z_.template segment<nu>(nu * k);
       const Slacks st = sl_ + alpha * (z_.template tail<ns>() - sl_);
       const double phi = objective_of(xt_, ut_, st) + nu_merit * infeasibility_l1(xt_, ut_, st);
-      if (std::isfinite(phi) && phi <= phi0 + s_.armijo * alpha * std::min(D, 0.0)) break;
+      // The slack term keeps round-off in phi from rejecting the tiny steps near convergence.
+      const double noise = 1e-12 * (1.0 + std::abs(phi0));
+      if (std::isfinite(phi) && phi <= phi0 + s_.armijo * alpha * std::min(D, 0.0) + noise) break;
       alpha *= s_.backtrack;
     }
     return alpha;
@@ -482,8 +487,10 @@ class RtiSolver {
     for (const auto& x : x_) finite = finite && x.allFinite();
     for (const auto& u : u_) finite = finite && u.allFinite();
     if (!finite || !sl_.allFinite()) {
+      std::swap(plan_, ut_);  // reset() overwrites the plan, which the fallback still needs
       const bool had_plan = plan_valid_;
       reset(x0);
+      std::swap(plan_, ut_);
       plan_valid_ = had_plan;
     }
     qp_.reset();

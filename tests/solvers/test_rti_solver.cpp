@@ -1,0 +1,391 @@
+// Properties of the RTI SQP (issue: the OCP and its solvers): LQ in one iteration, agreement
+// with Ipopt on the same NLP, zero-change warm start, the failure policy, no allocation,
+// thread independence.
+#include <atomic>
+#include <cstdlib>
+#include <new>
+#include <stdexcept>
+
+// Eigen's allocation guard asserts through eigen_assert, which Release builds compile out:
+// count its failures instead, so the guard works in every build type.
+static std::atomic<int> g_eigen_assert_failures{0};
+#define eigen_assert(x)                                   \
+  do {                                                    \
+    if (!(x)) g_eigen_assert_failures.fetch_add(1);       \
+  } while (false)
+#define EIGEN_RUNTIME_NO_MALLOC
+
+#include <gtest/gtest.h>
+
+#include <random>
+#include <thread>
+#include <vector>
+
+#include "sightline/config.hpp"
+#include "sightline/costs/autodiff_cost.hpp"
+#include "sightline/ocp/paper_problem.hpp"
+#include "sightline/solvers/ocp_nlp.hpp"
+#include "sightline/solvers/rti_solver.hpp"
+#if SIGHTLINE_HAS_IPOPT
+#include "sightline/solvers/ipopt_solver.hpp"
+#endif
+
+// Every operator new in this binary is counted while g_count_new is set.
+static std::atomic<bool> g_count_new{false};
+static std::atomic<int> g_new_calls{0};
+// GCC pairs the inlined malloc/free of this replacement with new/delete and warns falsely.
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
+void* operator new(std::size_t n) {
+  if (g_count_new.load()) g_new_calls.fetch_add(1);
+  if (void* p = std::malloc(n ? n : 1)) return p;
+  throw std::bad_alloc();
+}
+void operator delete(void* p) noexcept { std::free(p); }
+void operator delete(void* p, std::size_t) noexcept { std::free(p); }
+#pragma GCC diagnostic pop
+
+namespace sightline {
+namespace {
+
+using M = QuadrotorModel;
+using Solver = RtiSolver<PaperOcp>;
+
+// ------------------------------------------------------------------ a linear-quadratic problem
+struct DoubleIntegrator {
+  static constexpr int nx = 4, nu = 2;
+  using State = Vector<4>;
+  using Input = Vector<2>;
+  using StateJacobian = Matrix<4, 4>;
+  using InputJacobian = Matrix<4, 2>;
+  void dynamics(const State& x, const Input& u, State& xd) const { xd << x[2], x[3], u[0] - 0.3 * x[2], u[1]; }
+  void dynamics(const State& x, const Input& u, State& xd, StateJacobian& A, InputJacobian& B) const {
+    dynamics(x, u, xd);
+    A.setZero();
+    A(0, 2) = A(1, 3) = 1.0;
+    A(2, 2) = -0.3;
+    B.setZero();
+    B(2, 0) = B(3, 1) = 1.0;
+  }
+};
+
+struct LqTracking {
+  static constexpr int nr = 6;
+  template <class T>
+  void operator()(const NodeContext&, const Environment&, const Eigen::Matrix<T, 4, 1>& x,
+                  const Eigen::Matrix<T, 2, 1>& u, Eigen::Matrix<T, 6, 1>& r) const {
+    r[0] = 3.0 * (x[0] - 1.0);
+    r[1] = 3.0 * (x[1] + 2.0);
+    r[2] = x[2];
+    r[3] = x[3];
+    r[4] = 0.5 * u[0];
+    r[5] = 0.5 * u[1];
+  }
+};
+
+TEST(RtiSolver, LinearQuadraticProblemConvergesInOneIteration) {
+  using Term = AutoDiffCost<LqTracking, DoubleIntegrator>;
+  using LqOcp = Ocp<DoubleIntegrator, Term>;
+  LqOcp ocp(DoubleIntegrator{}, std::tuple<Term>{Term("lq", {}, TermNodes::all)}, {});
+  RtiSettings rs;
+  rs.tolerance = 1e-8;
+  rs.levenberg_marquardt = 0.0;  // exact Newton on a quadratic: the first step lands on the optimum
+  RtiSolver<LqOcp> solver(ocp, rs);
+  const auto& s = solver.solve(Vector<4>(0.0, 0.0, 0.5, -0.2));
+  EXPECT_EQ(s.status, SolverStatus::solved) << to_string(s.status);
+  EXPECT_EQ(s.sqp_iterations, 1);
+  EXPECT_LT(s.stationarity, 1e-8);
+  EXPECT_LT(s.defect, 1e-10);
+  EXPECT_GT(s.step_norm, 0.1);  // it did move: the start was far from optimal
+}
+
+// ------------------------------------------------------------------ the paper's problem
+struct Instance {
+  PaperOcp ocp = make_paper_ocp();
+  M::State x0;
+};
+
+/// A hover-to-goal instance with obstacles on the straight path, so constraints are active.
+Instance random_instance(unsigned seed, int obstacles, ConstraintMode mode = ConstraintMode::soft) {
+  std::mt19937 rng(seed);
+  auto uni = [&](double a, double b) { return std::uniform_real_distribution<double>(a, b)(rng); };
+  OcpSettings<M> os;
+  os.obstacle_mode = mode;
+  Instance in{make_paper_ocp(os), hover_state(Vector3(uni(-0.5, 0.5), uni(-0.5, 0.5), uni(0.8, 1.5)))};
+  Vector3 goal = in.x0.head<3>() + Vector3(uni(2.5, 4.0), uni(-1.0, 1.0), 0.0);
+  const Vector3 target(10.0, uni(-1.0, 1.0), 1.0);
+  // As the reference does, the goal's height puts the target on the pitched-down optical axis.
+  goal.z() = target.z() + (target - goal).head<2>().norm() * std::tan(0.21);
+  // As the reference does, the goal's yaw faces the target, so the objectives agree at the goal.
+  in.ocp.term<NavigationCost>().set_reference(
+      hover_state(goal, std::atan2(target.y() - goal.y(), target.x() - goal.x())));
+  in.ocp.set_target(target);
+  for (int i = 0; i < obstacles; ++i) {
+    Obstacle o;
+    const double f = (i + 1.0) / (obstacles + 1.0);
+    o.position = in.x0.head<3>() + f * (goal - in.x0.head<3>()) + Vector3(0.0, uni(-0.2, 0.2), uni(-0.2, 0.2));
+    o.size = Vector3(0.15, 0.15, 0.6);
+    in.ocp.add_obstacle(o);
+  }
+  return in;
+}
+
+TEST(RtiSolver, ConvergedSolutionMatchesIpoptOnTheSameNlp) {
+#if !SIGHTLINE_HAS_IPOPT
+  GTEST_SKIP() << "built without Ipopt";
+#else
+  int active_seen = 0, same_basin = 0;
+  for (int obstacles : {0, 1, 3}) {
+    for (unsigned seed = 1; seed <= 2; ++seed) {
+      const Instance in = random_instance(100 * obstacles + seed, obstacles);
+      RtiSettings rs;
+      rs.tolerance = 1e-7;
+      rs.max_iterations = 2000;
+      Solver sqp(in.ocp, rs);
+      const auto s = sqp.solve(in.x0);
+      ASSERT_EQ(s.status, SolverStatus::solved) << "obstacles " << obstacles << " seed " << seed;
+      EXPECT_LT(s.stationarity, 1e-6);
+      EXPECT_LT(s.defect, 1e-6);
+      EXPECT_LT(s.constraint_violation, 1e-6);
+
+      IpoptSettings is;
+      is.tolerance = 1e-10;
+      is.acceptable_tolerance = 1e-9;
+      is.mu_strategy = IpoptMuStrategy::adaptive;
+      IpoptSolver ipopt(is);
+      // Both from the same hover start. The problem is non-convex (an obstacle can be passed on
+      // either side), so where Ipopt lands in another local minimum, it is restarted from the
+      // SQP's solution perturbed by ~1 cm / 0.01 rad: a true local minimum attracts it back.
+      OcpNlp<PaperOcp> nlp(in.ocp, in.x0);
+      IpoptResult r = ipopt.solve(nlp);
+      if (!r.converged() || std::abs(r.objective - s.objective) > 1e-6 * std::abs(s.objective)) {
+        std::mt19937 rng(seed);
+        std::normal_distribution<double> noise(0.0, 0.01);
+        std::vector<M::State> xp = sqp.states();
+        std::vector<M::Input> up = sqp.inputs();
+        for (auto& x : xp) x += M::State::NullaryExpr([&] { return noise(rng); });
+        for (auto& u : up) u = (u + M::Input::NullaryExpr([&] { return noise(rng); }))
+                                   .cwiseMax(M::input_lower_bound()).cwiseMin(M::input_upper_bound());
+        OcpNlp<PaperOcp> near(in.ocp, in.x0, xp, up);
+        r = ipopt.solve(near);
+      } else {
+        ++same_basin;
+      }
+      ASSERT_TRUE(r.converged()) << to_string(r.status) << " " << r.message;
+      EXPECT_LT(r.dual_infeasibility, 1e-6);
+      EXPECT_LT(r.constraint_violation, 1e-6);
+
+      EXPECT_NEAR(s.objective, r.objective, 1e-6 * std::abs(r.objective)) << "obstacles " << obstacles;
+      std::vector<M::State> xi;
+      std::vector<M::Input> ui;
+      nlp.unpack(r.w, xi, ui);
+      double du = 0.0;
+      for (int k = 0; k < in.ocp.horizon(); ++k) du = std::max(du, (ui[k] - sqp.inputs()[k]).cwiseAbs().maxCoeff());
+      EXPECT_LT(du, 1e-4) << "obstacles " << obstacles << " seed " << seed;
+      // Count instances where an input bound or a slack is active at the solution.
+      bool active = s.max_slack > 1e-8;
+      for (const auto& u : sqp.inputs())
+        active = active || ((u - M::input_upper_bound()).maxCoeff() > -1e-7) ||
+                 ((M::input_lower_bound() - u).maxCoeff() > -1e-7);
+      active_seen += active;
+    }
+  }
+  EXPECT_GE(active_seen, 3) << "the instances should exercise active constraints";
+  EXPECT_GE(same_basin, 4) << "most instances: the same minimum from the same start";
+#endif
+}
+
+TEST(RtiSolver, WarmStartFromItsOwnSolutionChangesNoActiveConstraint) {
+  const Instance in = random_instance(7, 3);
+  RtiSettings rs;
+  rs.tolerance = 1e-9;
+  rs.max_iterations = 1000;
+  Solver sqp(in.ocp, rs);
+  ASSERT_EQ(sqp.solve(in.x0).status, SolverStatus::solved);
+  EXPECT_GT(sqp.qp().working_set_size(), 0);  // something is active
+  const auto again = sqp.solve(in.x0);
+  EXPECT_EQ(again.status, SolverStatus::solved);
+  EXPECT_EQ(again.sqp_iterations, 1);
+  EXPECT_EQ(again.active_set_changes, 0);
+}
+
+// ------------------------------------------------------------------ failure policy
+using Input = M::Input;
+
+void expect_safe(const Solver& s, const M::Input& u) {
+  Input lb, ub;
+  s.ocp().input_bounds(0, lb, ub);
+  ASSERT_TRUE(u.allFinite()) << u.transpose();
+  EXPECT_TRUE((u.array() >= lb.array()).all() && (u.array() <= ub.array()).all()) << u.transpose();
+}
+
+TEST(RtiSolver, ObstacleInsideTheEllipsoidSoftModeStaysFeasible) {
+  Instance in = random_instance(3, 0);
+  Solver rti(in.ocp);
+  for (int i = 0; i < 20; ++i) {
+    rti.feedback(in.x0);
+    rti.prepare();
+  }
+  Obstacle o;
+  o.position = in.x0.head<3>() + Vector3(0.05, 0.0, 0.0);  // inside the safety ellipsoid
+  rti.ocp().add_obstacle(o);
+  rti.prepare();
+  const auto s = rti.feedback(in.x0);
+  EXPECT_EQ(s.status, SolverStatus::solved);
+  EXPECT_EQ(s.source, CommandSource::optimal);
+  EXPECT_GT(s.max_slack, 0.0);
+  expect_safe(rti, s.command);
+}
+
+TEST(RtiSolver, ObstacleInsideTheEllipsoidHardModeFallsBackAndRecovers) {
+  Instance in = random_instance(3, 0, ConstraintMode::hard);
+  Solver rti(in.ocp);
+  for (int i = 0; i < 20; ++i) {
+    ASSERT_EQ(rti.feedback(in.x0).status, SolverStatus::solved);
+    rti.prepare();
+  }
+  Obstacle o;
+  o.position = in.x0.head<3>();
+  rti.ocp().add_obstacle(o);
+  rti.prepare();
+  const auto s = rti.feedback(in.x0);
+  EXPECT_EQ(s.status, SolverStatus::infeasible) << to_string(s.status);
+  EXPECT_EQ(s.source, CommandSource::previous_plan);
+  expect_safe(rti, s.command);
+  // The obstacle goes away: the next step solves again from a cold QP.
+  rti.ocp().clear_obstacles();
+  rti.prepare();
+  const auto next = rti.feedback(in.x0);
+  EXPECT_EQ(next.status, SolverStatus::solved);
+  EXPECT_EQ(next.source, CommandSource::optimal);
+  expect_safe(rti, next.command);
+}
+
+TEST(RtiSolver, NonFiniteStateIsRejectedWithoutTouchingTheSolver) {
+  const Instance in = random_instance(4, 1);
+  Solver a(in.ocp), b(in.ocp);
+  for (int i = 0; i < 5; ++i) {
+    a.feedback(in.x0), a.prepare();
+    b.feedback(in.x0), b.prepare();
+  }
+  M::State bad = in.x0;
+  bad[M::kVy] = std::numeric_limits<double>::quiet_NaN();
+  const auto s = a.feedback(bad);
+  EXPECT_EQ(s.status, SolverStatus::invalid_input);
+  expect_safe(a, s.command);
+  // a saw the NaN, b did not: the next steps agree bitwise (after re-syncing the applied input).
+  b.ocp().set_last_input(a.ocp().last_input());
+  const auto sa = a.feedback(in.x0);
+  const auto sb = b.feedback(in.x0);
+  EXPECT_EQ(sa.command, sb.command);
+  EXPECT_EQ(a.states(), b.states());
+}
+
+TEST(RtiSolver, BadSetterInputThrowsNamingTheFieldAndChangesNothing) {
+  Instance in = random_instance(5, 2);
+  Solver rti(in.ocp);
+  Obstacle bad;
+  bad.size = Vector3(0.2, -0.1, 0.2);
+  try {
+    rti.ocp().add_obstacle(bad);
+    FAIL() << "accepted a negative size";
+  } catch (const InvalidArgument& e) {
+    EXPECT_NE(std::string(e.what()).find("size"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("-0.1"), std::string::npos) << e.what();
+  }
+  EXPECT_EQ(rti.ocp().environment().obstacles.size(), 2);
+  EXPECT_THROW(rti.ocp().set_target(Vector3(0.0, std::nan(""), 0.0)), InvalidArgument);
+  EXPECT_THROW(rti.ocp().set_input_bounds(Input::Constant(1.0), Input::Constant(0.0)), InvalidArgument);
+  EXPECT_EQ(rti.ocp().settings().u_lb, M::input_lower_bound());
+  EXPECT_THROW(Solver(in.ocp, RtiSettings{.tolerance = -1.0}), InvalidArgument);
+}
+
+// ------------------------------------------------------------------ closed loop, allocation, threads
+/// Flies the model itself at 100 Hz with one RTI per step; returns the commands.
+std::vector<Input> fly(Solver& rti, M::State x, int steps, bool count_allocations = false) {
+  std::vector<Input> commands;
+  commands.reserve(static_cast<std::size_t>(steps));
+  const Rk4<M> plant;
+  const M model;
+  for (int i = 0; i < steps; ++i) {
+    if (count_allocations) {
+      Eigen::internal::set_is_malloc_allowed(false);
+      g_count_new = true;
+    }
+    const Input u = rti.feedback(x).command;
+    rti.prepare();
+    if (count_allocations) {
+      g_count_new = false;
+      Eigen::internal::set_is_malloc_allowed(true);
+    }
+    commands.push_back(u);
+    plant.integrate(model, x, u, 0.01, x);
+  }
+  return commands;
+}
+
+TEST(RtiSolver, ClosedLoopReachesTheGoalAroundObstacles) {
+  Instance in = random_instance(11, 1);
+  Solver rti(in.ocp);
+  M::State x = in.x0;
+  const Rk4<M> plant;
+  double min_q = kInf;
+  for (int i = 0; i < 600; ++i) {
+    const auto& s = rti.feedback(x);
+    ASSERT_NE(s.source, CommandSource::hover);
+    rti.prepare();
+    plant.integrate(M(), x, s.command, 0.01, x);
+    const ObstacleSet& obs = rti.ocp().environment().obstacles;
+    const Vector3 d = x.head<3>() - obs[0].position;
+    min_q = std::min(min_q, d.dot(obs.weights(0).cwiseProduct(d)));
+  }
+  const Vector3 goal = rti.ocp().term<NavigationCost>().reference(0).head<3>();
+  EXPECT_LT((x.head<3>() - goal).norm(), 0.3);
+  EXPECT_GT(min_q, 0.8);  // stayed (about) outside the safety ellipsoid
+}
+
+TEST(RtiSolver, PrepareAndFeedbackDoNotAllocate) {
+  Instance in = random_instance(12, 3);
+  OcpSettings<M> os;
+  os.du_max = Input(5.0, 0.2, 0.2, 0.5);  // rate rows too
+  os.field_of_view.mode = ConstraintMode::soft;
+  PaperOcp ocp = make_paper_ocp(os);
+  ocp.term<NavigationCost>().set_reference(in.ocp.term<NavigationCost>().reference(0));
+  for (int i = 0; i < 3; ++i) ocp.add_obstacle(in.ocp.environment().obstacles[i]);
+  Solver rti(ocp);
+  fly(rti, in.x0, 5);  // first steps: initialisation
+  g_new_calls = 0;
+  g_eigen_assert_failures = 0;
+  fly(rti, in.x0, 50, true);
+  EXPECT_EQ(g_new_calls.load(), 0);
+  EXPECT_EQ(g_eigen_assert_failures.load(), 0);
+  // The guard itself works: an allocation under it is seen.
+  Eigen::internal::set_is_malloc_allowed(false);
+  Eigen::VectorXd v(100);
+  Eigen::internal::set_is_malloc_allowed(true);
+  EXPECT_GT(g_eigen_assert_failures.load(), 0);
+  EXPECT_EQ(v.size(), 100);
+}
+
+TEST(RtiSolver, TwoInstancesOnTwoThreadsMatchSequentialRuns) {
+  const Instance a = random_instance(21, 3), b = random_instance(22, 1);
+  Solver sa(a.ocp), sb(b.ocp);
+  const auto ref_a = fly(sa, a.x0, 200);
+  const auto ref_b = fly(sb, b.x0, 200);
+  std::vector<Input> ta, tb;
+  std::thread t1([&] {
+    Solver s(a.ocp);
+    ta = fly(s, a.x0, 200);
+  });
+  std::thread t2([&] {
+    Solver s(b.ocp);
+    tb = fly(s, b.x0, 200);
+  });
+  t1.join();
+  t2.join();
+  EXPECT_EQ(ta, ref_a);
+  EXPECT_EQ(tb, ref_b);
+}
+
+}  // namespace
+}  // namespace sightline
