@@ -12,9 +12,10 @@
 // index checks too); the fixture fails any test during which one fired.
 namespace dense_qp_test {
 inline std::atomic<int> eigen_assert_failures{0};
+inline std::atomic<bool> assert_expected{false};  // set by the test that checks the guard itself
 inline void on_eigen_assert(const char* what) noexcept {
   ++eigen_assert_failures;
-  std::fprintf(stderr, "eigen_assert failed: %s\n", what);
+  if (!assert_expected) std::fprintf(stderr, "eigen_assert failed: %s\n", what);
 }
 // Counting global operator new: catches allocations outside Eigen as well.
 inline std::atomic<bool> counting_new{false};
@@ -42,9 +43,15 @@ inline std::atomic<long> new_calls{0};
 
 #include <Eigen/Cholesky>
 #include <Eigen/Core>
+#include <Eigen/QR>
 #include <gtest/gtest.h>
 
 #include "sightline/solvers/dense_qp.hpp"
+
+namespace sightline {
+// gtest prints statuses by name.
+inline void PrintTo(QpStatus s, std::ostream* os) { *os << to_string(s); }
+}  // namespace sightline
 
 namespace {
 
@@ -177,6 +184,17 @@ void expect_kkt(const Qp& p, const DenseQpResults& r, const std::string& what) {
   EXPECT_LE(k.primal, kTol) << what;
   EXPECT_LE(k.complementarity, kTol) << what;
   EXPECT_LE(k.dual_sign, kTol) << what;
+  // Signs are exact, not merely within tolerance: the reported side matches the multiplier.
+  const auto sides = [&](int c, double y, double lo, double hi) {
+    const int side = r.active_set[c];
+    if (side == 0) {
+      EXPECT_EQ(y, 0.0) << what << ": inactive constraint " << c;
+    } else if (lo != hi) {
+      EXPECT_GE(side * y, 0.0) << what << ": constraint " << c;
+    }
+  };
+  for (int j = 0; j < p.n(); ++j) sides(j, r.y_bound[j], p.lb[j], p.ub[j]);
+  for (int i = 0; i < p.m(); ++i) sides(p.n() + i, r.y_row[i], p.cl[i], p.cu[i]);
   // The solver's own report agrees with the independent check.
   EXPECT_LE(r.dual_residual, kTol * std::max(1.0, p.g.lpNorm<Eigen::Infinity>()) * 10) << what;
   EXPECT_LE(r.primal_residual, 1e-8) << what;
@@ -191,6 +209,7 @@ struct Planted {
   Qp qp;
   VectorXd z, y_bound, y_row;
   VectorXi active;  // expected DenseQpResults::active_set (equalities by multiplier sign)
+  VectorXi weak;    // the side of each weakly active constraint (at its bound, zero multiplier)
 };
 
 Planted planted_qp(int n, int m, unsigned seed, int active_bounds, int active_rows,
@@ -204,6 +223,7 @@ Planted planted_qp(int n, int m, unsigned seed, int active_bounds, int active_ro
   pl.y_bound = VectorXd::Zero(n);
   pl.y_row = VectorXd::Zero(m);
   pl.active = VectorXi::Zero(n + m);
+  pl.weak = VectorXi::Zero(n + m);
   std::vector<int> bounds(static_cast<std::size_t>(n));
   std::vector<int> rows(static_cast<std::size_t>(m));
   for (int j = 0; j < n; ++j) bounds[static_cast<std::size_t>(j)] = j;
@@ -222,7 +242,7 @@ Planted planted_qp(int n, int m, unsigned seed, int active_bounds, int active_ro
       (side > 0 ? p.ub[j] : p.lb[j]) = zj;
       (side > 0 ? p.lb[j] : p.ub[j]) = rng.chance(0.3) ? -side * kInf : zj - side * rng.uniform(0.5, 2.0);
       pl.y_bound[j] = y;
-      pl.active[j] = y == 0.0 ? 0 : side;
+      (y == 0.0 ? pl.weak : pl.active)[j] = side;
     } else {
       p.lb[j] = rng.chance(0.3) ? -kInf : zj - rng.uniform(0.2, 1.0);
       p.ub[j] = rng.chance(0.3) ? kInf : zj + rng.uniform(0.2, 1.0);
@@ -243,7 +263,7 @@ Planted planted_qp(int n, int m, unsigned seed, int active_bounds, int active_ro
       (side > 0 ? p.cu[i] : p.cl[i]) = cz[i];
       (side > 0 ? p.cl[i] : p.cu[i]) = rng.chance(0.3) ? -side * kInf : cz[i] - side * rng.uniform(0.5, 2.0);
       pl.y_row[i] = y;
-      pl.active[n + i] = y == 0.0 ? 0 : side;
+      (y == 0.0 ? pl.weak : pl.active)[n + i] = side;
     } else {
       p.cl[i] = rng.chance(0.3) ? -kInf : cz[i] - rng.uniform(0.2, 2.0);
       p.cu[i] = rng.chance(0.3) ? kInf : cz[i] + rng.uniform(0.2, 2.0);
@@ -412,10 +432,20 @@ TEST_F(DenseQpTest, WeaklyActiveConstraints) {
     prepare_and_solve(qp, pl.qp);
     expect_kkt(pl.qp, qp.results(), fmt::format("weak seed={}", seed));
     EXPECT_LE(max_abs_diff(qp.results().z, pl.z), 1e-8);
-    // From its own solution it must not move, weakly active constraints included.
+    // From its own solution it must not move.
     solve(qp, pl.qp);
     EXPECT_EQ(qp.results().active_set_changes, 0);
     EXPECT_EQ(qp.results().iterations, 0);
+    // Nor from a given set that holds the weakly active constraints too: their multipliers
+    // come out as rounding-level zeros of either sign and must stay, reported as exact zeros.
+    const VectorXi with_weak = pl.active + pl.weak;
+    ASSERT_GT((pl.weak.array() != 0).count(), 0);
+    ASSERT_EQ(qp.set_warm_start(with_weak), QpStatus::solved);
+    solve(qp, pl.qp);
+    expect_kkt(pl.qp, qp.results(), fmt::format("weak in the given set, seed={}", seed));
+    EXPECT_EQ(qp.results().active_set_changes, 0);
+    EXPECT_EQ(qp.results().active_set, with_weak);
+    EXPECT_LE(max_abs_diff(qp.results().z, pl.z), 1e-8);
   }
 }
 
@@ -463,6 +493,44 @@ TEST_F(DenseQpTest, ConsistentDependentEqualities) {
   EXPECT_NEAR(c.dot(qp.results().z), 1.0, 1e-10);
 }
 
+TEST_F(DenseQpTest, EqualitiesEnterBeforeAnyDualStep) {
+  // With independent equalities only, the start already is the solution: no dual step.
+  const int n = 10;
+  const int m = 6;
+  Rng rng(21);
+  Qp p;
+  p.H = rng.spd(n);
+  p.C = rng.normal(m, n);
+  p.g = rng.normal_vec(n);
+  p.cl = p.cu = rng.normal_vec(m);
+  p.lb = VectorXd::Constant(n, -kInf);
+  p.ub = VectorXd::Constant(n, kInf);
+  DenseQp qp(n, m);
+  prepare_and_solve(qp, p);
+  expect_kkt(p, qp.results(), "equalities only");
+  EXPECT_EQ(qp.results().iterations, 0);
+  EXPECT_EQ(qp.results().active_set_changes, m);
+}
+
+TEST_F(DenseQpTest, EqualitiesAreNeverDropped) {
+  // min 1/2 |z - (2, 2)|^2  s.t.  z0 + z1 = 0,  z0 >= 1. After the equality enters, its
+  // multiplier is negative and the bound's dual direction would release it at once; an
+  // equality must stay, so the bound enters in one step and z = (1, -1).
+  Qp p;
+  p.H = MatrixXd::Identity(2, 2);
+  p.g = VectorXd::Constant(2, -2.0);
+  p.C = MatrixXd::Ones(1, 2);
+  p.cl = p.cu = VectorXd::Zero(1);
+  p.lb = VectorXd{{1.0, -kInf}};
+  p.ub = VectorXd::Constant(2, kInf);
+  DenseQp qp(2, 1);
+  prepare_and_solve(qp, p);
+  expect_kkt(p, qp.results(), "equality kept");
+  EXPECT_LE(max_abs_diff(qp.results().z, VectorXd{{1.0, -1.0}}), 1e-14);
+  EXPECT_EQ(qp.results().iterations, 1);
+  EXPECT_EQ(qp.results().active_set_changes, 2);
+}
+
 TEST_F(DenseQpTest, BoundAndRowOnTheSameVariable) {
   const int n = 5;
   Rng rng(6);
@@ -487,6 +555,40 @@ TEST_F(DenseQpTest, BoundAndRowOnTheSameVariable) {
   EXPECT_NEAR(r.z[0], 1.0, 1e-12);
   EXPECT_NEAR(r.z[1], 0.5, 1e-12);
   EXPECT_EQ(r.y_bound[1], 0.0);  // the looser bound on z1 is inactive
+}
+
+TEST_F(DenseQpTest, IllConditionedHessianAndBadlyScaledRows) {
+  // cond(H) up to 1e8 and row norms spread over three decades, with equality rows.
+  for (double cond : {1e4, 1e8}) {
+    for (unsigned seed = 0; seed < 4; ++seed) {
+      const int n = 44;
+      const int m = 60;
+      Rng rng(1300 + seed);
+      const MatrixXd q = rng.normal(n, n).householderQr().householderQ();
+      VectorXd ev(n);
+      for (int i = 0; i < n; ++i) ev[i] = std::pow(cond, -static_cast<double>(i) / (n - 1));
+      Qp p;
+      p.H = q * ev.asDiagonal() * q.transpose();
+      p.H = (0.5 * (p.H + p.H.transpose())).eval();
+      p.C = rng.normal(m, n);
+      for (int i = 0; i < m; ++i) p.C.row(i) *= std::pow(10.0, rng.uniform(-1.0, 2.0));
+      const VectorXd zf = rng.normal_vec(n);
+      p.lb = zf - VectorXd::Constant(n, 0.5);
+      p.ub = zf + VectorXd::Constant(n, 0.5);
+      const VectorXd czf = p.C * zf;
+      p.cl.resize(m);
+      p.cu.resize(m);
+      for (int i = 0; i < m; ++i) {
+        const double width = i % 7 == 0 ? 0.0 : p.C.row(i).norm() * rng.uniform(0.1, 1.0);
+        p.cl[i] = czf[i] - width;
+        p.cu[i] = czf[i] + width;
+      }
+      p.g = -p.H * (zf + 3.0 * rng.normal_vec(n)) + rng.normal_vec(n);
+      DenseQp qp(n, m);
+      prepare_and_solve(qp, p);
+      expect_kkt(p, qp.results(), fmt::format("cond={:g} seed={}", cond, seed));
+    }
+  }
 }
 
 TEST_F(DenseQpTest, WithoutRows) {
@@ -626,7 +728,11 @@ TEST_F(DenseQpTest, NonConvexHessianIsRejected) {
   const MatrixXd a = rng.normal(n, n - 2);
   const MatrixXd singular = a * a.transpose();  // PSD, rank n - 2
   const MatrixXd negative = -rng.spd(n);
-  for (const MatrixXd* H : std::vector<const MatrixXd*>{&indefinite, &singular, &negative}) {
+  VectorXd diag = VectorXd::Ones(n);
+  diag[n - 1] = 1e-14;  // positive definite, but the pivot ratio is below pivot_tolerance
+  const MatrixXd nearly_singular = diag.asDiagonal();
+  for (const MatrixXd* H :
+       std::vector<const MatrixXd*>{&indefinite, &singular, &negative, &nearly_singular}) {
     DenseQp qp(n, 2);
     EXPECT_EQ(qp.set_matrices(*H, C), QpStatus::not_convex);
     const VectorXd inf = VectorXd::Constant(n, kInf);
@@ -701,6 +807,24 @@ TEST_F(DenseQpTest, WarmStartFromTheSolutionTakesNoSteps) {
     EXPECT_EQ(given_late.results().active_set_changes, 0) << seed;
     EXPECT_EQ(given_late.settings().warm_start, WarmStart::given);
   }
+}
+
+TEST_F(DenseQpTest, GivenModeStartsFromTheGivenSetEverySolve) {
+  const Qp a = random_qp(30, 20, 31);
+  Qp b = a;  // another gradient, another solution
+  b.g = -a.H * (3.0 * Rng(32).normal_vec(30));
+  DenseQp ref(30, 20);
+  prepare_and_solve(ref, a);
+  ASSERT_EQ(ref.results().status, QpStatus::solved);
+
+  DenseQp qp(30, 20);
+  ASSERT_EQ(qp.set_matrices(a.H, a.C), QpStatus::solved);
+  ASSERT_EQ(qp.set_warm_start(ref.results().active_set), QpStatus::solved);
+  ASSERT_EQ(solve(qp, b), QpStatus::solved);
+  ASSERT_GT(qp.results().active_set_changes, 0);
+  ASSERT_EQ(solve(qp, a), QpStatus::solved);  // back to a: from the given set, not b's
+  EXPECT_EQ(qp.results().active_set_changes, 0);
+  EXPECT_LE(max_abs_diff(qp.results().z, ref.results().z), 1e-12);
 }
 
 TEST_F(DenseQpTest, WarmStartFromANearbyQpIsCheaperThanCold) {
@@ -925,6 +1049,7 @@ struct AllocationGuard {
 
 TEST_F(DenseQpTest, AllocationGuardCatchesAllocations) {
   // The guard used below can fail: an Eigen allocation and an operator new are both seen.
+  dense_qp_test::assert_expected = true;
   AllocationGuard guard;
   Eigen::VectorXd v(16);
   std::vector<int>* w = new std::vector<int>(4);
@@ -934,6 +1059,7 @@ TEST_F(DenseQpTest, AllocationGuardCatchesAllocations) {
   delete w;
   v.setZero();
   dense_qp_test::eigen_assert_failures -= guard.eigen_allocations();  // expected, not a failure
+  dense_qp_test::assert_expected = false;
 }
 
 TEST_F(DenseQpTest, NoHeapAllocationInSetMatricesAndSolve) {

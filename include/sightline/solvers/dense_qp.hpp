@@ -397,6 +397,7 @@ class DenseQp {
     for (int j = 0; j < q_; ++j) state_[act_idx_[j]] = 0;
     q_ = 0;
     J_ = J0_;
+    factor_is_given_ = false;
   }
 
   // Rebuilds the factorisation of the current working set for new matrices, in the same order,
@@ -603,7 +604,8 @@ class DenseQp {
       res.active_set[k] = act_eq_[j] != 0 ? (y > 0.0 ? 1 : -1) : act_side_[j];
     }
     res.dual_residual = hz_.lpNorm<Eigen::Infinity>();
-    if (m_ > 0) cz_.noalias() = Ct_.transpose() * z_;
+    // A solved run ends on a violation check of this very z, which left C z in cz_.
+    if (m_ > 0 && status != QpStatus::solved) cz_.noalias() = Ct_.transpose() * z_;
     double viol = 0.0;
     for (int k = 0; k < n_ + m_; ++k) {
       const double val = k < n_ ? z_[k] : cz_[k - n_];
