@@ -146,6 +146,8 @@ class DenseQp {
   /// Preparation: stores and factorises H = L L' and C, then refactorises the working set the
   /// next solve will start from. solved on success; not_convex when the Cholesky fails;
   /// invalid_input on wrong dimensions (H n x n, C m x n), non-finite entries or asymmetric H.
+  /// Pass column-major storage (MatrixXd, fixed-size matrices, blocks): anything else makes
+  /// Eigen::Ref build a temporary, which allocates.
   QpStatus set_matrices(const MatRef& H, const MatRef& C) {
     const auto t0 = std::chrono::steady_clock::now();
     const QpStatus status = load_matrices(H, C);
