@@ -48,10 +48,6 @@ install_missing_packages() {
 jobs="$(nproc)"
 
 demo() {
-  if [[ ! -f examples/quickstart.cpp ]]; then
-    echo "quickstart: examples/quickstart.cpp is not in this checkout yet; nothing to run" >&2
-    exit 1
-  fi
   cmake -S . -B build -DCMAKE_BUILD_TYPE=Release -DSIGHTLINE_BUILD_EXAMPLES=ON
   cmake --build build --target sightline_quickstart -j"${jobs}"
   ./build/examples/sightline_quickstart

@@ -11,14 +11,14 @@ endfunction()
 # A user-defined cost term through AutoDiffCost, checked by the derivative checker.
 sightline_add_example(sightline_custom_cost custom_cost.cpp)
 
-# The closed-loop demo that `bash cmake/quickstart.sh demo` builds and runs (reserved: the
-# target appears once examples/quickstart.cpp exists).
-if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/quickstart.cpp)
-  sightline_add_example(sightline_quickstart quickstart.cpp)
-endif()
+# The closed-loop demo that `bash cmake/quickstart.sh demo` builds and runs.
+sightline_add_example(sightline_quickstart quickstart.cpp)
 
 if(SIGHTLINE_BUILD_TESTS AND (NOT DEFINED BUILD_TESTING OR BUILD_TESTING))
   # Exits non-zero when a derivative check fails.
   add_test(NAME example.custom_cost COMMAND sightline_custom_cost)
   set_tests_properties(example.custom_cost PROPERTIES LABELS "example")
+  # The demo flight: exits non-zero if the goal is missed or a step did not solve.
+  add_test(NAME example.quickstart COMMAND sightline_quickstart)
+  set_tests_properties(example.quickstart PROPERTIES LABELS "example")
 endif()
