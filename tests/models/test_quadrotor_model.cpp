@@ -1,4 +1,5 @@
-#define EIGEN_RUNTIME_NO_MALLOC
+#include "support/allocation_counter.hpp"  // first: before anything includes Eigen
+
 #include <gtest/gtest.h>
 
 #include <random>
@@ -124,10 +125,11 @@ TEST(Rk4, DoesNotAllocate) {
   M::State x = M::State::Constant(0.1), xn;
   M::StateJacobian A;
   M::InputJacobian B;
-  Eigen::internal::set_is_malloc_allowed(false);
+  sightline_test::AllocationCounter counter;
   rk.integrate(m, x, m.hover_input(), 0.2, xn, A, B);
   rk.integrate(m, x, m.hover_input(), 0.2, xn);
-  Eigen::internal::set_is_malloc_allowed(true);
+  counter.stop();
+  EXPECT_EQ(counter.eigen() + counter.news(), 0);
   EXPECT_TRUE(xn.allFinite());
 }
 

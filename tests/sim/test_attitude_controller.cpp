@@ -1,13 +1,4 @@
-// Must precede every include that pulls in Eigen: the run-time malloc guard, and an
-// eigen_assert that reports (Release defines NDEBUG, which would silence Eigen's own).
-#define EIGEN_RUNTIME_NO_MALLOC
-namespace sightline_test {
-void eigen_assert_failed(const char* expr, const char* file, int line);
-}
-#define eigen_assert(x) \
-  do {                  \
-    if (!(x)) ::sightline_test::eigen_assert_failed(#x, __FILE__, __LINE__); \
-  } while (false)
+#include "support/allocation_counter.hpp"  // first: before anything includes Eigen
 
 #include <atomic>
 #include <cmath>
@@ -24,49 +15,10 @@ void eigen_assert_failed(const char* expr, const char* file, int line);
 #include "sightline/sim/attitude_controller.hpp"
 #include "sightline/sim/multirotor_plant.hpp"
 
-// ---- Allocation guard: Eigen's run-time check plus a counting global operator new ----
-namespace {
-std::atomic<long> g_eigen_assert_failures{0};
-std::atomic<long> g_news{0};
-std::atomic<bool> g_count_news{false};
-}  // namespace
-
-void sightline_test::eigen_assert_failed(const char* expr, const char* file, int line) {
-  ++g_eigen_assert_failures;
-  std::fprintf(stderr, "eigen_assert failed: %s (%s:%d)\n", expr, file, line);
-}
-
-// GCC pairs the inlined malloc/free of this replacement with new/delete and warns falsely.
-#pragma GCC diagnostic push
-#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
-void* operator new(std::size_t n) {
-  if (g_count_news.load()) ++g_news;
-  if (void* p = std::malloc(n == 0 ? 1 : n)) return p;
-  throw std::bad_alloc();
-}
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
-#pragma GCC diagnostic pop
-
 namespace {
 
-class AllocationCounter {
- public:
-  AllocationCounter() : eigen0_(g_eigen_assert_failures.load()), new0_(g_news.load()) {
-    Eigen::internal::set_is_malloc_allowed(false);
-    g_count_news = true;
-  }
-  ~AllocationCounter() { stop(); }
-  void stop() {
-    g_count_news = false;
-    Eigen::internal::set_is_malloc_allowed(true);
-  }
-  [[nodiscard]] long eigen() const { return g_eigen_assert_failures.load() - eigen0_; }
-  [[nodiscard]] long news() const { return g_news.load() - new0_; }
-
- private:
-  long eigen0_, new0_;
-};
+using sightline_test::AllocationCounter;
+using sightline_test::g_eigen_assert_failures;
 
 using sightline::AttitudeController;
 using sightline::AttitudeControllerOutput;

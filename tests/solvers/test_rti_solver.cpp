@@ -1,22 +1,11 @@
 // Properties of the RTI SQP (issue: the OCP and its solvers): LQ in one iteration, agreement
 // with Ipopt on the same NLP, zero-change warm start, the failure policy, no allocation,
 // thread independence.
-#include <atomic>
-#include <cstdlib>
-#include <new>
-#include <stdexcept>
-
-// Eigen's allocation guard asserts through eigen_assert, which Release builds compile out:
-// count its failures instead, so the guard works in every build type.
-static std::atomic<int> g_eigen_assert_failures{0};
-#define eigen_assert(x)                                   \
-  do {                                                    \
-    if (!(x)) g_eigen_assert_failures.fetch_add(1);       \
-  } while (false)
-#define EIGEN_RUNTIME_NO_MALLOC
+#include "support/allocation_counter.hpp"  // first: before anything includes Eigen
 
 #include <gtest/gtest.h>
 
+#include <optional>
 #include <random>
 #include <thread>
 #include <vector>
@@ -29,21 +18,6 @@ static std::atomic<int> g_eigen_assert_failures{0};
 #if SIGHTLINE_HAS_IPOPT
 #include "sightline/solvers/ipopt_solver.hpp"
 #endif
-
-// Every operator new in this binary is counted while g_count_new is set.
-static std::atomic<bool> g_count_new{false};
-static std::atomic<int> g_new_calls{0};
-// GCC pairs the inlined malloc/free of this replacement with new/delete and warns falsely.
-#pragma GCC diagnostic push
-#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
-void* operator new(std::size_t n) {
-  if (g_count_new.load()) g_new_calls.fetch_add(1);
-  if (void* p = std::malloc(n ? n : 1)) return p;
-  throw std::bad_alloc();
-}
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
-#pragma GCC diagnostic pop
 
 namespace sightline {
 namespace {
@@ -302,21 +276,19 @@ TEST(RtiSolver, BadSetterInputThrowsNamingTheFieldAndChangesNothing) {
 
 // ------------------------------------------------------------------ closed loop, allocation, threads
 /// Flies the model itself at 100 Hz with one RTI per step; returns the commands.
-std::vector<Input> fly(Solver& rti, M::State x, int steps, bool count_allocations = false) {
+std::vector<Input> fly(Solver& rti, M::State x, int steps, long* allocations = nullptr) {
   std::vector<Input> commands;
   commands.reserve(static_cast<std::size_t>(steps));
   const Rk4<M> plant;
   const M model;
   for (int i = 0; i < steps; ++i) {
-    if (count_allocations) {
-      Eigen::internal::set_is_malloc_allowed(false);
-      g_count_new = true;
-    }
+    std::optional<sightline_test::AllocationCounter> counter;
+    if (allocations) counter.emplace();
     const Input u = rti.feedback(x).command;
     rti.prepare();
-    if (count_allocations) {
-      g_count_new = false;
-      Eigen::internal::set_is_malloc_allowed(true);
+    if (counter) {
+      counter->stop();
+      *allocations += counter->eigen() + counter->news();
     }
     commands.push_back(u);
     plant.integrate(model, x, u, 0.01, x);
@@ -354,17 +326,18 @@ TEST(RtiSolver, PrepareAndFeedbackDoNotAllocate) {
   for (int i = 0; i < 3; ++i) ocp.add_obstacle(in.ocp.environment().obstacles[i]);
   Solver rti(ocp);
   fly(rti, in.x0, 5);  // first steps: initialisation
-  g_new_calls = 0;
-  g_eigen_assert_failures = 0;
-  fly(rti, in.x0, 50, true);
-  EXPECT_EQ(g_new_calls.load(), 0);
-  EXPECT_EQ(g_eigen_assert_failures.load(), 0);
-  // The guard itself works: an allocation under it is seen.
-  Eigen::internal::set_is_malloc_allowed(false);
+  long allocations = 0;
+  fly(rti, in.x0, 50, &allocations);
+  EXPECT_EQ(allocations, 0);
+  // The guard itself works: an Eigen allocation and an operator new under it are both seen.
+  sightline_test::AllocationCounter counter;
   Eigen::VectorXd v(100);
-  Eigen::internal::set_is_malloc_allowed(true);
-  EXPECT_GT(g_eigen_assert_failures.load(), 0);
-  EXPECT_EQ(v.size(), 100);
+  auto* w = new std::vector<int>(10);
+  counter.stop();
+  EXPECT_EQ(counter.eigen(), 1);
+  EXPECT_GE(counter.news(), 1);
+  EXPECT_EQ(v.size() + static_cast<Eigen::Index>(w->size()), 110);
+  delete w;
 }
 
 TEST(RtiSolver, TwoInstancesOnTwoThreadsMatchSequentialRuns) {
