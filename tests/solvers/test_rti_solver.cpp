@@ -235,6 +235,38 @@ TEST(RtiSolver, ObstacleInsideTheEllipsoidHardModeFallsBackAndRecovers) {
   expect_safe(rti, next.command);
 }
 
+TEST(RtiSolver, IpoptFallbackAnswersWhenTheQpFails) {
+#if !SIGHTLINE_HAS_IPOPT
+  GTEST_SKIP() << "built without Ipopt";
+#else
+  Instance in = random_instance(6, 1);
+  RtiSettings rs;
+  rs.ipopt_fallback = true;
+  rs.ipopt_fallback_budget_s = 1.0;  // generous: this test checks the chain, not the timing
+  rs.qp.max_iterations = 1;          // forces the QP to fail from a cold start
+  Solver rti(in.ocp, rs);
+  const auto s = rti.feedback(in.x0);
+  EXPECT_EQ(s.status, SolverStatus::qp_failed) << to_string(s.status);
+  EXPECT_EQ(s.source, CommandSource::fallback_solver);
+  expect_safe(rti, s.command);
+  // Ipopt's solution is now the trajectory: it is dynamically consistent, and it is what a
+  // converged SQP finds (same NLP) up to Ipopt's tolerance.
+  RtiSettings full;
+  full.tolerance = 1e-7;
+  Solver sqp(in.ocp, full);
+  ASSERT_EQ(sqp.solve(in.x0).status, SolverStatus::solved);
+  EXPECT_LT((rti.inputs()[0] - sqp.inputs()[0]).cwiseAbs().maxCoeff(), 1e-2);
+  // Without the fallback the same failure gives the last plan or hover.
+  RtiSettings plain = rs;
+  plain.ipopt_fallback = false;
+  Solver rti2(in.ocp, plain);
+  const auto s2 = rti2.feedback(in.x0);
+  EXPECT_EQ(s2.source, CommandSource::hover);
+  expect_safe(rti2, s2.command);
+  EXPECT_THROW(Solver(in.ocp, RtiSettings{.ipopt_fallback_budget_s = 0.0}), InvalidArgument);
+#endif
+}
+
 TEST(RtiSolver, NonFiniteStateIsRejectedWithoutTouchingTheSolver) {
   const Instance in = random_instance(4, 1);
   Solver a(in.ocp), b(in.ocp);

@@ -8,18 +8,25 @@
 //    and a wall-clock budget.
 //  - Warm start: the trajectory is shifted by the control period between steps (one node when
 //    the control period equals dt) and the QP starts from the previous active set.
-//  - Failure policy (docs/solver.md): the QP's solution if it solved; else the last good plan
-//    advanced in time; else hover. The command is always finite and inside the input bounds.
+//  - Failure policy (docs/solver.md): the QP's solution if it solved; else, when enabled, Ipopt
+//    on the full NLP within a CPU-time budget; else the last good plan advanced in time; else
+//    hover. The command is always finite and inside the input bounds.
 
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <memory>
 #include <vector>
 
+#include "sightline/config.hpp"
 #include "sightline/ocp/ocp.hpp"
 #include "sightline/solvers/condensing.hpp"
 #include "sightline/solvers/dense_qp.hpp"
 #include "sightline/solvers/solver_status.hpp"
+#if SIGHTLINE_HAS_IPOPT
+#include "sightline/solvers/ipopt_solver.hpp"
+#include "sightline/solvers/ocp_nlp.hpp"
+#endif
 
 namespace sightline {
 
@@ -36,6 +43,10 @@ struct RtiSettings {
   int max_backtracks = 30;           ///< backtracks before the step is taken anyway [-]
   double levenberg_marquardt = 1e-8; ///< added to the condensed Hessian's input diagonal [-]
   DenseQpSettings qp{};              ///< the dense QP's settings
+  /// Failure policy: try Ipopt on the full NLP when the QP fails (needs a build with Ipopt;
+  /// off by default because it allocates and takes milliseconds; the nominal path does not).
+  bool ipopt_fallback = false;
+  double ipopt_fallback_budget_s = 0.004;  ///< CPU-time limit of one fallback solve [s]
 
   void validate() const {
     check::non_negative("RtiSettings.control_period", control_period);
@@ -49,6 +60,9 @@ struct RtiSettings {
     if (max_backtracks < 0)
       throw InvalidArgument("RtiSettings.max_backtracks", fmt::format("{}", max_backtracks), "must be >= 0");
     check::non_negative("RtiSettings.levenberg_marquardt", levenberg_marquardt);
+    check::positive("RtiSettings.ipopt_fallback_budget_s", ipopt_fallback_budget_s);
+    if (ipopt_fallback && !SIGHTLINE_HAS_IPOPT)
+      throw InvalidArgument("RtiSettings.ipopt_fallback", "true", "needs Sightline built with Ipopt");
     qp.validate();
   }
 };
@@ -103,6 +117,15 @@ class RtiSolver {
     z_.setZero(n);
     resid_.setZero(n);
     sl_.setZero();
+#if SIGHTLINE_HAS_IPOPT
+    if (s_.ipopt_fallback) {
+      IpoptSettings is;
+      is.tolerance = 1e-6;
+      is.acceptable_tolerance = 1e-4;
+      is.max_cpu_time_s = s_.ipopt_fallback_budget_s;
+      ipopt_ = std::make_unique<IpoptSolver>(is);
+    }
+#endif
   }
 
   [[nodiscard]] OcpT& ocp() noexcept { return ocp_; }
@@ -187,7 +210,7 @@ class RtiSolver {
     } else {
       sum_.status = qs == QpStatus::primal_infeasible ? SolverStatus::infeasible : SolverStatus::qp_failed;
       recover_after_failure(x0);
-      fall_back();
+      if (!fallback_solve(x0)) fall_back();
     }
     sum_.timing.total_us = us_since(t0);
     return sum_;
@@ -251,7 +274,7 @@ class RtiSolver {
       ocp_.set_last_input(sum_.command);
     } else {
       recover_after_failure(x0);
-      fall_back();
+      if (!fallback_solve(x0)) fall_back();
     }
     sum_.timing.total_us = us_since(t0);
     return sum_;
@@ -496,6 +519,37 @@ class RtiSolver {
     qp_.reset();
   }
 
+  /// The failure policy's second stage: Ipopt on the full NLP from the current trajectory. On
+  /// success its solution becomes the trajectory (the next RTI continues from it).
+  bool fallback_solve(const State& x0) {
+#if SIGHTLINE_HAS_IPOPT
+    if (!ipopt_) return false;
+    try {
+      OcpNlp<OcpT> nlp(ocp_, x0, x_, u_);
+      const IpoptResult r = ipopt_->solve(nlp);
+      if (!r.converged() || !r.w.allFinite()) return false;
+      nlp.unpack(r.w, xt_, ut_);
+      std::swap(x_, xt_);
+      std::swap(u_, ut_);
+      xt_ = x_;  // keep the scratch trajectories sized
+      ut_ = u_;
+      sl_ = r.w.template tail<ns>();
+    } catch (const std::exception&) {
+      return false;  // e.g. bad_alloc: the plan/hover stages still answer
+    }
+    qp_.reset();
+    sum_.command = clamp_input(0, u_[0]);
+    sum_.source = CommandSource::fallback_solver;
+    step_pending_ = false;
+    record_plan();
+    ocp_.set_last_input(sum_.command);
+    return true;
+#else
+    (void)x0;
+    return false;
+#endif
+  }
+
   /// The failure policy's command: the last good plan at its current age, else hover.
   void fall_back() {
     const double pos = plan_age_ / ocp_.dt();
@@ -532,6 +586,9 @@ class RtiSolver {
   bool initialized_ = false;
   bool prepared_ = false;
   bool step_pending_ = false;
+#if SIGHTLINE_HAS_IPOPT
+  std::unique_ptr<IpoptSolver> ipopt_;
+#endif
 };
 
 }  // namespace sightline
