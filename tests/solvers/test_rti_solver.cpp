@@ -345,6 +345,14 @@ TEST(RtiSolver, ClosedLoopReachesTheGoalAroundObstacles) {
   }
   const Vector3 goal = rti.ocp().term<NavigationCost>().reference(0).head<3>();
   EXPECT_LT((x.head<3>() - goal).norm(), 0.3);
+  // feedback() reports the KKT figures of its linearisation point: near hover at the goal the
+  // warm-started trajectory is nearly consistent and nearly stationary.
+  const auto& last = rti.feedback(x);
+  EXPECT_GT(last.objective, 0.0);
+  EXPECT_NEAR(last.objective, rti.objective(), 1e-9 * last.objective);
+  EXPECT_LT(last.defect, 1e-3);
+  EXPECT_LT(last.stationarity, 1.0);
+  EXPECT_LE(last.constraint_violation, 1e-6);
   EXPECT_GT(min_q, 0.8);  // stayed (about) outside the safety ellipsoid
 }
 

@@ -77,9 +77,10 @@ struct RtiSummary {
   int sqp_iterations = 0;        ///< QPs solved in this call
   int qp_iterations = 0;         ///< active-set iterations, summed
   int active_set_changes = 0;    ///< active-set changes, summed
-  // The KKT figures below are computed by solve() only (feedback() leaves them 0: computing
-  // them would cost a second linearisation inside the latency-critical phase).
-  double objective = 0.0;        ///< NLP objective at the returned trajectory
+  // KKT figures. solve(): at the returned trajectory, with the last QP's multipliers.
+  // feedback(): at the trajectory this step's QP was linearised at (computed in prepare(), so
+  // they cost the feedback phase nothing), stationarity with the previous QP's multipliers.
+  double objective = 0.0;        ///< NLP objective (costs plus slack penalties)
   double stationarity = 0.0;     ///< |reduced gradient of the Lagrangian|_inf
   double defect = 0.0;           ///< max |Phi(x_k, u_k) - x_{k+1}|_inf
   double constraint_violation = 0.0;  ///< worst path-row violation beyond its slack
@@ -167,6 +168,7 @@ class RtiSolver {
     }
     shift(s_.control_period / ocp_.dt());
     linearize_and_condense(tm);
+    kkt_at_linearization(prep_kkt_);
     prepared_ = true;
     tm.total_us = us_since(t0);
   }
@@ -196,6 +198,10 @@ class RtiSolver {
     sum_.timing.linearize_us = prep.linearize_us;
     sum_.timing.condense_us = prep.condense_us;
     sum_.timing.expand_us = prep.expand_us;
+    sum_.objective = prep_kkt_.objective;
+    sum_.stationarity = prep_kkt_.stationarity;
+    sum_.defect = prep_kkt_.defect;
+    sum_.constraint_violation = prep_kkt_.constraint_violation;
     prepared_ = false;
     if (qs == QpStatus::solved) {
       dx0_ = dx0;
@@ -483,16 +489,36 @@ class RtiSolver {
     return resid_.cwiseAbs().maxCoeff();
   }
 
+  struct Kkt {
+    double objective = 0.0, stationarity = 0.0, defect = 0.0, constraint_violation = 0.0;
+  };
+
+  /// KKT figures at the current linearisation, from the condenser's data (no re-evaluation).
+  void kkt_at_linearization(Kkt& out) {
+    out.defect = 0.0;
+    for (int k = 0; k < N_; ++k) out.defect = std::max(out.defect, cond_.d[k].cwiseAbs().maxCoeff());
+    out.objective = ocp_.slack_cost(sl_);
+    for (int k = 0; k <= N_; ++k) out.objective += cond_.quad[k].cost;
+    out.constraint_violation = 0.0;
+    for (int k = 1; k <= N_; ++k) {
+      const auto& R = cond_.rows[k];
+      for (int r = 0; r < R.count; ++r) {
+        const double sv = R.slack[r] >= 0 ? sl_[R.slack[r]] : 0.0;
+        out.constraint_violation =
+            std::max({out.constraint_violation, R.lower[r] - sv - R.g[r], R.g[r] - R.upper[r] - sv});
+      }
+    }
+    out.stationarity = stationarity();
+  }
+
   /// Final KKT figures of solve(), at the last linearisation (the returned trajectory).
   void finish_solve() {
-    double defect = 0.0;
-    for (int k = 0; k < N_; ++k) defect = std::max(defect, cond_.d[k].cwiseAbs().maxCoeff());
-    sum_.defect = defect;
-    double viol = 0.0;
-    for (int k = 1; k <= N_; ++k) viol = std::max(viol, ocp_.path_violation(k, x_[k], sl_));
-    sum_.constraint_violation = viol;
-    sum_.stationarity = stationarity();
-    sum_.objective = objective();
+    Kkt k;
+    kkt_at_linearization(k);
+    sum_.objective = k.objective;
+    sum_.stationarity = k.stationarity;
+    sum_.defect = k.defect;
+    sum_.constraint_violation = k.constraint_violation;
     sum_.max_slack = max_slack(sl_);
   }
 
@@ -581,6 +607,7 @@ class RtiSolver {
   State dx0_ = State::Zero();
   Eigen::VectorXd g_, lb_, ub_, cl_, cu_, z_, resid_;
   Summary sum_{};
+  Kkt prep_kkt_{};
   double plan_age_ = 0.0;
   bool plan_valid_ = false;
   bool initialized_ = false;
