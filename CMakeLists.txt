@@ -27,6 +27,7 @@ include(SightlineWarnings)
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(fmt REQUIRED)
+find_package(yaml-cpp REQUIRED)  # scenario files; only src/scenario_io.cpp sees its headers
 if(SIGHTLINE_WITH_IPOPT)
   find_package(PkgConfig REQUIRED)
   pkg_check_modules(IPOPT REQUIRED IMPORTED_TARGET ipopt)

@@ -21,3 +21,7 @@ target_link_libraries(sightline PUBLIC Eigen3::Eigen fmt::fmt)
 set_target_properties(sightline PROPERTIES VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR}.${PROJECT_VERSION_MINOR}
                                            EXPORT_NAME sightline)
 sightline_set_warnings(sightline)
+
+# Scenario files (YAML): the only translation unit that includes yaml-cpp.
+target_sources(sightline PRIVATE scenario_io.cpp)
+target_link_libraries(sightline PRIVATE yaml-cpp)

@@ -1,3 +1,6 @@
 # Tests for include/sightline/sim/
 sightline_add_test(test_multirotor_plant test_multirotor_plant.cpp)
 sightline_add_test(test_attitude_controller test_attitude_controller.cpp)
+# Scenario files: defaults, the shipped paper.yaml, bad files named by key, round trip.
+sightline_add_test(test_scenario test_scenario.cpp)
+target_compile_definitions(test_scenario PRIVATE SIGHTLINE_SCENARIO_DIR="${PROJECT_SOURCE_DIR}/examples/scenarios")
