@@ -1,0 +1,376 @@
+#pragma once
+// A closed-loop experiment as data: vehicle, camera, target, static boxes, goals, the
+// dynamic-obstacle spawner, noise, controller tuning and durations. default_scenario() is the
+// paper's reference scene (PARAMETERS.md); load_scenario() reads the same thing from YAML
+// (src/scenario_io.cpp, the only file that sees yaml-cpp). Protocol: docs/experiments.md.
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <limits>
+#include <numbers>
+#include <stdexcept>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include <fmt/format.h>
+
+#include "sightline/core/camera.hpp"
+#include "sightline/core/environment.hpp"
+#include "sightline/core/error.hpp"
+#include "sightline/core/types.hpp"
+#include "sightline/ocp/ocp.hpp"
+#include "sightline/sim/attitude_controller.hpp"
+#include "sightline/sim/multirotor_plant.hpp"
+
+namespace sightline {
+
+/// An axis-aligned box: the physical shape of an obstacle.
+struct BoxObstacle {
+  std::string name;                      ///< label in logs and plots
+  Vector3 center = Vector3::Zero();      ///< [m] world frame
+  Vector3 size = Vector3::Constant(0.2); ///< [m] full extents along world x, y, z
+};
+
+/// Distance from p to the box's surface [m]; 0 inside.
+[[nodiscard]] inline double box_distance(const Vector3& center, const Vector3& size, const Vector3& p) {
+  return ((p - center).cwiseAbs() - 0.5 * size).cwiseMax(0.0).norm();
+}
+[[nodiscard]] inline double box_distance(const BoxObstacle& b, const Vector3& p) {
+  return box_distance(b.center, b.size, p);
+}
+
+/// The camera as a scenario states it: intrinsics, p_BC, and the pitch that makes R_BC.
+struct CameraSettings {
+  double fx = 448.1;                 ///< [px]
+  double fy = 448.1;                 ///< [px]
+  double cols = 752;                 ///< [px] image width
+  double rows = 480;                 ///< [px] image height
+  double cx = 376.5;                 ///< [px]
+  double cy = 240.5;                 ///< [px]
+  Vector3 p_BC{0.1, 0.055, -0.05};   ///< [m] camera position in the body frame
+  double pitch = 0.21;               ///< [rad] downward pitch of the forward-looking camera
+
+  [[nodiscard]] CameraParams params() const {
+    CameraParams c;
+    c.fx = fx;
+    c.fy = fy;
+    c.cols = cols;
+    c.rows = rows;
+    c.cx = cx;
+    c.cy = cy;
+    c.p_BC = p_BC;
+    c.R_BC = forward_camera_rotation(pitch);
+    return c;
+  }
+};
+
+struct TargetSettings {
+  Vector3 position{10.0, 0.0, 1.0};  ///< [m] p_WL, the AprilTag's centre
+  double size = 0.81;                ///< [m] tag edge (plots only)
+};
+
+/// Hover goals: an explicit list, or `count` goals drawn from the flight's seed.
+/// Either way each goal's height and yaw are derived from the target (goal_facing_target).
+struct GoalSettings {
+  std::vector<Vector2> list;         ///< [m] (x, y) of each goal; empty = random sampler
+  int count = 1;                     ///< random goals per flight [-]
+  double x_min = -5.0, x_max = 5.0;  ///< [m] sampler range of x
+  double y_min = -3.0, y_max = 3.0;  ///< [m] sampler range of y
+  double obstacle_margin = 0.5;      ///< [m] samples closer than this to a box are redrawn
+  bool start_at_random_goal = false; ///< hover-to-hover: start hovering at one more sampled goal
+  double period = 10.0;              ///< [s] time given to each goal before the next one
+  double reach_tolerance = 0.3;      ///< [m] a goal is reached within this distance
+};
+
+/// How the dynamic obstacle's direction is drawn.
+enum class DirectionRule {
+  sphere,           ///< uniform on the unit sphere, times `speed`
+  per_axis,         ///< each axis uniform in [-speed, speed] (the reference implementation)
+  towards_vehicle,  ///< straight at the vehicle's position at the spawn, times `speed`
+};
+
+[[nodiscard]] constexpr std::string_view to_string(DirectionRule r) noexcept {
+  switch (r) {
+    case DirectionRule::sphere: return "sphere";
+    case DirectionRule::per_axis: return "per_axis";
+    case DirectionRule::towards_vehicle: return "towards_vehicle";
+  }
+  return "unknown";
+}
+
+/// The moving cube of the paper's dynamic-obstacle experiments. After each new goal it
+/// appears, to the world and to the controller at once, `delay` seconds later on the
+/// vehicle's currently planned path `lead_time` ahead (plus jitter), then moves at constant
+/// velocity.
+struct DynamicObstacleSettings {
+  bool enabled = false;        ///< spawn at all
+  double delay = 0.2;          ///< [s] after the new goal
+  double speed = 0.4;          ///< [m/s] (per_axis: the bound of each axis)
+  DirectionRule direction = DirectionRule::per_axis;
+  double size = 0.2;           ///< [m] cube edge
+  double lead_time = 1.0;      ///< [s] how far along the planned path it appears
+  double jitter = 0.15;        ///< [m] uniform jitter per axis of the spawn point
+  double min_goal_jump = 0.0;  ///< [m] spawn only when the goal moves at least this far
+  double weight = 50.0;        ///< avoidance-cost weight of this obstacle [-]
+};
+
+/// Zero-mean Gaussian noise, standard deviations.
+struct NoiseSettings {
+  double position = 0.0;   ///< [m] on the position estimate
+  double velocity = 0.0;   ///< [m/s] on the velocity estimate
+  double attitude = 0.0;   ///< [rad] on roll, pitch and yaw estimates
+  double obstacle = 0.02;  ///< [m] on every detected obstacle position, every control step (paper: 2 cm)
+};
+
+/// The NMPC's tuning (defaults: the reference implementation's, PARAMETERS.md).
+struct ControllerTuning {
+  int horizon = 10;                 ///< N [-]
+  double dt = 0.2;                  ///< [s] shooting interval
+  double control_period = 0.01;     ///< [s] 100 Hz
+  int iterations_per_step = 1;      ///< 1: one RTI (prepare + feedback); > 1: SQP capped at this many
+  Vector<9> q_stage = Vector<9>::Constant(100.0);     ///< diag Q on (p, v, roll, pitch, yaw)
+  Vector<9> q_terminal = Vector<9>::Constant(100.0);  ///< diag Q_N
+  Vector<4> r_input{0.0, 100.0, 100.0, 100.0};        ///< diag R on (t, roll, pitch, yaw rate) commands
+  double perception_h = 7.49;            ///< [1/px] h at stage nodes
+  double perception_h_terminal = 0.3745; ///< [1/px] h at the terminal node
+  Vector<4> u_lb{5.0, -0.45, -0.45, -1.0};  ///< input lower bounds
+  Vector<4> u_ub{20.0, 0.45, 0.45, 1.0};    ///< input upper bounds
+  ConstraintMode obstacle_mode = ConstraintMode::soft;  ///< minimum-distance rows
+  SlackPenalty obstacle_penalty{};                      ///< when soft
+  double d_min = 1.0;                ///< d'Wd >= d_min for every obstacle [-]
+  double static_weight = 5.0;        ///< avoidance-cost weight of each static obstacle [-]
+  EllipsoidShaping shaping{};        ///< how box size, speed and uncertainty shape W
+};
+
+struct DurationSettings {
+  double plant_dt = 0.001;          ///< [s] plant RK4 step (1 kHz) and attitude-controller period
+  double planning_window = 0.5;     ///< [s] steps after a new goal labelled "planning"
+  double emergency_window = 0.5;    ///< [s] steps after the dynamic obstacle appears labelled "emergency"
+};
+
+struct VehicleSettings {
+  MultirotorParams params{};            ///< the plant (RotorS firefly)
+  AttitudeControllerParams attitude{};  ///< the low-level controller's gains
+  double body_radius = 0.32;            ///< [m] collision sphere
+  Vector3 start{1.0, 0.0, 0.1};         ///< [m] hover start (unless goals.start_at_random_goal)
+  double start_yaw = 0.0;               ///< [rad]
+};
+
+struct Scenario {
+  std::string name = "paper";
+  std::uint64_t seed = 1;   ///< base seed of goals, spawns and noise
+  VehicleSettings vehicle{};
+  CameraSettings camera{};
+  TargetSettings target{};
+  std::vector<BoxObstacle> obstacles;
+  GoalSettings goals{};
+  DynamicObstacleSettings dynamic_obstacle{};
+  NoiseSettings noise{};
+  ControllerTuning controller{};
+  DurationSettings durations{};
+
+  /// Throws InvalidArgument naming the bad key by its YAML path (e.g. "vehicle.body_radius").
+  void validate() const;
+};
+
+/// The paper's reference scene: two poles, two bars, the target at (10, 0, 1), start near
+/// (1, 0, 0.1), one random goal per 10 s, no dynamic obstacle, 2 cm detection noise.
+[[nodiscard]] inline Scenario default_scenario() {
+  Scenario s;
+  s.obstacles = {{"pole_left", Vector3(1.0, 0.45, 2.0), Vector3(0.15, 0.15, 4.0)},
+                 {"pole_right", Vector3(2.0, -0.45, 2.0), Vector3(0.15, 0.15, 4.0)},
+                 {"bar_low", Vector3(1.5, 0.0, 2.6), Vector3(0.15, 3.0, 0.15)},
+                 {"bar_high", Vector3(1.5, 0.0, 3.7), Vector3(0.15, 3.0, 0.15)}};
+  return s;
+}
+
+/// A bad scenario file: what() is "<file>: <key>: <what was expected, and what was found>".
+class ScenarioError : public std::runtime_error {
+ public:
+  ScenarioError(std::string file, std::string key, const std::string& message)
+      : std::runtime_error(message), file_(std::move(file)), key_(std::move(key)) {}
+  [[nodiscard]] const std::string& file() const noexcept { return file_; }
+  /// Dotted YAML path of the offending key ("" when the file itself is unreadable).
+  [[nodiscard]] const std::string& key() const noexcept { return key_; }
+
+ private:
+  std::string file_, key_;
+};
+
+/// Reads a YAML scenario. Keys left out keep default_scenario()'s values; an unknown key, a
+/// wrong type or an out-of-range value throws ScenarioError naming the file and the key.
+/// Returns only a complete, validated scenario.
+[[nodiscard]] Scenario load_scenario(const std::string& path);
+/// The same from a string; `origin` names it in messages.
+[[nodiscard]] Scenario parse_scenario(const std::string& yaml, const std::string& origin = "<string>");
+/// Every field, with units in comments; parse_scenario(to_yaml(s)) reproduces s exactly.
+[[nodiscard]] std::string to_yaml(const Scenario& s);
+
+/// A hover pose.
+struct Goal {
+  Vector3 position = Vector3::Zero();  ///< [m]
+  double yaw = 0.0;                    ///< [rad]
+};
+
+/// The goal at (x, y) from which the level vehicle's pitched-down camera looks at the target:
+/// yaw = atan2 of the horizontal offset, height = target height + horizontal distance * tan(pitch).
+[[nodiscard]] inline Goal goal_facing_target(const Vector2& xy, const Vector3& target, double camera_pitch) {
+  Goal g;
+  const Vector2 off = target.head<2>() - xy;
+  g.position = Vector3(xy.x(), xy.y(), target.z() + off.norm() * std::tan(camera_pitch));
+  g.yaw = std::atan2(off.y(), off.x());
+  return g;
+}
+
+/// Deterministic random numbers, identical on every platform and thread count:
+/// SplitMix64 bits, 53-bit uniforms, Box-Muller normals (no std::*_distribution).
+class Rng {
+ public:
+  explicit Rng(std::uint64_t seed) : state_(seed) {}
+  std::uint64_t next() {
+    std::uint64_t z = (state_ += 0x9E3779B97F4A7C15ULL);
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
+    return z ^ (z >> 31);
+  }
+  /// Uniform in [0, 1).
+  double uniform() { return static_cast<double>(next() >> 11) * 0x1.0p-53; }
+  double uniform(double lo, double hi) { return lo + (hi - lo) * uniform(); }
+  /// Standard normal.
+  double normal() {
+    if (has_spare_) {
+      has_spare_ = false;
+      return spare_;
+    }
+    const double u1 = 1.0 - uniform();  // (0, 1]
+    const double u2 = uniform();
+    const double r = std::sqrt(-2.0 * std::log(u1));
+    spare_ = r * std::sin(2.0 * std::numbers::pi * u2);
+    has_spare_ = true;
+    return r * std::cos(2.0 * std::numbers::pi * u2);
+  }
+  /// Seed of stream `index` derived from `base` (flights, rows).
+  [[nodiscard]] static std::uint64_t derive(std::uint64_t base, std::uint64_t index) {
+    Rng r(base ^ (0xD1B54A32D192ED03ULL * (index + 1)));
+    return r.next();
+  }
+
+ private:
+  std::uint64_t state_;
+  double spare_ = 0.0;
+  bool has_spare_ = false;
+};
+
+/// One goal from the sampler: x ~ U[x_min, x_max], y ~ U[y_min, y_max], redrawn while the
+/// goal position is closer than obstacle_margin to any box (at most 1000 draws).
+[[nodiscard]] inline Goal sample_goal(const Scenario& s, Rng& rng) {
+  for (int attempt = 0; attempt < 1000; ++attempt) {
+    const Vector2 xy(rng.uniform(s.goals.x_min, s.goals.x_max), rng.uniform(s.goals.y_min, s.goals.y_max));
+    const Goal g = goal_facing_target(xy, s.target.position, s.camera.pitch);
+    bool clear = true;
+    for (const BoxObstacle& b : s.obstacles) clear = clear && box_distance(b, g.position) >= s.goals.obstacle_margin;
+    if (clear) return g;
+  }
+  throw InvalidArgument("goals", "(sampler)", "no goal clear of the obstacles in 1000 draws");
+}
+
+// ------------------------------------------------------------------ validation
+inline void Scenario::validate() const {
+  const MultirotorParams& v = vehicle.params;
+  check::positive("vehicle.mass", v.mass);
+  check::positive("vehicle.inertia", v.inertia);
+  check::positive("vehicle.arm_length", v.arm_length);
+  check::finite("vehicle.rotor0_angle", v.rotor0_angle);
+  check::positive("vehicle.thrust_constant", v.thrust_constant);
+  check::positive("vehicle.moment_constant", v.moment_constant);
+  check::positive("vehicle.max_rotor_speed", v.max_rotor_speed);
+  check::positive("vehicle.motor_time_constant_up", v.motor_time_constant_up);
+  check::positive("vehicle.motor_time_constant_down", v.motor_time_constant_down);
+  if (!(v.hover_rotor_speed() < v.max_rotor_speed))
+    throw InvalidArgument("vehicle.max_rotor_speed", fmt::format("{}", v.max_rotor_speed),
+                          fmt::format("must exceed the hover rotor speed {} (the vehicle cannot hover)",
+                                      v.hover_rotor_speed()));
+  const AttitudeControllerParams& a = vehicle.attitude;
+  check::positive("vehicle.attitude.command_gain", a.command_gain);
+  check::positive("vehicle.attitude.roll_pitch_kp", a.roll_pitch_kp);
+  check::positive("vehicle.attitude.roll_pitch_kd", a.roll_pitch_kd);
+  check::positive("vehicle.attitude.yaw_rate_kp", a.yaw_rate_kp);
+  check::positive("vehicle.body_radius", vehicle.body_radius);
+  check::finite("vehicle.start", vehicle.start);
+  check::finite("vehicle.start_yaw", vehicle.start_yaw);
+  check::positive("camera.fx", camera.fx);
+  check::positive("camera.fy", camera.fy);
+  check::positive("camera.cols", camera.cols);
+  check::positive("camera.rows", camera.rows);
+  check::finite("camera.cx", camera.cx);
+  check::finite("camera.cy", camera.cy);
+  check::finite("camera.p_BC", camera.p_BC);
+  check::in_range("camera.pitch", camera.pitch, -1.5, 1.5);
+  check::finite("target.position", target.position);
+  check::positive("target.size", target.size);
+  check::at_most("obstacles", static_cast<long>(obstacles.size()) + (dynamic_obstacle.enabled ? 1 : 0),
+                 kMaxObstacles);
+  for (std::size_t i = 0; i < obstacles.size(); ++i) {
+    check::finite(fmt::format("obstacles[{}].center", i), obstacles[i].center);
+    check::positive(fmt::format("obstacles[{}].size", i), obstacles[i].size);
+  }
+  if (goals.count < 1) throw InvalidArgument("goals.count", fmt::format("{}", goals.count), "must be >= 1");
+  for (std::size_t i = 0; i < goals.list.size(); ++i) check::finite(fmt::format("goals.list[{}]", i), goals.list[i]);
+  check::finite("goals.x_range", goals.x_min);
+  check::finite("goals.y_range", goals.y_min);
+  if (!(goals.x_max >= goals.x_min))
+    throw InvalidArgument("goals.x_range", fmt::format("[{}, {}]", goals.x_min, goals.x_max), "must be [min, max] with min <= max");
+  if (!(goals.y_max >= goals.y_min))
+    throw InvalidArgument("goals.y_range", fmt::format("[{}, {}]", goals.y_min, goals.y_max), "must be [min, max] with min <= max");
+  check::non_negative("goals.obstacle_margin", goals.obstacle_margin);
+  check::positive("goals.period", goals.period);
+  check::positive("goals.reach_tolerance", goals.reach_tolerance);
+  check::non_negative("dynamic_obstacle.delay", dynamic_obstacle.delay);
+  check::non_negative("dynamic_obstacle.speed", dynamic_obstacle.speed);
+  check::positive("dynamic_obstacle.size", dynamic_obstacle.size);
+  check::non_negative("dynamic_obstacle.lead_time", dynamic_obstacle.lead_time);
+  check::non_negative("dynamic_obstacle.jitter", dynamic_obstacle.jitter);
+  check::non_negative("dynamic_obstacle.min_goal_jump", dynamic_obstacle.min_goal_jump);
+  check::non_negative("dynamic_obstacle.weight", dynamic_obstacle.weight);
+  check::non_negative("noise.position", noise.position);
+  check::non_negative("noise.velocity", noise.velocity);
+  check::non_negative("noise.attitude", noise.attitude);
+  check::non_negative("noise.obstacle", noise.obstacle);
+  const ControllerTuning& c = controller;
+  if (c.horizon < 1 || c.horizon > 100)
+    throw InvalidArgument("controller.horizon", fmt::format("{}", c.horizon), "must lie in [1, 100]");
+  check::positive("controller.dt", c.dt);
+  check::positive("controller.control_period", c.control_period);
+  if (c.iterations_per_step < 1 || c.iterations_per_step > 100)
+    throw InvalidArgument("controller.iterations_per_step", fmt::format("{}", c.iterations_per_step),
+                          "must lie in [1, 100]");
+  check::non_negative("controller.q_stage", c.q_stage);
+  check::non_negative("controller.q_terminal", c.q_terminal);
+  check::non_negative("controller.r_input", c.r_input);
+  check::non_negative("controller.perception_h", c.perception_h);
+  check::non_negative("controller.perception_h_terminal", c.perception_h_terminal);
+  check::finite("controller.u_lb", c.u_lb);
+  check::finite("controller.u_ub", c.u_ub);
+  for (int i = 0; i < 4; ++i)
+    if (!(c.u_lb[i] <= c.u_ub[i]))
+      throw InvalidArgument(fmt::format("controller.u_lb[{}]", i), fmt::format("{}", c.u_lb[i]),
+                            fmt::format("must not exceed controller.u_ub[{}] = {}", i, c.u_ub[i]));
+  check::non_negative("controller.obstacle_penalty.l1", c.obstacle_penalty.l1);
+  check::positive("controller.obstacle_penalty.l2", c.obstacle_penalty.l2);
+  check::positive("controller.d_min", c.d_min);
+  check::non_negative("controller.static_weight", c.static_weight);
+  check::positive("controller.shaping.box_scale", c.shaping.box_scale);
+  check::non_negative("controller.shaping.body_radius", c.shaping.body_radius);
+  check::non_negative("controller.shaping.uncertainty_gain", c.shaping.uncertainty_gain);
+  check::non_negative("controller.shaping.velocity_time", c.shaping.velocity_time);
+  check::positive("durations.plant_dt", durations.plant_dt);
+  if (durations.plant_dt > c.control_period)
+    throw InvalidArgument("durations.plant_dt", fmt::format("{}", durations.plant_dt),
+                          "must not exceed controller.control_period");
+  check::non_negative("durations.planning_window", durations.planning_window);
+  check::non_negative("durations.emergency_window", durations.emergency_window);
+}
+
+}  // namespace sightline

@@ -1,0 +1,467 @@
+// Scenario files: the only translation unit that includes yaml-cpp. Every key is checked
+// against a closed list, every value against its type, then Scenario::validate() checks the
+// ranges; any failure throws ScenarioError "<file>:<line>: <key>: expected ..., got ...".
+#include <algorithm>
+#include <fstream>
+#include <initializer_list>
+#include <sstream>
+#include <string>
+#include <string_view>
+
+#include <fmt/format.h>
+#include <yaml-cpp/yaml.h>
+
+#include "sightline/sim/scenario.hpp"
+
+namespace sightline {
+namespace {
+
+std::string join(const std::string& path, std::string_view name) {
+  return path.empty() ? std::string(name) : fmt::format("{}.{}", path, name);
+}
+
+std::string describe(const YAML::Node& n) {
+  if (!n.IsDefined() || n.IsNull()) return "nothing (null)";
+  if (n.IsScalar()) return fmt::format("'{}'", n.Scalar());
+  if (n.IsSequence()) return fmt::format("a sequence of {}", n.size());
+  if (n.IsMap()) return "a mapping";
+  return "an unknown node";
+}
+
+class Reader {
+ public:
+  explicit Reader(std::string file) : file_(std::move(file)) {}
+
+  [[noreturn]] void fail(const std::string& key, const YAML::Node& n, std::string_view expected) const {
+    throw ScenarioError(file_, key, fmt::format("{}{}: {}: expected {}, got {}", file_, line(n), key, expected,
+                                                describe(n)));
+  }
+
+  [[noreturn]] void missing(const std::string& key, const YAML::Node& parent, std::string_view expected) const {
+    throw ScenarioError(file_, key, fmt::format("{}{}: {}: missing, expected {}", file_, line(parent), key, expected));
+  }
+
+  /// A mapping whose keys all belong to `allowed`.
+  void mapping(const YAML::Node& n, const std::string& path, std::initializer_list<std::string_view> allowed) const {
+    if (!n.IsMap()) fail(path.empty() ? "(top level)" : path, n, "a mapping");
+    for (const auto& kv : n) {
+      if (!kv.first.IsScalar()) fail(path, kv.first, "a plain key");
+      const std::string k = kv.first.Scalar();
+      bool known = false;
+      for (std::string_view a : allowed) known = known || a == k;
+      if (!known) {
+        std::string list;
+        for (std::string_view a : allowed) list += fmt::format("{}{}", list.empty() ? "" : ", ", a);
+        throw ScenarioError(file_, join(path, k),
+                            fmt::format("{}{}: {}: unknown key (expected one of: {})", file_, line(kv.first),
+                                        join(path, k), list));
+      }
+    }
+  }
+
+  double number(const YAML::Node& n, const std::string& key) const {
+    double v = 0.0;
+    if (!n.IsScalar() || !YAML::convert<double>::decode(n, v)) fail(key, n, "a number");
+    return v;
+  }
+  int integer(const YAML::Node& n, const std::string& key) const {
+    int v = 0;
+    if (!n.IsScalar() || !YAML::convert<int>::decode(n, v)) fail(key, n, "an integer");
+    return v;
+  }
+  std::uint64_t seed(const YAML::Node& n, const std::string& key) const {
+    std::uint64_t v = 0;
+    if (!n.IsScalar() || n.Scalar().empty() || n.Scalar().front() == '-' ||
+        n.Scalar().find_first_not_of("0123456789") != std::string::npos ||
+        !YAML::convert<std::uint64_t>::decode(n, v))
+      fail(key, n, "a non-negative integer");
+    return v;
+  }
+  bool boolean(const YAML::Node& n, const std::string& key) const {
+    bool v = false;
+    if (!n.IsScalar() || !YAML::convert<bool>::decode(n, v)) fail(key, n, "true or false");
+    return v;
+  }
+  std::string text(const YAML::Node& n, const std::string& key) const {
+    if (!n.IsScalar()) fail(key, n, "a string");
+    return n.Scalar();
+  }
+  template <int N>
+  Vector<N> vec(const YAML::Node& n, const std::string& key) const {
+    if (!n.IsSequence() || n.size() != N) fail(key, n, fmt::format("a sequence of {} numbers", N));
+    Vector<N> v;
+    for (int i = 0; i < N; ++i) v[i] = number(n[static_cast<std::size_t>(i)], fmt::format("{}[{}]", key, i));
+    return v;
+  }
+
+  /// Calls f(node, key) when `name` is present in `map`.
+  template <class F>
+  void opt(const YAML::Node& map, std::string_view name, const std::string& path, F&& f) const {
+    const YAML::Node n = map[std::string(name)];
+    if (n.IsDefined()) f(n, join(path, name));
+  }
+
+  const std::string& file() const noexcept { return file_; }
+
+ private:
+  static std::string line(const YAML::Node& n) {
+    if (!n.IsDefined()) return {};
+    const YAML::Mark m = n.Mark();
+    return m.line >= 0 ? fmt::format(":{}", m.line + 1) : std::string();
+  }
+  std::string file_;
+};
+
+void read_vehicle(const Reader& r, const YAML::Node& n, VehicleSettings& v) {
+  const std::string p = "vehicle";
+  r.mapping(n, p,
+            {"mass", "inertia", "arm_length", "rotor0_angle", "thrust_constant", "moment_constant", "max_rotor_speed",
+             "motor_time_constant_up", "motor_time_constant_down", "body_radius", "start", "start_yaw", "attitude"});
+  MultirotorParams& m = v.params;
+  r.opt(n, "mass", p, [&](const auto& x, const auto& k) { m.mass = r.number(x, k); });
+  r.opt(n, "inertia", p, [&](const auto& x, const auto& k) { m.inertia = r.vec<3>(x, k); });
+  r.opt(n, "arm_length", p, [&](const auto& x, const auto& k) { m.arm_length = r.number(x, k); });
+  r.opt(n, "rotor0_angle", p, [&](const auto& x, const auto& k) { m.rotor0_angle = r.number(x, k); });
+  r.opt(n, "thrust_constant", p, [&](const auto& x, const auto& k) { m.thrust_constant = r.number(x, k); });
+  r.opt(n, "moment_constant", p, [&](const auto& x, const auto& k) { m.moment_constant = r.number(x, k); });
+  r.opt(n, "max_rotor_speed", p, [&](const auto& x, const auto& k) { m.max_rotor_speed = r.number(x, k); });
+  r.opt(n, "motor_time_constant_up", p,
+        [&](const auto& x, const auto& k) { m.motor_time_constant_up = r.number(x, k); });
+  r.opt(n, "motor_time_constant_down", p,
+        [&](const auto& x, const auto& k) { m.motor_time_constant_down = r.number(x, k); });
+  r.opt(n, "body_radius", p, [&](const auto& x, const auto& k) { v.body_radius = r.number(x, k); });
+  r.opt(n, "start", p, [&](const auto& x, const auto& k) { v.start = r.vec<3>(x, k); });
+  r.opt(n, "start_yaw", p, [&](const auto& x, const auto& k) { v.start_yaw = r.number(x, k); });
+  r.opt(n, "attitude", p, [&](const YAML::Node& a, const std::string& pa) {
+    r.mapping(a, pa, {"command_gain", "roll_pitch_kp", "roll_pitch_kd", "yaw_rate_kp"});
+    AttitudeControllerParams& c = v.attitude;
+    r.opt(a, "command_gain", pa, [&](const auto& x, const auto& k) { c.command_gain = r.number(x, k); });
+    r.opt(a, "roll_pitch_kp", pa, [&](const auto& x, const auto& k) { c.roll_pitch_kp = r.number(x, k); });
+    r.opt(a, "roll_pitch_kd", pa, [&](const auto& x, const auto& k) { c.roll_pitch_kd = r.number(x, k); });
+    r.opt(a, "yaw_rate_kp", pa, [&](const auto& x, const auto& k) { c.yaw_rate_kp = r.number(x, k); });
+  });
+}
+
+void read_camera(const Reader& r, const YAML::Node& n, CameraSettings& c) {
+  const std::string p = "camera";
+  r.mapping(n, p, {"fx", "fy", "cols", "rows", "cx", "cy", "p_BC", "pitch"});
+  r.opt(n, "fx", p, [&](const auto& x, const auto& k) { c.fx = r.number(x, k); });
+  r.opt(n, "fy", p, [&](const auto& x, const auto& k) { c.fy = r.number(x, k); });
+  r.opt(n, "cols", p, [&](const auto& x, const auto& k) { c.cols = r.number(x, k); });
+  r.opt(n, "rows", p, [&](const auto& x, const auto& k) { c.rows = r.number(x, k); });
+  r.opt(n, "cx", p, [&](const auto& x, const auto& k) { c.cx = r.number(x, k); });
+  r.opt(n, "cy", p, [&](const auto& x, const auto& k) { c.cy = r.number(x, k); });
+  r.opt(n, "p_BC", p, [&](const auto& x, const auto& k) { c.p_BC = r.vec<3>(x, k); });
+  r.opt(n, "pitch", p, [&](const auto& x, const auto& k) { c.pitch = r.number(x, k); });
+}
+
+void read_obstacles(const Reader& r, const YAML::Node& n, std::vector<BoxObstacle>& out) {
+  if (!n.IsSequence() && !n.IsNull()) r.fail("obstacles", n, "a sequence of {name, center, size} boxes");
+  std::vector<BoxObstacle> boxes;
+  if (n.IsSequence()) {
+    for (std::size_t i = 0; i < n.size(); ++i) {
+      const std::string p = fmt::format("obstacles[{}]", i);
+      const YAML::Node b = n[i];
+      r.mapping(b, p, {"name", "center", "size"});
+      if (!b["center"].IsDefined()) r.missing(join(p, "center"), b, "a sequence of 3 numbers");
+      if (!b["size"].IsDefined()) r.missing(join(p, "size"), b, "a sequence of 3 numbers");
+      BoxObstacle box;
+      box.name = fmt::format("box{}", i);
+      r.opt(b, "name", p, [&](const auto& x, const auto& k) { box.name = r.text(x, k); });
+      box.center = r.vec<3>(b["center"], join(p, "center"));
+      box.size = r.vec<3>(b["size"], join(p, "size"));
+      boxes.push_back(box);
+    }
+  }
+  out = boxes;
+}
+
+void read_goals(const Reader& r, const YAML::Node& n, GoalSettings& g) {
+  const std::string p = "goals";
+  r.mapping(n, p,
+            {"list", "count", "x_range", "y_range", "obstacle_margin", "start_at_random_goal", "period",
+             "reach_tolerance"});
+  r.opt(n, "list", p, [&](const YAML::Node& l, const std::string& k) {
+    if (!l.IsSequence() && !l.IsNull()) r.fail(k, l, "a sequence of [x, y] goals");
+    std::vector<Vector2> list;
+    if (l.IsSequence())
+      for (std::size_t i = 0; i < l.size(); ++i) list.push_back(r.vec<2>(l[i], fmt::format("{}[{}]", k, i)));
+    g.list = list;
+  });
+  r.opt(n, "count", p, [&](const auto& x, const auto& k) { g.count = r.integer(x, k); });
+  r.opt(n, "x_range", p, [&](const auto& x, const auto& k) {
+    const Vector2 v = r.vec<2>(x, k);
+    g.x_min = v[0];
+    g.x_max = v[1];
+  });
+  r.opt(n, "y_range", p, [&](const auto& x, const auto& k) {
+    const Vector2 v = r.vec<2>(x, k);
+    g.y_min = v[0];
+    g.y_max = v[1];
+  });
+  r.opt(n, "obstacle_margin", p, [&](const auto& x, const auto& k) { g.obstacle_margin = r.number(x, k); });
+  r.opt(n, "start_at_random_goal", p,
+        [&](const auto& x, const auto& k) { g.start_at_random_goal = r.boolean(x, k); });
+  r.opt(n, "period", p, [&](const auto& x, const auto& k) { g.period = r.number(x, k); });
+  r.opt(n, "reach_tolerance", p, [&](const auto& x, const auto& k) { g.reach_tolerance = r.number(x, k); });
+}
+
+void read_dynamic(const Reader& r, const YAML::Node& n, DynamicObstacleSettings& d) {
+  const std::string p = "dynamic_obstacle";
+  r.mapping(n, p,
+            {"enabled", "delay", "speed", "direction", "size", "lead_time", "jitter", "min_goal_jump", "weight"});
+  r.opt(n, "enabled", p, [&](const auto& x, const auto& k) { d.enabled = r.boolean(x, k); });
+  r.opt(n, "delay", p, [&](const auto& x, const auto& k) { d.delay = r.number(x, k); });
+  r.opt(n, "speed", p, [&](const auto& x, const auto& k) { d.speed = r.number(x, k); });
+  r.opt(n, "direction", p, [&](const YAML::Node& x, const std::string& k) {
+    const std::string v = x.IsScalar() ? x.Scalar() : std::string();
+    if (v == to_string(DirectionRule::sphere)) d.direction = DirectionRule::sphere;
+    else if (v == to_string(DirectionRule::per_axis)) d.direction = DirectionRule::per_axis;
+    else if (v == to_string(DirectionRule::towards_vehicle)) d.direction = DirectionRule::towards_vehicle;
+    else r.fail(k, x, "one of sphere, per_axis, towards_vehicle");
+  });
+  r.opt(n, "size", p, [&](const auto& x, const auto& k) { d.size = r.number(x, k); });
+  r.opt(n, "lead_time", p, [&](const auto& x, const auto& k) { d.lead_time = r.number(x, k); });
+  r.opt(n, "jitter", p, [&](const auto& x, const auto& k) { d.jitter = r.number(x, k); });
+  r.opt(n, "min_goal_jump", p, [&](const auto& x, const auto& k) { d.min_goal_jump = r.number(x, k); });
+  r.opt(n, "weight", p, [&](const auto& x, const auto& k) { d.weight = r.number(x, k); });
+}
+
+void read_noise(const Reader& r, const YAML::Node& n, NoiseSettings& s) {
+  const std::string p = "noise";
+  r.mapping(n, p, {"position", "velocity", "attitude", "obstacle"});
+  r.opt(n, "position", p, [&](const auto& x, const auto& k) { s.position = r.number(x, k); });
+  r.opt(n, "velocity", p, [&](const auto& x, const auto& k) { s.velocity = r.number(x, k); });
+  r.opt(n, "attitude", p, [&](const auto& x, const auto& k) { s.attitude = r.number(x, k); });
+  r.opt(n, "obstacle", p, [&](const auto& x, const auto& k) { s.obstacle = r.number(x, k); });
+}
+
+void read_controller(const Reader& r, const YAML::Node& n, ControllerTuning& c) {
+  const std::string p = "controller";
+  r.mapping(n, p,
+            {"horizon", "dt", "control_period", "iterations_per_step", "q_stage", "q_terminal", "r_input",
+             "perception_h", "perception_h_terminal", "u_lb", "u_ub", "obstacle_mode", "obstacle_penalty", "d_min",
+             "static_weight", "shaping"});
+  r.opt(n, "horizon", p, [&](const auto& x, const auto& k) { c.horizon = r.integer(x, k); });
+  r.opt(n, "dt", p, [&](const auto& x, const auto& k) { c.dt = r.number(x, k); });
+  r.opt(n, "control_period", p, [&](const auto& x, const auto& k) { c.control_period = r.number(x, k); });
+  r.opt(n, "iterations_per_step", p, [&](const auto& x, const auto& k) { c.iterations_per_step = r.integer(x, k); });
+  r.opt(n, "q_stage", p, [&](const auto& x, const auto& k) { c.q_stage = r.vec<9>(x, k); });
+  r.opt(n, "q_terminal", p, [&](const auto& x, const auto& k) { c.q_terminal = r.vec<9>(x, k); });
+  r.opt(n, "r_input", p, [&](const auto& x, const auto& k) { c.r_input = r.vec<4>(x, k); });
+  r.opt(n, "perception_h", p, [&](const auto& x, const auto& k) { c.perception_h = r.number(x, k); });
+  r.opt(n, "perception_h_terminal", p,
+        [&](const auto& x, const auto& k) { c.perception_h_terminal = r.number(x, k); });
+  r.opt(n, "u_lb", p, [&](const auto& x, const auto& k) { c.u_lb = r.vec<4>(x, k); });
+  r.opt(n, "u_ub", p, [&](const auto& x, const auto& k) { c.u_ub = r.vec<4>(x, k); });
+  r.opt(n, "obstacle_mode", p, [&](const YAML::Node& x, const std::string& k) {
+    const std::string v = x.IsScalar() ? x.Scalar() : std::string();
+    if (v == to_string(ConstraintMode::off)) c.obstacle_mode = ConstraintMode::off;
+    else if (v == to_string(ConstraintMode::hard)) c.obstacle_mode = ConstraintMode::hard;
+    else if (v == to_string(ConstraintMode::soft)) c.obstacle_mode = ConstraintMode::soft;
+    else r.fail(k, x, "one of off, hard, soft");
+  });
+  r.opt(n, "obstacle_penalty", p, [&](const YAML::Node& x, const std::string& k) {
+    r.mapping(x, k, {"l1", "l2"});
+    r.opt(x, "l1", k, [&](const auto& y, const auto& kk) { c.obstacle_penalty.l1 = r.number(y, kk); });
+    r.opt(x, "l2", k, [&](const auto& y, const auto& kk) { c.obstacle_penalty.l2 = r.number(y, kk); });
+  });
+  r.opt(n, "d_min", p, [&](const auto& x, const auto& k) { c.d_min = r.number(x, k); });
+  r.opt(n, "static_weight", p, [&](const auto& x, const auto& k) { c.static_weight = r.number(x, k); });
+  r.opt(n, "shaping", p, [&](const YAML::Node& x, const std::string& k) {
+    r.mapping(x, k, {"box_scale", "body_radius", "uncertainty_gain", "velocity_time"});
+    EllipsoidShaping& s = c.shaping;
+    r.opt(x, "box_scale", k, [&](const auto& y, const auto& kk) { s.box_scale = r.number(y, kk); });
+    r.opt(x, "body_radius", k, [&](const auto& y, const auto& kk) { s.body_radius = r.number(y, kk); });
+    r.opt(x, "uncertainty_gain", k, [&](const auto& y, const auto& kk) { s.uncertainty_gain = r.number(y, kk); });
+    r.opt(x, "velocity_time", k, [&](const auto& y, const auto& kk) { s.velocity_time = r.number(y, kk); });
+  });
+}
+
+void read_durations(const Reader& r, const YAML::Node& n, DurationSettings& d) {
+  const std::string p = "durations";
+  r.mapping(n, p, {"plant_dt", "planning_window", "emergency_window"});
+  r.opt(n, "plant_dt", p, [&](const auto& x, const auto& k) { d.plant_dt = r.number(x, k); });
+  r.opt(n, "planning_window", p, [&](const auto& x, const auto& k) { d.planning_window = r.number(x, k); });
+  r.opt(n, "emergency_window", p, [&](const auto& x, const auto& k) { d.emergency_window = r.number(x, k); });
+}
+
+Scenario read(const Reader& r, const YAML::Node& root) {
+  Scenario s = default_scenario();
+  r.mapping(root, "",
+            {"name", "seed", "vehicle", "camera", "target", "obstacles", "goals", "dynamic_obstacle", "noise",
+             "controller", "durations"});
+  r.opt(root, "name", "", [&](const auto& x, const auto& k) { s.name = r.text(x, k); });
+  r.opt(root, "seed", "", [&](const auto& x, const auto& k) { s.seed = r.seed(x, k); });
+  r.opt(root, "vehicle", "", [&](const auto& x, const auto&) { read_vehicle(r, x, s.vehicle); });
+  r.opt(root, "camera", "", [&](const auto& x, const auto&) { read_camera(r, x, s.camera); });
+  r.opt(root, "target", "", [&](const YAML::Node& x, const std::string& k) {
+    r.mapping(x, k, {"position", "size"});
+    r.opt(x, "position", k, [&](const auto& y, const auto& kk) { s.target.position = r.vec<3>(y, kk); });
+    r.opt(x, "size", k, [&](const auto& y, const auto& kk) { s.target.size = r.number(y, kk); });
+  });
+  r.opt(root, "obstacles", "", [&](const auto& x, const auto&) { read_obstacles(r, x, s.obstacles); });
+  r.opt(root, "goals", "", [&](const auto& x, const auto&) { read_goals(r, x, s.goals); });
+  r.opt(root, "dynamic_obstacle", "", [&](const auto& x, const auto&) { read_dynamic(r, x, s.dynamic_obstacle); });
+  r.opt(root, "noise", "", [&](const auto& x, const auto&) { read_noise(r, x, s.noise); });
+  r.opt(root, "controller", "", [&](const auto& x, const auto&) { read_controller(r, x, s.controller); });
+  r.opt(root, "durations", "", [&](const auto& x, const auto&) { read_durations(r, x, s.durations); });
+  try {
+    s.validate();
+  } catch (const InvalidArgument& e) {
+    throw ScenarioError(r.file(), e.field(), fmt::format("{}: {}", r.file(), e.what()));
+  }
+  return s;
+}
+
+template <int N>
+std::string seq(const Vector<N>& v) {
+  std::string out = "[";
+  for (int i = 0; i < N; ++i) out += fmt::format("{}{}", i ? ", " : "", v[i]);
+  return out + "]";
+}
+
+// Trailing comments start in one column (the values before them never contain '#').
+std::string align_comments(const std::string& text) {
+  std::string out;
+  std::istringstream in(text);
+  for (std::string l; std::getline(in, l);) {
+    const std::size_t hash = l.find(" #");
+    if (l.empty() || l.front() == '#' || hash == std::string::npos) {
+      out += l + '\n';
+      continue;
+    }
+    std::string head = l.substr(0, hash);
+    head.erase(head.find_last_not_of(' ') + 1);
+    out += fmt::format("{:<{}}{}\n", head, std::max<std::size_t>(33, head.size() + 2), l.substr(l.find('#', hash)));
+  }
+  return out;
+}
+
+}  // namespace
+
+Scenario parse_scenario(const std::string& yaml, const std::string& origin) {
+  const Reader r(origin);
+  YAML::Node root;
+  try {
+    root = YAML::Load(yaml);
+  } catch (const YAML::Exception& e) {
+    throw ScenarioError(origin, "", fmt::format("{}:{}: not valid YAML: {}", origin, e.mark.line + 1, e.msg));
+  }
+  return read(r, root);
+}
+
+Scenario load_scenario(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw ScenarioError(path, "", fmt::format("{}: cannot open the scenario file", path));
+  std::ostringstream text;
+  text << in.rdbuf();
+  return parse_scenario(text.str(), path);
+}
+
+std::string to_yaml(const Scenario& s) {
+  std::string o;
+  auto line = [&o](std::string_view l) {
+    o += l;
+    o += '\n';
+  };
+  const MultirotorParams& m = s.vehicle.params;
+  const AttitudeControllerParams& a = s.vehicle.attitude;
+  line("# Sightline scenario (docs/experiments.md). Keys left out keep the built-in defaults.");
+  line(fmt::format("name: {}", s.name));
+  line(fmt::format("seed: {}                          # base seed of goals, spawns and noise", s.seed));
+  line("vehicle:                         # the plant: RotorS firefly hexarotor");
+  line(fmt::format("  mass: {}                   # [kg]", m.mass));
+  line(fmt::format("  inertia: {}  # [kg m^2] about body x, y, z", seq<3>(m.inertia)));
+  line(fmt::format("  arm_length: {}              # [m]", m.arm_length));
+  line(fmt::format("  rotor0_angle: {}   # [rad] azimuth of rotor 0", m.rotor0_angle));
+  line(fmt::format("  thrust_constant: {}    # [N/(rad/s)^2]", m.thrust_constant));
+  line(fmt::format("  moment_constant: {}        # [m]", m.moment_constant));
+  line(fmt::format("  max_rotor_speed: {}         # [rad/s]", m.max_rotor_speed));
+  line(fmt::format("  motor_time_constant_up: {}  # [s]", m.motor_time_constant_up));
+  line(fmt::format("  motor_time_constant_down: {} # [s]", m.motor_time_constant_down));
+  line(fmt::format("  body_radius: {}            # [m] collision sphere", s.vehicle.body_radius));
+  line(fmt::format("  start: {}            # [m] hover start", seq<3>(s.vehicle.start)));
+  line(fmt::format("  start_yaw: {}                 # [rad]", s.vehicle.start_yaw));
+  line("  attitude:                      # low-level PD attitude controller");
+  line(fmt::format("    command_gain: {}            # [-]", a.command_gain));
+  line(fmt::format("    roll_pitch_kp: {}           # [1/s^2]", a.roll_pitch_kp));
+  line(fmt::format("    roll_pitch_kd: {}            # [1/s]", a.roll_pitch_kd));
+  line(fmt::format("    yaw_rate_kp: {}              # [1/s]", a.yaw_rate_kp));
+  const CameraSettings& c = s.camera;
+  line("camera:");
+  line(fmt::format("  fx: {}                      # [px]", c.fx));
+  line(fmt::format("  fy: {}                      # [px]", c.fy));
+  line(fmt::format("  cols: {}                      # [px]", c.cols));
+  line(fmt::format("  rows: {}                      # [px]", c.rows));
+  line(fmt::format("  cx: {}                      # [px]", c.cx));
+  line(fmt::format("  cy: {}                      # [px]", c.cy));
+  line(fmt::format("  p_BC: {}       # [m] camera in the body frame", seq<3>(c.p_BC)));
+  line(fmt::format("  pitch: {}                     # [rad] downward pitch", c.pitch));
+  line("target:");
+  line(fmt::format("  position: {}            # [m]", seq<3>(s.target.position)));
+  line(fmt::format("  size: {}                      # [m]", s.target.size));
+  line(s.obstacles.empty() ? "obstacles: []" : "obstacles:                       # boxes: centre and full extents [m]");
+  for (const BoxObstacle& b : s.obstacles)
+    line(fmt::format("  - {{name: {}, center: {}, size: {}}}", b.name, seq<3>(b.center), seq<3>(b.size)));
+  const GoalSettings& g = s.goals;
+  line("goals:                           # height and yaw of every goal face the target");
+  if (g.list.empty()) {
+    line("  list: []                       # [m] (x, y) goals; empty: random sampler");
+  } else {
+    line("  list:                          # [m] (x, y) goals");
+    for (const Vector2& xy : g.list) line(fmt::format("    - {}", seq<2>(xy)));
+  }
+  line(fmt::format("  count: {}                       # random goals per flight", g.count));
+  line(fmt::format("  x_range: [{}, {}]               # [m]", g.x_min, g.x_max));
+  line(fmt::format("  y_range: [{}, {}]               # [m]", g.y_min, g.y_max));
+  line(fmt::format("  obstacle_margin: {}           # [m] samples nearer a box are redrawn", g.obstacle_margin));
+  line(fmt::format("  start_at_random_goal: {}    # hover-to-hover from one more sampled goal",
+                   g.start_at_random_goal));
+  line(fmt::format("  period: {}                     # [s] per goal", g.period));
+  line(fmt::format("  reach_tolerance: {}           # [m]", g.reach_tolerance));
+  const DynamicObstacleSettings& d = s.dynamic_obstacle;
+  line("dynamic_obstacle:                # a cube on the planned path after each new goal");
+  line(fmt::format("  enabled: {}", d.enabled));
+  line(fmt::format("  delay: {}                     # [s] after the new goal", d.delay));
+  line(fmt::format("  speed: {}                     # [m/s]", d.speed));
+  line(fmt::format("  direction: {}              # sphere, per_axis or towards_vehicle", to_string(d.direction)));
+  line(fmt::format("  size: {}                      # [m] cube edge", d.size));
+  line(fmt::format("  lead_time: {}                   # [s] along the planned path", d.lead_time));
+  line(fmt::format("  jitter: {}                   # [m] per axis", d.jitter));
+  line(fmt::format("  min_goal_jump: {}               # [m]", d.min_goal_jump));
+  line(fmt::format("  weight: {}                     # avoidance-cost weight", d.weight));
+  const NoiseSettings& n = s.noise;
+  line("noise:                           # standard deviations");
+  line(fmt::format("  position: {}                    # [m]", n.position));
+  line(fmt::format("  velocity: {}                    # [m/s]", n.velocity));
+  line(fmt::format("  attitude: {}                    # [rad]", n.attitude));
+  line(fmt::format("  obstacle: {}                 # [m] detections", n.obstacle));
+  const ControllerTuning& t = s.controller;
+  line("controller:");
+  line(fmt::format("  horizon: {}                    # N", t.horizon));
+  line(fmt::format("  dt: {}                        # [s]", t.dt));
+  line(fmt::format("  control_period: {}           # [s]", t.control_period));
+  line(fmt::format("  iterations_per_step: {}         # 1: one RTI", t.iterations_per_step));
+  line(fmt::format("  q_stage: {}", seq<9>(t.q_stage)));
+  line(fmt::format("  q_terminal: {}", seq<9>(t.q_terminal)));
+  line(fmt::format("  r_input: {}    # (t, roll, pitch, yaw rate)", seq<4>(t.r_input)));
+  line(fmt::format("  perception_h: {}              # [1/px]", t.perception_h));
+  line(fmt::format("  perception_h_terminal: {}  # [1/px]", t.perception_h_terminal));
+  line(fmt::format("  u_lb: {}", seq<4>(t.u_lb)));
+  line(fmt::format("  u_ub: {}", seq<4>(t.u_ub)));
+  line(fmt::format("  obstacle_mode: {}               # off, hard or soft", to_string(t.obstacle_mode)));
+  line(fmt::format("  obstacle_penalty: {{l1: {}, l2: {}}}", t.obstacle_penalty.l1, t.obstacle_penalty.l2));
+  line(fmt::format("  d_min: {}                       # d'Wd >= d_min", t.d_min));
+  line(fmt::format("  static_weight: {}               # avoidance-cost weight of each box", t.static_weight));
+  line(fmt::format("  shaping: {{box_scale: {}, body_radius: {}, uncertainty_gain: {}, velocity_time: {}}}",
+                   t.shaping.box_scale, t.shaping.body_radius, t.shaping.uncertainty_gain,
+                   t.shaping.velocity_time));
+  line("durations:");
+  line(fmt::format("  plant_dt: {}                # [s]", s.durations.plant_dt));
+  line(fmt::format("  planning_window: {}           # [s]", s.durations.planning_window));
+  line(fmt::format("  emergency_window: {}          # [s]", s.durations.emergency_window));
+  return align_comments(o);
+}
+
+}  // namespace sightline

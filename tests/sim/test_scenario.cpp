@@ -1,0 +1,175 @@
+// Scenario: the built-in paper scene, the shipped paper.yaml, bad files, round trip.
+#include <cmath>
+#include <fstream>
+#include <string>
+
+#include <gtest/gtest.h>
+
+#include "sightline/sim/scenario.hpp"
+
+namespace {
+
+using sightline::BoxObstacle;
+using sightline::default_scenario;
+using sightline::parse_scenario;
+using sightline::Rng;
+using sightline::Scenario;
+using sightline::ScenarioError;
+using sightline::to_yaml;
+using sightline::Vector2;
+using sightline::Vector3;
+
+// The message of the ScenarioError thrown by parsing `yaml`; fails the test if none is thrown.
+std::string error_of(const std::string& yaml, std::string* key = nullptr) {
+  try {
+    (void)parse_scenario(yaml, "bad.yaml");
+  } catch (const ScenarioError& e) {
+    if (key) *key = e.key();
+    EXPECT_EQ(e.file(), "bad.yaml");
+    return e.what();
+  }
+  ADD_FAILURE() << "accepted:\n" << yaml;
+  return {};
+}
+
+TEST(Scenario, DefaultIsThePaperScene) {
+  const Scenario s = default_scenario();
+  EXPECT_NO_THROW(s.validate());
+  ASSERT_EQ(s.obstacles.size(), 4u);
+  EXPECT_EQ(s.obstacles[0].center, Vector3(1.0, 0.45, 2.0));
+  EXPECT_EQ(s.obstacles[1].center, Vector3(2.0, -0.45, 2.0));
+  EXPECT_EQ(s.obstacles[2].size, Vector3(0.15, 3.0, 0.15));
+  EXPECT_DOUBLE_EQ(s.obstacles[2].center.z(), 2.6);
+  EXPECT_DOUBLE_EQ(s.obstacles[3].center.z(), 3.7);
+  EXPECT_EQ(s.vehicle.start, Vector3(1.0, 0.0, 0.1));
+  EXPECT_EQ(s.target.position, Vector3(10.0, 0.0, 1.0));
+  EXPECT_DOUBLE_EQ(s.noise.obstacle, 0.02);
+  EXPECT_DOUBLE_EQ(s.vehicle.params.mass, 1.5435);
+  EXPECT_EQ(s.controller.horizon, 10);
+  EXPECT_EQ(s.controller.iterations_per_step, 1);
+}
+
+TEST(Scenario, ShippedPaperYamlEqualsTheDefault) {
+  const Scenario s = sightline::load_scenario(SIGHTLINE_SCENARIO_DIR "/paper.yaml");
+  EXPECT_EQ(to_yaml(s), to_yaml(default_scenario()));
+}
+
+TEST(Scenario, RoundTripIsExact) {
+  Scenario s = default_scenario();
+  s.name = "odd";
+  s.seed = 18446744073709551615ULL;
+  s.vehicle.params.mass = 1.0 / 3.0;
+  s.goals.list = {Vector2(0.1, -2.0), Vector2(4.0, 2.5)};
+  s.dynamic_obstacle.enabled = true;
+  s.dynamic_obstacle.direction = sightline::DirectionRule::towards_vehicle;
+  s.controller.obstacle_mode = sightline::ConstraintMode::hard;
+  s.controller.q_stage[4] = 0.1 + 0.2;
+  s.obstacles.pop_back();
+  const std::string y = to_yaml(s);
+  const Scenario t = parse_scenario(y);
+  EXPECT_EQ(to_yaml(t), y);
+  EXPECT_EQ(t.vehicle.params.mass, s.vehicle.params.mass);
+  EXPECT_EQ(t.controller.q_stage[4], s.controller.q_stage[4]);
+  EXPECT_EQ(t.seed, s.seed);
+  EXPECT_EQ(t.obstacles.size(), 3u);
+  EXPECT_EQ(t.goals.list.size(), 2u);
+
+  s.obstacles.clear();
+  EXPECT_TRUE(parse_scenario(to_yaml(s)).obstacles.empty());
+}
+
+TEST(Scenario, PartialFileKeepsDefaults) {
+  const Scenario s = parse_scenario("dynamic_obstacle: {enabled: true, delay: 0.6}\nnoise: {obstacle: 0}\n");
+  EXPECT_TRUE(s.dynamic_obstacle.enabled);
+  EXPECT_DOUBLE_EQ(s.dynamic_obstacle.delay, 0.6);
+  EXPECT_DOUBLE_EQ(s.noise.obstacle, 0.0);
+  EXPECT_EQ(s.obstacles.size(), 4u);
+}
+
+TEST(Scenario, BadFilesNameTheKey) {
+  std::string key;
+  std::string m = error_of("vehicle:\n  mass: heavy\n", &key);
+  EXPECT_EQ(key, "vehicle.mass");
+  EXPECT_NE(m.find("bad.yaml:2"), std::string::npos) << m;
+  EXPECT_NE(m.find("expected a number"), std::string::npos) << m;
+  EXPECT_NE(m.find("'heavy'"), std::string::npos) << m;
+
+  m = error_of("vehicle: {mas: 1.5}\n", &key);
+  EXPECT_EQ(key, "vehicle.mas");
+  EXPECT_NE(m.find("unknown key"), std::string::npos) << m;
+
+  m = error_of("controller: {q_stage: [1, 2, 3]}\n", &key);
+  EXPECT_EQ(key, "controller.q_stage");
+  EXPECT_NE(m.find("sequence of 9 numbers"), std::string::npos) << m;
+
+  m = error_of("vehicle: {body_radius: -0.3}\n", &key);  // type fine, range not
+  EXPECT_EQ(key, "vehicle.body_radius");
+  EXPECT_NE(m.find("must be > 0"), std::string::npos) << m;
+
+  error_of("obstacles:\n  - {center: [1, 2, 3]}\n", &key);
+  EXPECT_EQ(key, "obstacles[0].size");
+  error_of("dynamic_obstacle: {direction: sideways}\n", &key);
+  EXPECT_EQ(key, "dynamic_obstacle.direction");
+  error_of("controller: {obstacle_mode: maybe}\n", &key);
+  EXPECT_EQ(key, "controller.obstacle_mode");
+  error_of("goals: {x_range: [5, -5]}\n", &key);
+  EXPECT_EQ(key, "goals.x_range");
+  error_of("controller: {horizon: 2.5}\n", &key);
+  EXPECT_EQ(key, "controller.horizon");
+  error_of("seed: -3\n", &key);
+  EXPECT_EQ(key, "seed");
+  error_of("goals: {start_at_random_goal: perhaps}\n", &key);
+  EXPECT_EQ(key, "goals.start_at_random_goal");
+  error_of("controller: {u_lb: [30, -0.45, -0.45, -1]}\n", &key);
+  EXPECT_EQ(key, "controller.u_lb[0]");
+  error_of("vehicle: {max_rotor_speed: 100}\n", &key);
+  EXPECT_EQ(key, "vehicle.max_rotor_speed");
+  error_of("- just\n- a list\n", &key);
+  EXPECT_EQ(key, "(top level)");
+  m = error_of("vehicle: [unclosed\n", &key);
+  EXPECT_NE(m.find("not valid YAML"), std::string::npos) << m;
+}
+
+TEST(Scenario, MissingFileIsNamed) {
+  try {
+    (void)sightline::load_scenario("/nonexistent/dir/scene.yaml");
+    FAIL();
+  } catch (const ScenarioError& e) {
+    EXPECT_NE(std::string(e.what()).find("/nonexistent/dir/scene.yaml"), std::string::npos);
+  }
+}
+
+TEST(Scenario, SampledGoalsFaceTheTargetAndAvoidBoxes) {
+  const Scenario s = default_scenario();
+  Rng rng(7);
+  for (int i = 0; i < 500; ++i) {
+    const sightline::Goal g = sightline::sample_goal(s, rng);
+    EXPECT_GE(g.position.x(), -5.0);
+    EXPECT_LE(g.position.x(), 5.0);
+    EXPECT_GE(g.position.y(), -3.0);
+    EXPECT_LE(g.position.y(), 3.0);
+    for (const BoxObstacle& b : s.obstacles) EXPECT_GE(sightline::box_distance(b, g.position), 0.5);
+    const Vector3 off = s.target.position - g.position;
+    EXPECT_NEAR(g.yaw, std::atan2(off.y(), off.x()), 1e-12);
+    EXPECT_NEAR(-off.z() / off.head<2>().norm(), std::tan(0.21), 1e-12);  // the camera pitch looks at it
+  }
+}
+
+TEST(Scenario, RngIsReproducible) {
+  Rng a(42), b(42), c(43);
+  for (int i = 0; i < 100; ++i) {
+    const double x = a.normal();
+    EXPECT_EQ(x, b.normal());
+    EXPECT_NE(x, c.normal());
+  }
+  EXPECT_NE(Rng::derive(1, 0), Rng::derive(1, 1));
+}
+
+TEST(Scenario, BoxDistance) {
+  const Vector3 c(0, 0, 0), size(2, 2, 2);
+  EXPECT_DOUBLE_EQ(sightline::box_distance(c, size, Vector3(0.5, 0.5, 0.5)), 0.0);
+  EXPECT_DOUBLE_EQ(sightline::box_distance(c, size, Vector3(3, 0, 0)), 2.0);
+  EXPECT_DOUBLE_EQ(sightline::box_distance(c, size, Vector3(4, 5, 1)), 5.0);  // corner region: (3, 4, 0)
+}
+
+}  // namespace
