@@ -1,7 +1,9 @@
 #pragma once
 // Classic fourth-order Runge-Kutta over one shooting interval, with forward sensitivities
 // A = dPhi/dx and B = dPhi/du propagated through the stages (exact derivative of the
-// discrete map, which is what Gauss-Newton SQP linearises).
+// discrete map, which is what Gauss-Newton SQP linearises). Small fixed-size products use
+// lazyProduct: for 9x9x9 Eigen would otherwise take its dynamic GEMM path (rows + cols + depth
+// above EIGEN_GEMM_TO_COEFFBASED_THRESHOLD), several times slower at this size.
 
 #include "sightline/core/error.hpp"
 
@@ -54,8 +56,8 @@ class Rk4 {
     for (int i = 0; i < s_.substeps; ++i) {
       // Stage 1.
       m.dynamics(xs, u, k, Ak, Bk);
-      Kx.noalias() = Ak * A;
-      Ku.noalias() = Ak * B;
+      Kx.noalias() = Ak.lazyProduct(A);
+      Ku.noalias() = Ak.lazyProduct(B);
       Ku += Bk;
       State sum = k;
       Sx = Kx;
@@ -68,8 +70,8 @@ class Rk4 {
         Xs_x = A + c[j] * Kx;
         Xs_u = B + c[j] * Ku;
         m.dynamics(xt, u, k, Ak, Bk);
-        Kx.noalias() = Ak * Xs_x;
-        Ku.noalias() = Ak * Xs_u;
+        Kx.noalias() = Ak.lazyProduct(Xs_x);
+        Ku.noalias() = Ak.lazyProduct(Xs_u);
         Ku += Bk;
         sum += w[j] * k;
         Sx += w[j] * Kx;

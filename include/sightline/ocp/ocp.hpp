@@ -378,11 +378,11 @@ class Ocp {
     typename T::JacobianU Ju;
     t.evaluate(c, env_, x, u, r, &Jx, &Ju);
     out.cost += r.squaredNorm();
-    out.Q.noalias() += 2.0 * Jx.transpose() * Jx;
+    out.Q.noalias() += 2.0 * Jx.transpose().lazyProduct(Jx);
     out.q.noalias() += 2.0 * Jx.transpose() * r;
     if (!c.terminal) {
-      out.S.noalias() += 2.0 * Ju.transpose() * Jx;
-      out.R.noalias() += 2.0 * Ju.transpose() * Ju;
+      out.S.noalias() += 2.0 * Ju.transpose().lazyProduct(Jx);
+      out.R.noalias() += 2.0 * Ju.transpose().lazyProduct(Ju);
       out.r.noalias() += 2.0 * Ju.transpose() * r;
     }
   }

@@ -3,7 +3,8 @@
 //   dx_k = Phi_k dx0 + abar_k + sum_{j<k} G_kj du_j,
 // built in O(N^2) by backward recursions. Everything that does not depend on the new initial
 // state is done in condense(); the x0-dependent parts are kept as matrices F (gradient) and
-// E (row bounds), so that feedback costs two matrix-vector products.
+// E (row bounds), so that feedback costs two matrix-vector products. Fixed-size block products
+// use lazyProduct (coefficient-based), not Eigen's GEMM path, which is slow at 9x9x4.
 
 #include <vector>
 
@@ -80,48 +81,48 @@ class Condenser {
     Phi_[0].setIdentity();
     abar_[0].setZero();
     for (int k = 0; k < N; ++k) {
-      Phi_[k + 1].noalias() = A[k] * Phi_[k];
+      Phi_[k + 1].noalias() = A[k].lazyProduct(Phi_[k]);
       abar_[k + 1].noalias() = A[k] * abar_[k];
       abar_[k + 1] += d[k];
       G(k + 1, k) = B[k];
-      for (int j = 0; j < k; ++j) G(k + 1, j).noalias() = A[k] * G(k, j);
+      for (int j = 0; j < k; ++j) G(k + 1, j).noalias() = A[k].lazyProduct(G(k, j));
     }
     // Hessian, column block by column block: lam = sum_{i>k} (A...)' Q_i G_ij.
     H.setZero();
     for (int j = 0; j < N; ++j) {
-      lamG_.noalias() = quad[N].Q * G(N, j);
+      lamG_.noalias() = quad[N].Q.lazyProduct(G(N, j));
       for (int k = N - 1; k > j; --k) {
-        Hb_.noalias() = B[k].transpose() * lamG_;
-        Hb_.noalias() += quad[k].S * G(k, j);
+        Hb_.noalias() = B[k].transpose().lazyProduct(lamG_);
+        Hb_.noalias() += quad[k].S.lazyProduct(G(k, j));
         H.block<NU, NU>(NU * k, NU * j) = Hb_;
         H.block<NU, NU>(NU * j, NU * k) = Hb_.transpose();
-        tmpG_.noalias() = quad[k].Q * G(k, j);
-        tmpG_.noalias() += A[k].transpose() * lamG_;
+        tmpG_.noalias() = quad[k].Q.lazyProduct(G(k, j));
+        tmpG_.noalias() += A[k].transpose().lazyProduct(lamG_);
         lamG_ = tmpG_;
       }
       Hb_ = quad[j].R;
-      Hb_.noalias() += B[j].transpose() * lamG_;
+      Hb_.noalias() += B[j].transpose().lazyProduct(lamG_);
       H.block<NU, NU>(NU * j, NU * j) = 0.5 * (Hb_ + Hb_.transpose());
     }
     for (int i = 0; i < nU_; ++i) H(i, i) += levenberg_marquardt;
     // Gradient and its x0 part: nu_k = Q_k c_k + q_k + A_k' nu_{k+1} with c_k = abar_k (+ Phi_k dx0).
     lam_[N].noalias() = quad[N].Q * abar_[N];
     lam_[N] += quad[N].q;
-    lamPhi_.noalias() = quad[N].Q * Phi_[N];
+    lamPhi_.noalias() = quad[N].Q.lazyProduct(Phi_[N]);
     for (int k = N - 1; k >= 0; --k) {
       auto gk = g0.segment<NU>(NU * k);
       gk = quad[k].r;
       gk.noalias() += quad[k].S * abar_[k];
       gk.noalias() += B[k].transpose() * lam_[k + 1];
       auto Fk = F.block<NU, NX>(NU * k, 0);
-      Fk.noalias() = quad[k].S * Phi_[k];
-      Fk.noalias() += B[k].transpose() * lamPhi_;
+      Fk.noalias() = quad[k].S.lazyProduct(Phi_[k]);
+      Fk.noalias() += B[k].transpose().lazyProduct(lamPhi_);
       if (k > 0) {
         lam_[k].noalias() = quad[k].Q * abar_[k];
         lam_[k] += quad[k].q;
         lam_[k].noalias() += A[k].transpose() * lam_[k + 1];
-        tmpPhi_.noalias() = quad[k].Q * Phi_[k];
-        tmpPhi_.noalias() += A[k].transpose() * lamPhi_;
+        tmpPhi_.noalias() = quad[k].Q.lazyProduct(Phi_[k]);
+        tmpPhi_.noalias() += A[k].transpose().lazyProduct(lamPhi_);
         lamPhi_ = tmpPhi_;
       }
     }
@@ -145,7 +146,7 @@ class Condenser {
           const int row = m_used_++;
           auto Crow = C.row(row);
           for (int j = 0; j < k; ++j) Crow.segment<NU>(NU * j).noalias() = R.J.row(r) * G(k, j);
-          E.row(row).noalias() = R.J.row(r) * Phi_[k];
+          E.row(row).noalias() = R.J.row(r).lazyProduct(Phi_[k]);
           const double base = R.g[r] + R.J.row(r).dot(abar_[k]);
           double lo = R.lower[r] > -kInf ? R.lower[r] - base : -kInf;
           double hi = R.upper[r] < kInf ? R.upper[r] - base : kInf;
