@@ -267,6 +267,31 @@ TEST(RtiSolver, IpoptFallbackAnswersWhenTheQpFails) {
 #endif
 }
 
+TEST(RtiSolver, PreparingTwiceAppliesProblemChangesWithoutShiftingTwice) {
+  Instance in = random_instance(8, 0);
+  Solver once(in.ocp), twice(in.ocp);
+  for (Solver* s : {&once, &twice}) {
+    for (int i = 0; i < 10; ++i) {
+      s->feedback(in.x0);
+      s->prepare();
+    }
+  }
+  twice.prepare();  // nothing changed: the same linearisation, no second shift
+  EXPECT_EQ(once.states(), twice.states());
+  EXPECT_EQ(once.feedback(in.x0).command, twice.feedback(in.x0).command);
+  once.prepare();
+  twice.prepare();
+  // An obstacle added after prepare() enters the QP only after the next prepare().
+  Obstacle o;
+  o.position = in.x0.head<3>() + Vector3(0.4, 0.0, 0.0);
+  twice.ocp().add_obstacle(o);
+  const Input stale = twice.feedback(in.x0).command;
+  EXPECT_EQ(stale, once.feedback(in.x0).command);
+  twice.prepare();
+  once.prepare();
+  EXPECT_NE(twice.feedback(in.x0).command, once.feedback(in.x0).command);
+}
+
 TEST(RtiSolver, NonFiniteStateIsRejectedWithoutTouchingTheSolver) {
   const Instance in = random_instance(4, 1);
   Solver a(in.ocp), b(in.ocp);

@@ -155,6 +155,9 @@ class RtiSolver {
 
   /// Preparation phase: applies the last feedback's step, shifts by the control period,
   /// linearises and condenses. Does nothing before the first reset()/feedback().
+  /// Changes to the problem (obstacles, target, references, weights, bounds) take effect at
+  /// the next prepare(); calling it again before feedback() re-linearises with them, without
+  /// shifting the trajectory a second time.
   void prepare() {
     const auto t0 = Clock::now();
     if (!initialized_) return;
@@ -166,7 +169,7 @@ class RtiSolver {
       step_pending_ = false;
       tm.expand_us = us_since(te);
     }
-    shift(s_.control_period / ocp_.dt());
+    if (!prepared_) shift(s_.control_period / ocp_.dt());
     linearize_and_condense(tm);
     kkt_at_linearization(prep_kkt_);
     prepared_ = true;
