@@ -14,11 +14,13 @@ function(sightline_add_benchmark name source filter)
   if(SIGHTLINE_BUILD_TESTS AND (NOT DEFINED BUILD_TESTING OR BUILD_TESTING))
     add_test(NAME benchmark.${name}
              COMMAND ${name} --benchmark_min_time=0.01 "--benchmark_filter=${filter}")
-    set_tests_properties(benchmark.${name} PROPERTIES LABELS "benchmark" TIMEOUT 60)
+    # A benchmark whose data is not what it claims (see SkipWithError in the sources) fails it.
+    set_tests_properties(benchmark.${name} PROPERTIES LABELS "benchmark" TIMEOUT 60
+                         FAIL_REGULAR_EXPRESSION "ERROR OCCURRED")
   endif()
 endfunction()
 
 sightline_add_benchmark(sightline_bench_rti bench_rti.cpp
-  "^(RtiStep|RtiFeedback)/N:10/obstacles:3$|^ClosedLoop/rigid_body:[01]$|^FullSolve/obstacles:0$")
+  "^(RtiStep|RtiFeedback)/N:10/obstacles:3/|^ClosedLoop/|^FullSolve/obstacles:0/|^SteadyClockNow$")
 sightline_add_benchmark(sightline_bench_parts bench_parts.cpp
-  "^(Rk4Sensitivities|Rk4NoSensitivities|Linearize|Condense|FeedbackVectors|Expand)/N:10$|^(NodeQuadratic|PathRows)/obstacles:3$|^Term/|^Qp[A-Za-z]+/N:10/")
+  "^(Rk4Sensitivities|Rk4NoSensitivities|Linearize|Condense|FeedbackVectors|Expand)/N:10$|^(NodeQuadratic|PathRows)/obstacles:3$|^Term/|^Qp[A-Za-z]+/N:10/|^Reference/EigenLlt/N:10/|^Reference/Product/")

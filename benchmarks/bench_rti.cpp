@@ -1,0 +1,221 @@
+// The real-time iteration as the control loop runs it: RTI step (feedback + prepare) and
+// feedback alone along a pre-recorded closed-loop flight, for 0..8 obstacles and N = 10..80;
+// full convergence against Ipopt; closed-loop throughput. docs/performance.md has the results.
+#include "bench_common.hpp"  // first: allocation counting must see Eigen before anything else
+
+namespace {
+
+using namespace sightline_bench;
+
+// ------------------------------------------------------------------ RTI along a flight
+/// Replays the recorded flight: each iteration is one control step, feedback(x_i) then
+/// prepare(), timed with steady_clock. After the last state a new solver is primed
+/// (untimed), so every step is one the real flight took. Manual time is the step
+/// (kStep) or the feedback call alone (kFeedback); the other phases are counters.
+enum class Timed { step, feedback };
+
+template <Timed kTimed>
+void BM_Rti(benchmark::State& st) {
+  const int N = static_cast<int>(st.range(0));
+  const int obstacles = static_cast<int>(st.range(1));
+  const Flight& f = flight(N, obstacles);
+  std::optional<Solver> solver;
+  f.prime(solver);
+  Samples step(st), fb(st), prep(st), lin(st), cond(st), qp(st), expand(st);
+  AllocationCounter counter;
+  long allocations = 0, mismatches = 0, qp_iterations = 0, steps = 0;
+  std::size_t i = 0;
+  for (auto _ : st) {
+    if (i == f.states.size()) {
+      f.prime(solver);  // untimed, uncounted: back to the start of the flight
+      i = 0;
+    }
+    counter.start();
+    const auto t0 = Clock::now();
+    const auto& s = solver->feedback(f.states[i]);
+    const auto t1 = Clock::now();
+    // s is the solver's summary, which prepare() updates: keep what is needed (untimed).
+    const double qp_us = s.timing.qp_us;
+    const int qp_iters = s.qp_iterations;
+    const bool same = s.command == f.commands[i];
+    const auto t2 = Clock::now();
+    solver->prepare();
+    const auto t3 = Clock::now();
+    allocations += counter.stop();
+    const double fb_us = us_between(t0, t1), prep_us = us_between(t2, t3), step_us = fb_us + prep_us;
+    st.SetIterationTime(1e-6 * (kTimed == Timed::step ? step_us : fb_us));
+    step.add(step_us);
+    fb.add(fb_us);
+    prep.add(prep_us);
+    const SolverTimings& tp = solver->summary().timing;  // of this prepare()
+    lin.add(tp.linearize_us);
+    cond.add(tp.condense_us);
+    expand.add(tp.expand_us);
+    qp.add(qp_us);
+    qp_iterations += qp_iters;
+    mismatches += !same;
+    ++steps;
+    ++i;
+  }
+  report_latency(st, kTimed == Timed::step ? step.v : fb.v);
+  if (kTimed == Timed::step) st.counters["feedback_median_us"] = median(fb.v);
+  st.counters["prepare_median_us"] = median(prep.v);
+  st.counters["linearize_us"] = median(lin.v);
+  st.counters["condense_us"] = median(cond.v);  // condense + DenseQp::set_matrices
+  st.counters["qp_us"] = median(qp.v);
+  st.counters["expand_us"] = median(expand.v);
+  st.counters["allocs_per_step"] = static_cast<double>(allocations) / static_cast<double>(std::max(1L, steps));
+  st.counters["qp_iters_mean"] = static_cast<double>(qp_iterations) / static_cast<double>(std::max(1L, steps));
+  st.counters["replay_mismatch"] = static_cast<double>(mismatches);
+  report_flight(st, f);
+  if (mismatches > 0) st.SkipWithError("the replay left the recorded flight: the timings are not of that flight");
+  if (f.non_solved > 0 || f.miss > 0.5) st.SkipWithError("the recorded flight did not solve every step or missed the goal");
+}
+
+/// Every run replays whole flights (600 steps each), so the statistics cover the whole
+/// flight, not its first steps: passes per horizon keep a run between 0.5 and 5 s.
+int passes(int N) { return N <= 10 ? 10 : N <= 20 ? 4 : N <= 40 ? 2 : 1; }
+
+void register_rti() {
+  for (const bool feedback_only : {false, true}) {
+    for (int N : {10, 20, 40, 80}) {
+      auto* b = benchmark::RegisterBenchmark(feedback_only ? "RtiFeedback" : "RtiStep",
+                                             feedback_only ? BM_Rti<Timed::feedback> : BM_Rti<Timed::step>);
+      b->ArgNames({"N", "obstacles"});
+      if (N == 10) {
+        for (int o = 0; o <= kMaxObstacles; ++o)
+          if (!feedback_only || o == 0 || o == 1 || o == 3 || o == 8) b->Args({N, o});
+      } else {
+        b->Args({N, 3});
+      }
+      b->Iterations(passes(N) * kFlightSteps)->UseManualTime()->Unit(benchmark::kMicrosecond);
+    }
+  }
+}
+
+// ------------------------------------------------------------------ closed-loop throughput
+/// The quick start's 6 s flight from hover, solver and plant together, one flight per
+/// iteration (a new primed solver each time, untimed). plant 0: the NMPC's model
+/// (RK4, as the quick start); plant 1: the rigid-body hexarotor (1 ms RK4 substeps) behind
+/// the attitude controller at 1 kHz.
+void BM_ClosedLoop(benchmark::State& st) {
+  const bool rigid = st.range(0) != 0;
+  const Flight& f = flight(10, 3);
+  std::optional<Solver> solver;
+  const M model;
+  const Rk4<M> rk4;
+  const AttitudeController controller;
+  MultirotorPlant plant;
+  Samples wall(st);
+  double miss = 0.0;
+  int non_solved = 0;
+  for (auto _ : st) {
+    f.prime(solver);  // untimed
+    plant.reset(plant.hover_state(start_state().head<3>()));
+    M::State x = start_state();
+    non_solved = 0;
+    const auto t0 = Clock::now();
+    for (int i = 0; i < kFlightSteps; ++i) {
+      const auto& s = solver->feedback(x);
+      const M::Input u = s.command;
+      non_solved += s.status != SolverStatus::solved;
+      solver->prepare();
+      if (!rigid) {
+        rk4.integrate(model, x, u, kControlPeriod, x);
+      } else {
+        for (int j = 0; j < 10; ++j) {  // 1 kHz attitude loop inside the 100 Hz NMPC step
+          const auto out = controller.compute(u, plant.attitude(), plant.body_rates());
+          plant.step(out.rotor_speed_commands, 1e-3);
+        }
+        x << plant.position(), plant.velocity(), plant.euler_zyx();
+      }
+    }
+    const double us = us_between(t0, Clock::now());
+    st.SetIterationTime(1e-6 * us);
+    wall.add(us);
+    miss = (x.head<3>() - goal_state().head<3>()).norm();
+  }
+  const double flight_s = kFlightSteps * kControlPeriod;
+  st.counters["sim_s_per_wall_s"] = flight_s / (1e-6 * median(wall.v));
+  st.counters["step_us"] = median(wall.v) / kFlightSteps;
+  st.counters["flight_miss_m"] = miss;
+  st.counters["flight_non_solved"] = non_solved;
+}
+BENCHMARK(BM_ClosedLoop)->Name("ClosedLoop")->ArgName("rigid_body")->Arg(0)->Arg(1)->UseManualTime()->Unit(benchmark::kMillisecond);
+
+// ------------------------------------------------------------------ full convergence vs Ipopt
+/// RtiSolver::solve to its tolerance (1e-6) from hover at the start, and (with Ipopt) Ipopt on
+/// OcpNlp of the same problem from the same hover start, to the same tolerance, alternating in
+/// one run. Manual time is the SQP's; Ipopt's wall time (OcpNlp construction included) and the
+/// ratio are counters.
+void BM_FullSolve(benchmark::State& st) {
+  const int obstacles = static_cast<int>(st.range(0));
+  const PaperOcp ocp = make_problem(10, obstacles);
+  RtiSettings rs = rti_settings();
+  rs.tolerance = 1e-6;
+  std::optional<Solver> sqp;
+  const M::State x0 = start_state();
+  Samples rti_us(st);
+  int sqp_iterations = 0;
+  double sqp_objective = 0.0;
+  bool sqp_solved = false;
+#if SIGHTLINE_HAS_IPOPT
+  IpoptSettings is;
+  is.tolerance = 1e-6;
+  IpoptSolver ipopt(is);
+  Samples ipopt_us(st);
+  int ipopt_iterations = 0;
+  double ipopt_objective = 0.0;
+  bool ipopt_solved = false;
+#endif
+  for (auto _ : st) {
+    sqp.emplace(ocp, rs);  // untimed: a new solver, so the solve starts from hover at x0
+    const auto t0 = Clock::now();
+    const auto& s = sqp->solve(x0);
+    const double us = us_between(t0, Clock::now());
+    st.SetIterationTime(1e-6 * us);
+    rti_us.add(us);
+    sqp_iterations = s.sqp_iterations;
+    sqp_objective = s.objective;
+    sqp_solved = s.status == SolverStatus::solved;
+#if SIGHTLINE_HAS_IPOPT
+    const auto t1 = Clock::now();
+    OcpNlp<PaperOcp> nlp(ocp, x0);
+    const IpoptResult r = ipopt.solve(nlp);
+    ipopt_us.add(us_between(t1, Clock::now()));
+    ipopt_iterations = r.iterations;
+    ipopt_objective = r.objective;
+    ipopt_solved = r.converged();
+#endif
+  }
+  st.counters["sqp_median_us"] = median(rti_us.v);
+  st.counters["sqp_iterations"] = sqp_iterations;
+  st.counters["sqp_solved"] = sqp_solved;
+  st.counters["sqp_objective"] = sqp_objective;
+#if SIGHTLINE_HAS_IPOPT
+  st.counters["ipopt_median_us"] = median(ipopt_us.v);
+  st.counters["ipopt_iterations"] = ipopt_iterations;
+  st.counters["ipopt_solved"] = ipopt_solved;
+  st.counters["ipopt_objective"] = ipopt_objective;
+  st.counters["ipopt_over_sqp"] = median(ipopt_us.v) / median(rti_us.v);
+#endif
+}
+BENCHMARK(BM_FullSolve)->Name("FullSolve")->ArgName("obstacles")->Arg(0)->Arg(3)->Iterations(7)->UseManualTime()->Unit(benchmark::kMillisecond);
+
+/// What one steady_clock reading costs here (every timed sample pays two).
+void BM_ClockNow(benchmark::State& st) {
+  for (auto _ : st) benchmark::DoNotOptimize(Clock::now());
+}
+BENCHMARK(BM_ClockNow)->Name("SteadyClockNow");
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  sightline_bench::check_allocation_counter();
+  register_rti();
+  benchmark::Initialize(&argc, argv);
+  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  return 0;
+}
