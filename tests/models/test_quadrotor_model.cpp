@@ -73,6 +73,23 @@ TEST(QuadrotorModel, JacobiansMatchFiniteDifferences) {
   RecordProperty("worst_relative_error", std::to_string(worst));
 }
 
+TEST(QuadrotorModel, StructuredJacobianProductEqualsTheDenseOne) {
+  const M m;
+  std::mt19937 rng(5);
+  for (int trial = 0; trial < 100; ++trial) {
+    const auto x = random_state(rng, 1.5);
+    const auto u = random_input(rng);
+    M::State xdot;
+    M::StateJacobian A;
+    M::InputJacobian B;
+    m.dynamics(x, u, xdot, A, B);
+    const M::StateJacobian X = M::StateJacobian::Random();
+    M::StateJacobian fast;
+    M::jacobian_product(A, X, fast);
+    EXPECT_LT((fast - A * X).cwiseAbs().maxCoeff(), 1e-12) << "trial " << trial;
+  }
+}
+
 TEST(Rk4, SensitivitiesMatchFiniteDifferences) {
   const M m;
   std::mt19937 rng(2);

@@ -119,6 +119,19 @@ class QuadrotorModel {
     B(kYaw, kYawRateCmd) = 1.0;
   }
 
+  /// out = A X for an A written by dynamics(): uses its structure (p' = v; v' depends on the
+  /// attitude only; diagonal roll and pitch; yaw rate from the input), 11 of 81 entries.
+  /// Rk4 picks this up instead of a dense product.
+  template <class In, class Out>
+  static void jacobian_product(const StateJacobian& A, const Eigen::MatrixBase<In>& X, Eigen::MatrixBase<Out>& out) {
+    out.template middleRows<3>(kPx) = X.template middleRows<3>(kVx);
+    out.template middleRows<3>(kVx).noalias() =
+        A.template block<3, 3>(kVx, kRoll).lazyProduct(X.template middleRows<3>(kRoll));
+    out.row(kRoll) = A(kRoll, kRoll) * X.row(kRoll);
+    out.row(kPitch) = A(kPitch, kPitch) * X.row(kPitch);
+    out.row(kYaw).setZero();
+  }
+
  private:
   struct Trig {
     explicit Trig(const State& x)

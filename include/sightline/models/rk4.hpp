@@ -56,8 +56,8 @@ class Rk4 {
     for (int i = 0; i < s_.substeps; ++i) {
       // Stage 1.
       m.dynamics(xs, u, k, Ak, Bk);
-      Kx.noalias() = Ak.lazyProduct(A);
-      Ku.noalias() = Ak.lazyProduct(B);
+      product(Ak, A, Kx);
+      product(Ak, B, Ku);
       Ku += Bk;
       State sum = k;
       Sx = Kx;
@@ -70,8 +70,8 @@ class Rk4 {
         Xs_x = A + c[j] * Kx;
         Xs_u = B + c[j] * Ku;
         m.dynamics(xt, u, k, Ak, Bk);
-        Kx.noalias() = Ak.lazyProduct(Xs_x);
-        Ku.noalias() = Ak.lazyProduct(Xs_u);
+        product(Ak, Xs_x, Kx);
+        product(Ak, Xs_u, Ku);
         Ku += Bk;
         sum += w[j] * k;
         Sx += w[j] * Kx;
@@ -85,6 +85,16 @@ class Rk4 {
   }
 
  private:
+  /// out = A X, through the model's structured product when it has one.
+  template <class In, class Out>
+  static void product(const StateJacobian& A, const In& X, Out& out) {
+    if constexpr (requires { Model::jacobian_product(A, X, out); }) {
+      Model::jacobian_product(A, X, out);
+    } else {
+      out.noalias() = A.lazyProduct(X);
+    }
+  }
+
   Rk4Settings s_;
 };
 
