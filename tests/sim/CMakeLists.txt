@@ -4,3 +4,5 @@ sightline_add_test(test_attitude_controller test_attitude_controller.cpp)
 # Scenario files: defaults, the shipped paper.yaml, bad files named by key, round trip.
 sightline_add_test(test_scenario test_scenario.cpp)
 target_compile_definitions(test_scenario PRIVATE SIGHTLINE_SCENARIO_DIR="${PROJECT_SOURCE_DIR}/examples/scenarios")
+# The closed-loop flight loop and its metrics (a few seconds of simulated flight).
+sightline_add_test(test_flight test_flight.cpp)

@@ -110,7 +110,7 @@ struct DynamicObstacleSettings {
   double speed = 0.4;          ///< [m/s] (per_axis: the bound of each axis)
   DirectionRule direction = DirectionRule::per_axis;
   double size = 0.2;           ///< [m] cube edge
-  double lead_time = 1.0;      ///< [s] how far along the planned path it appears
+  double lead_time = 2.0;      ///< [s] how far along the planned path it appears (2 s: the horizon's end)
   double jitter = 0.15;        ///< [m] uniform jitter per axis of the spawn point
   double min_goal_jump = 0.0;  ///< [m] spawn only when the goal moves at least this far
   double weight = 50.0;        ///< avoidance-cost weight of this obstacle [-]

@@ -1,0 +1,208 @@
+// The flight loop and its metrics: a short closed-loop flight, the collision geometry,
+// metrics on a hand-made log, reproducibility from the seed.
+#include <cmath>
+#include <limits>
+#include <string>
+
+#include <gtest/gtest.h>
+
+#include "sightline/sim/flight.hpp"
+
+namespace {
+
+using namespace sightline;
+
+Scenario short_flight() {
+  Scenario s = default_scenario();
+  s.goals.list = {Vector2(4.0, -2.0)};  // from the start between the poles, past the second pole
+  s.goals.period = 6.0;
+  return s;
+}
+
+TEST(Flight, ShortClosedLoopFlightReachesItsGoalWithoutTouchingAnything) {
+  const Scenario s = short_flight();
+  const FlightLog log = fly(s, 11);
+  const FlightMetrics& m = log.metrics;
+  EXPECT_FALSE(m.failed()) << flight_summary(log);
+  EXPECT_EQ(m.goals_reached, 1);
+  EXPECT_GT(m.min_clearance, 0.0);
+  EXPECT_EQ(m.steps, 600);
+  EXPECT_EQ(m.failed_qp_count, 0);
+  const StepRecord& last = log.steps.back();
+  EXPECT_LT(last.goal_distance, s.goals.reach_tolerance);
+  EXPECT_LT(last.velocity.norm(), 0.3);  // hovering at the goal
+  EXPECT_LT(last.pixel.norm(), 30.0);    // and looking at the target
+  // Phases: planning for the first planning_window, steady after.
+  EXPECT_EQ(log.steps.front().phase, FlightPhase::planning);
+  EXPECT_EQ(log.steps[49].phase, FlightPhase::planning);
+  EXPECT_EQ(log.steps[50].phase, FlightPhase::steady);
+  EXPECT_EQ(m.timing[static_cast<int>(FlightPhase::planning)].steps, 50);
+  EXPECT_EQ(m.timing[static_cast<int>(FlightPhase::emergency)].steps, 0);
+  for (const StepRecord& r : log.steps) {
+    EXPECT_GT(r.compute_us, 0.0);
+    ASSERT_TRUE(r.command.allFinite());
+    EXPECT_GT(r.torque_norm, 0.0);
+  }
+}
+
+TEST(Flight, SameSeedSameFlight) {
+  Scenario s = short_flight();
+  s.goals.period = 2.0;
+  s.dynamic_obstacle.enabled = true;
+  s.noise.position = 0.01;
+  const FlightLog a = fly(s, 5), b = fly(s, 5), c = fly(s, 6);
+  ASSERT_EQ(a.steps.size(), b.steps.size());
+  for (std::size_t k = 0; k < a.steps.size(); ++k) {
+    EXPECT_EQ(a.steps[k].position, b.steps[k].position);
+    EXPECT_EQ(a.steps[k].command, b.steps[k].command);
+  }
+  ASSERT_EQ(a.spawns.size(), 1u);
+  EXPECT_EQ(a.spawns[0].position, b.spawns[0].position);
+  EXPECT_NE(a.spawns[0].position, c.spawns[0].position);
+}
+
+TEST(Flight, DynamicObstacleAppearsOnThePlannedPathAfterTheDelay) {
+  Scenario s = short_flight();
+  s.goals.period = 1.5;
+  s.goals.reach_tolerance = 100.0;  // only the spawn matters here
+  s.dynamic_obstacle.enabled = true;
+  s.dynamic_obstacle.delay = 0.4;
+  s.dynamic_obstacle.jitter = 0.0;
+  s.dynamic_obstacle.direction = DirectionRule::sphere;
+  s.dynamic_obstacle.speed = 0.6;
+  const FlightLog log = fly(s, 3);
+  ASSERT_EQ(log.spawns.size(), 1u);
+  EXPECT_NEAR(log.spawns[0].t, 0.4, 1e-9);
+  EXPECT_NEAR(log.spawns[0].velocity.norm(), 0.6, 1e-12);
+  // Towards the goal from the start: the planned path leaves the start.
+  EXPECT_GT((log.spawns[0].position - s.vehicle.start).norm(), 0.5);
+  const auto spawn_step = static_cast<std::size_t>(std::lround(0.4 / 0.01));
+  EXPECT_FALSE(std::isfinite(log.steps[spawn_step - 1].dynamic_distance));
+  EXPECT_TRUE(std::isfinite(log.steps[spawn_step].dynamic_distance));
+  EXPECT_EQ(log.steps[spawn_step - 1].phase, FlightPhase::planning);
+  EXPECT_EQ(log.steps[spawn_step].phase, FlightPhase::emergency);
+  EXPECT_EQ(log.steps[spawn_step + 49].phase, FlightPhase::emergency);
+  if (log.steps.size() > spawn_step + 50) {
+    EXPECT_EQ(log.steps[spawn_step + 50].phase, FlightPhase::steady);
+  }
+  // It moves at its velocity.
+  const StepRecord& later = log.steps[spawn_step + 20];
+  EXPECT_LT((later.dynamic_position - (log.spawns[0].position + 0.2 * log.spawns[0].velocity)).norm(), 1e-9);
+}
+
+TEST(CollisionGeometry, SphereAgainstBoxAndGround) {
+  const Vector3 c(1.0, 0.45, 2.0), size(0.15, 0.15, 4.0);
+  EXPECT_FALSE(sphere_touches_box(Vector3(1.0, 0.0, 0.1), 0.32, c, size));   // the paper's start: 5.5 cm clear
+  EXPECT_TRUE(sphere_touches_box(Vector3(1.0, 0.06, 2.0), 0.32, c, size));   // 0.315 from the face
+  EXPECT_TRUE(sphere_touches_box(Vector3(1.0, 0.45, 4.3), 0.32, c, size));   // above the top, 0.3 away
+  EXPECT_FALSE(sphere_touches_box(Vector3(1.0, 0.45, 4.33), 0.32, c, size));
+  // Diagonal to a vertical edge: distance is Euclidean to the edge, not per axis.
+  const double e = 0.075 + 0.3 / std::sqrt(2.0);
+  EXPECT_TRUE(sphere_touches_box(Vector3(1.0 + e, 0.45 + e, 2.0), 0.32, c, size));
+  EXPECT_FALSE(sphere_touches_box(Vector3(1.0 + e + 0.02, 0.45 + e + 0.02, 2.0), 0.32, c, size));
+  EXPECT_TRUE(sphere_touches_ground(0.3, 0.32));
+  EXPECT_FALSE(sphere_touches_ground(0.33, 0.32));
+
+  StepRecord r;
+  r.position = Vector3(0.0, 0.0, 0.1);
+  r.static_distance = 1.0;
+  EXPECT_EQ(collision_of(r, 0.32, false), FailureReason::none);  // still taking off
+  EXPECT_EQ(collision_of(r, 0.32, true), FailureReason::ground_collision);
+  r.position.z() = -0.01;
+  EXPECT_EQ(collision_of(r, 0.32, false), FailureReason::ground_collision);
+  r.position.z() = 2.0;
+  r.static_distance = 0.32;
+  EXPECT_EQ(collision_of(r, 0.32, true), FailureReason::obstacle_collision);
+  r.static_distance = 1.0;
+  r.dynamic_distance = 0.1;
+  EXPECT_EQ(collision_of(r, 0.32, true), FailureReason::dynamic_collision);
+}
+
+// A log written by hand: four steps, one goal.
+FlightLog hand_log() {
+  FlightLog log;
+  log.body_radius = 0.3;
+  log.goals.push_back(GoalRecord{Goal{Vector3(1, 0, 1), 0.0}, 0.0});
+  const double us[4] = {100.0, 300.0, 50.0, 70.0};
+  const FlightPhase ph[4] = {FlightPhase::planning, FlightPhase::planning, FlightPhase::steady, FlightPhase::emergency};
+  for (int k = 0; k < 4; ++k) {
+    StepRecord r;
+    r.t = 0.01 * k;
+    r.phase = ph[k];
+    r.position = Vector3(0.0, 0.0, 1.0 + 0.1 * k);
+    r.pixel = Vector2(3.0 * k, 4.0 * k);  // |s| = 0, 5, 10, 15
+    r.torque_norm = 0.01 * (k + 1);
+    r.thrust_g = 1.0 + 0.1 * k;
+    r.static_distance = 1.0 - 0.1 * k;  // clearance 0.7 ... 0.4
+    r.compute_us = us[k];
+    if (k == 2) r.source = CommandSource::previous_plan;
+    if (k == 2) r.status = SolverStatus::infeasible;
+    log.steps.push_back(r);
+  }
+  return log;
+}
+
+TEST(Metrics, HandMadeLog) {
+  FlightLog log = hand_log();
+  log.goals[0].t_reached = 0.02;
+  const FlightMetrics m = compute_metrics(log, 10.0);
+  EXPECT_FALSE(m.failed());
+  EXPECT_EQ(m.steps, 4);
+  EXPECT_EQ(m.goals_reached, 1);
+  EXPECT_DOUBLE_EQ(m.avg_pixel_error, 7.5);
+  EXPECT_DOUBLE_EQ(m.max_pixel_error, 15.0);
+  EXPECT_DOUBLE_EQ(m.avg_torque, 0.025);
+  EXPECT_DOUBLE_EQ(m.avg_thrust_g, 1.15);
+  EXPECT_NEAR(m.min_clearance, 0.4, 1e-12);
+  EXPECT_EQ(m.fallback_count, 1);
+  EXPECT_EQ(m.failed_qp_count, 1);
+  const PhaseTiming& p = m.timing[static_cast<int>(FlightPhase::planning)];
+  EXPECT_EQ(p.steps, 2);
+  EXPECT_DOUBLE_EQ(p.median_us, 100.0);
+  EXPECT_DOUBLE_EQ(p.p99_us, 300.0);
+  EXPECT_DOUBLE_EQ(p.max_us, 300.0);
+  EXPECT_DOUBLE_EQ(p.mean_us, 200.0);
+  EXPECT_EQ(m.timing[static_cast<int>(FlightPhase::steady)].steps, 1);
+  EXPECT_DOUBLE_EQ(m.timing[static_cast<int>(FlightPhase::emergency)].max_us, 70.0);
+}
+
+TEST(Metrics, FailuresFromTheLog) {
+  FlightLog log = hand_log();
+  // The goal's period ended inside the log without it being reached.
+  FlightMetrics m = compute_metrics(log, 0.03);
+  EXPECT_EQ(m.failure, FailureReason::goal_timeout);
+  EXPECT_NEAR(m.failure_time, 0.03, 1e-12);
+  // Still within its period: no verdict yet.
+  EXPECT_FALSE(compute_metrics(log, 10.0).failed());
+  // A step inside a box.
+  log.steps[3].static_distance = 0.25;
+  m = compute_metrics(log, 10.0);
+  EXPECT_EQ(m.failure, FailureReason::obstacle_collision);
+  EXPECT_DOUBLE_EQ(m.failure_time, 0.03);
+  EXPECT_NEAR(m.min_clearance, -0.05, 1e-12);
+  // A non-finite command comes first.
+  log.steps[1].command[0] = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_EQ(compute_metrics(log, 10.0).failure, FailureReason::non_finite_command);
+}
+
+TEST(Metrics, Percentiles) {
+  std::vector<double> v;
+  for (int i = 100; i >= 1; --i) v.push_back(i);
+  EXPECT_DOUBLE_EQ(percentile(v, 0.5), 50.0);
+  EXPECT_DOUBLE_EQ(percentile(v, 0.99), 99.0);
+  EXPECT_DOUBLE_EQ(percentile(v, 1.0), 100.0);
+  std::vector<double> one{7.0};
+  EXPECT_DOUBLE_EQ(percentile(one, 0.99), 7.0);
+}
+
+TEST(Flight, CsvHasOneLinePerStep) {
+  Scenario s = short_flight();
+  s.goals.period = 0.5;
+  s.goals.reach_tolerance = 100.0;
+  const FlightLog log = fly(s, 1);
+  const std::string csv = flight_csv(log);
+  EXPECT_EQ(static_cast<std::size_t>(std::count(csv.begin(), csv.end(), '\n')), log.steps.size() + 1);
+  EXPECT_EQ(csv.rfind("t,goal,phase,", 0), 0u);
+}
+
+}  // namespace
