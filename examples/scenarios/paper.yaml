@@ -51,7 +51,7 @@ dynamic_obstacle:                # a cube on the planned path after each new goa
   speed: 0.4                     # [m/s]
   direction: per_axis            # sphere, per_axis or towards_vehicle
   size: 0.2                      # [m] cube edge
-  lead_time: 1                   # [s] along the planned path
+  lead_time: 2                   # [s] along the planned path
   jitter: 0.15                   # [m] per axis
   min_goal_jump: 0               # [m]
   weight: 50                     # avoidance-cost weight
