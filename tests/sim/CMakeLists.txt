@@ -6,3 +6,5 @@ sightline_add_test(test_scenario test_scenario.cpp)
 target_compile_definitions(test_scenario PRIVATE SIGHTLINE_SCENARIO_DIR="${PROJECT_SOURCE_DIR}/examples/scenarios")
 # The closed-loop flight loop and its metrics (a few seconds of simulated flight).
 sightline_add_test(test_flight test_flight.cpp)
+# A campaign of 20 short flights on 1 and 2 threads: identical results (well under 60 s).
+sightline_add_test(test_campaign test_campaign.cpp LABELS campaign)

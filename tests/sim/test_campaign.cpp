@@ -1,0 +1,75 @@
+// Campaigns: the same results whatever the thread count and however the flights are sharded.
+#include <algorithm>
+#include <string>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+#include "sightline/sim/campaign.hpp"
+
+namespace {
+
+using namespace sightline;
+
+std::vector<CampaignRow> small_rows() {
+  Scenario s = default_scenario();
+  s.goals.start_at_random_goal = true;
+  s.goals.period = 2.5;  // short flights: a goal timeout is a valid outcome here
+  CampaignRow a{"static", s};
+  s.dynamic_obstacle.enabled = true;
+  s.dynamic_obstacle.delay = 0.4;
+  CampaignRow b{"dynamic 0.4 s", s};
+  return {a, b};
+}
+
+TEST(Campaign, IdenticalWhateverTheThreadCount) {
+  const auto rows = small_rows();
+  CampaignOptions o;
+  o.flights = 10;  // 2 rows x 10 = 20 flights
+  o.threads = 1;
+  const std::vector<FlightResult> one = run_campaign(rows, o);
+  o.threads = 2;
+  int calls = 0;
+  o.progress = [&calls](int done, int total) {
+    EXPECT_LE(done, total);
+    ++calls;
+  };
+  const std::vector<FlightResult> two = run_campaign(rows, o);
+  EXPECT_GE(calls, 1);
+  ASSERT_EQ(one.size(), 20u);
+  const std::string csv = campaign_csv(rows, one);
+  EXPECT_EQ(csv, campaign_csv(rows, two));
+  EXPECT_EQ(static_cast<std::size_t>(std::count(csv.begin(), csv.end(), '\n')), 21u);
+  // Rows fly the same goals: same seeds per flight index.
+  for (int i = 0; i < 10; ++i) EXPECT_EQ(one[static_cast<std::size_t>(i)].seed, one[static_cast<std::size_t>(10 + i)].seed);
+  // The summary is a function of the metrics in flight order.
+  std::vector<FlightMetrics> m1, m2;
+  for (const auto& r : one) m1.push_back(r.metrics);
+  for (const auto& r : two) m2.push_back(r.metrics);
+  EXPECT_EQ(summarize(m1).avg_pixel_error, summarize(m2).avg_pixel_error);
+  EXPECT_GT(pooled_timing(one, 0, FlightPhase::planning).steps, 0);
+}
+
+TEST(Campaign, ShardsPartitionTheFlights) {
+  const auto rows = small_rows();
+  CampaignOptions o;
+  o.flights = 5;
+  o.threads = 2;
+  const std::string full = campaign_csv(rows, run_campaign(rows, o), false);
+  o.shard_count = 2;
+  o.shard_index = 1;
+  const auto s1 = run_campaign(rows, o);
+  o.shard_index = 2;
+  const auto s2 = run_campaign(rows, o);
+  EXPECT_EQ(s1.size() + s2.size(), 10u);
+  // Merging the shards' lines and sorting by (row, flight) gives the full campaign.
+  std::vector<FlightResult> merged = s1;
+  merged.insert(merged.end(), s2.begin(), s2.end());
+  std::sort(merged.begin(), merged.end(),
+            [](const FlightResult& a, const FlightResult& b) { return a.row != b.row ? a.row < b.row : a.flight < b.flight; });
+  EXPECT_EQ(campaign_csv(rows, merged, false), full);
+  o.shard_index = 3;
+  EXPECT_THROW((void)run_campaign(rows, o), InvalidArgument);
+}
+
+}  // namespace
