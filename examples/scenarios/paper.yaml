@@ -42,7 +42,7 @@ goals:                           # height and yaw of every goal face the target
   x_range: [-5, 5]               # [m]
   y_range: [-3, 3]               # [m]
   obstacle_margin: 0.5           # [m] samples nearer a box are redrawn
-  start_at_random_goal: false    # hover-to-hover from one more sampled goal
+  start_at_random_goal: true     # hover-to-hover from one more sampled goal
   period: 10                     # [s] per goal
   reach_tolerance: 0.3           # [m]
 dynamic_obstacle:                # a cube on the planned path after each new goal

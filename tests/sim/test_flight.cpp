@@ -15,6 +15,7 @@ using namespace sightline;
 Scenario short_flight() {
   Scenario s = default_scenario();
   s.goals.list = {Vector2(4.0, -2.0)};  // from the start between the poles, past the second pole
+  s.goals.start_at_random_goal = false;
   s.goals.period = 6.0;
   return s;
 }

@@ -42,6 +42,7 @@ TEST(Scenario, DefaultIsThePaperScene) {
   EXPECT_DOUBLE_EQ(s.obstacles[2].center.z(), 2.6);
   EXPECT_DOUBLE_EQ(s.obstacles[3].center.z(), 3.7);
   EXPECT_EQ(s.vehicle.start, Vector3(1.0, 0.0, 0.1));
+  EXPECT_TRUE(s.goals.start_at_random_goal);  // hover-to-hover: each flight starts at a sampled goal
   EXPECT_EQ(s.target.position, Vector3(10.0, 0.0, 1.0));
   EXPECT_DOUBLE_EQ(s.noise.obstacle, 0.02);
   EXPECT_DOUBLE_EQ(s.vehicle.params.mass, 1.5435);

@@ -79,7 +79,7 @@ struct GoalSettings {
   double x_min = -5.0, x_max = 5.0;  ///< [m] sampler range of x
   double y_min = -3.0, y_max = 3.0;  ///< [m] sampler range of y
   double obstacle_margin = 0.5;      ///< [m] samples closer than this to a box are redrawn
-  bool start_at_random_goal = false; ///< hover-to-hover: start hovering at one more sampled goal
+  bool start_at_random_goal = true;  ///< hover-to-hover: start hovering at one more sampled goal, not at vehicle.start
   double period = 10.0;              ///< [s] time given to each goal before the next one
   double reach_tolerance = 0.3;      ///< [m] a goal is reached within this distance
 };
