@@ -22,3 +22,12 @@ if(SIGHTLINE_BUILD_TESTS AND (NOT DEFINED BUILD_TESTING OR BUILD_TESTING))
   add_test(NAME example.quickstart COMMAND sightline_quickstart)
   set_tests_properties(example.quickstart PROPERTIES LABELS "example")
 endif()
+
+# ---- Closed-loop tools (issue 4): one flight, and campaigns for the paper's tables ----
+find_package(CLI11 REQUIRED)
+sightline_add_example(sightline_fly sightline_fly.cpp)
+target_link_libraries(sightline_fly PRIVATE CLI11::CLI11)
+target_compile_definitions(sightline_fly PRIVATE SIGHTLINE_PLOT_SCRIPT="${CMAKE_CURRENT_SOURCE_DIR}/plot_flight.py")
+sightline_add_example(sightline_campaign sightline_campaign.cpp)
+target_link_libraries(sightline_campaign PRIVATE CLI11::CLI11)
+target_compile_definitions(sightline_campaign PRIVATE SIGHTLINE_PLOT_SCRIPT="${CMAKE_CURRENT_SOURCE_DIR}/plot_flight.py")

@@ -209,7 +209,8 @@ void read_goals(const Reader& r, const YAML::Node& n, GoalSettings& g) {
 void read_dynamic(const Reader& r, const YAML::Node& n, DynamicObstacleSettings& d) {
   const std::string p = "dynamic_obstacle";
   r.mapping(n, p,
-            {"enabled", "delay", "speed", "direction", "size", "lead_time", "jitter", "min_goal_jump", "weight"});
+            {"enabled", "delay", "speed", "direction", "size", "lead_time", "jump_fraction", "min_appear_distance",
+             "jitter", "min_goal_jump", "weight"});
   r.opt(n, "enabled", p, [&](const auto& x, const auto& k) { d.enabled = r.boolean(x, k); });
   r.opt(n, "delay", p, [&](const auto& x, const auto& k) { d.delay = r.number(x, k); });
   r.opt(n, "speed", p, [&](const auto& x, const auto& k) { d.speed = r.number(x, k); });
@@ -222,6 +223,9 @@ void read_dynamic(const Reader& r, const YAML::Node& n, DynamicObstacleSettings&
   });
   r.opt(n, "size", p, [&](const auto& x, const auto& k) { d.size = r.number(x, k); });
   r.opt(n, "lead_time", p, [&](const auto& x, const auto& k) { d.lead_time = r.number(x, k); });
+  r.opt(n, "jump_fraction", p, [&](const auto& x, const auto& k) { d.jump_fraction = r.number(x, k); });
+  r.opt(n, "min_appear_distance", p,
+        [&](const auto& x, const auto& k) { d.min_appear_distance = r.number(x, k); });
   r.opt(n, "jitter", p, [&](const auto& x, const auto& k) { d.jitter = r.number(x, k); });
   r.opt(n, "min_goal_jump", p, [&](const auto& x, const auto& k) { d.min_goal_jump = r.number(x, k); });
   r.opt(n, "weight", p, [&](const auto& x, const auto& k) { d.weight = r.number(x, k); });
@@ -421,13 +425,16 @@ std::string to_yaml(const Scenario& s) {
   line(fmt::format("  period: {}                     # [s] per goal", g.period));
   line(fmt::format("  reach_tolerance: {}           # [m]", g.reach_tolerance));
   const DynamicObstacleSettings& d = s.dynamic_obstacle;
-  line("dynamic_obstacle:                # a cube on the planned path after each new goal");
+  line("dynamic_obstacle:                # a cube on the planned path, placed at each new goal, shown after delay");
   line(fmt::format("  enabled: {}", d.enabled));
   line(fmt::format("  delay: {}                     # [s] after the new goal", d.delay));
   line(fmt::format("  speed: {}                     # [m/s]", d.speed));
   line(fmt::format("  direction: {}              # sphere, per_axis or towards_vehicle", to_string(d.direction)));
   line(fmt::format("  size: {}                      # [m] cube edge", d.size));
   line(fmt::format("  lead_time: {}                   # [s] along the planned path", d.lead_time));
+  line(fmt::format("  jump_fraction: {}  # [-] of the goal jump, towards the new goal", d.jump_fraction));
+  line(fmt::format("  min_appear_distance: {}  # [m] cube surface to vehicle centre when it appears",
+                   d.min_appear_distance));
   line(fmt::format("  jitter: {}                   # [m] per axis", d.jitter));
   line(fmt::format("  min_goal_jump: {}               # [m]", d.min_goal_jump));
   line(fmt::format("  weight: {}                     # avoidance-cost weight", d.weight));

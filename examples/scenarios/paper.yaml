@@ -45,13 +45,15 @@ goals:                           # height and yaw of every goal face the target
   start_at_random_goal: true     # hover-to-hover from one more sampled goal
   period: 10                     # [s] per goal
   reach_tolerance: 0.3           # [m]
-dynamic_obstacle:                # a cube on the planned path after each new goal
+dynamic_obstacle:                # a cube on the planned path, placed at each new goal, shown after delay
   enabled: false
   delay: 0.2                     # [s] after the new goal
   speed: 0.4                     # [m/s]
   direction: per_axis            # sphere, per_axis or towards_vehicle
   size: 0.2                      # [m] cube edge
   lead_time: 2                   # [s] along the planned path
+  jump_fraction: 0.25            # [-] of the goal jump, towards the new goal
+  min_appear_distance: 1         # [m] cube surface to vehicle centre when it appears
   jitter: 0.15                   # [m] per axis
   min_goal_jump: 0               # [m]
   weight: 50                     # avoidance-cost weight

@@ -92,6 +92,7 @@ class Flight {
     bool airborne = false, dyn_scheduled = false, dyn_present = false;
     double t_goal = 0.0, t_spawn = 0.0, t_appeared = -kInf;
     Vector3 dyn_pos = Vector3::Zero(), dyn_vel = Vector3::Zero();
+    Vector3 dyn_pending_pos = Vector3::Zero(), dyn_pending_vel = Vector3::Zero();
     Vector3 previous_goal = start.position;
     const std::int64_t total = static_cast<std::int64_t>(goals.size()) * steps_per_goal;
     for (std::int64_t step = 0; step < total; ++step) {
@@ -106,12 +107,15 @@ class Flight {
             (g.position - previous_goal).norm() >= s_.dynamic_obstacle.min_goal_jump) {
           dyn_scheduled = true;
           t_spawn = t + s_.dynamic_obstacle.delay;
+          spawn_point(g.position - previous_goal, dyn_pending_pos, dyn_pending_vel);
         }
         previous_goal = g.position;
       }
       if (dyn_scheduled && t >= t_spawn - 1e-9) {
         dyn_scheduled = false;
-        spawn(dyn_pos, dyn_vel);
+        dyn_pos = dyn_pending_pos;
+        dyn_vel = dyn_pending_vel;
+        keep_clear_of_vehicle(dyn_pos);
         dyn_present = true;
         t_appeared = t;
         log.spawns.push_back(SpawnRecord{t, dyn_pos, dyn_vel, s_.dynamic_obstacle.size});
@@ -245,8 +249,26 @@ class Flight {
     return o;
   }
 
-  // The cube on the planned path lead_time ahead (linear between nodes), plus jitter.
-  void spawn(Vector3& p, Vector3& v) {
+  // Moves the cube centre p away from the vehicle until its surface is min_appear_distance
+  // from the vehicle's centre (along the line from the vehicle through p).
+  void keep_clear_of_vehicle(Vector3& p) const {
+    const double d_min = s_.dynamic_obstacle.min_appear_distance;
+    const Vector3 size = Vector3::Constant(s_.dynamic_obstacle.size);
+    const Vector3 me = plant_.position();
+    if (box_distance(p, size, me) >= d_min) return;
+    Vector3 dir = p - me;
+    dir = dir.norm() > 1e-9 ? Vector3(dir.normalized()) : Vector3::UnitX();
+    double lo = 0.0, hi = d_min + size.norm();  // bisection on the distance along dir
+    for (int i = 0; i < 50; ++i) {
+      const double mid = 0.5 * (lo + hi);
+      (box_distance(me + mid * dir, size, me) < d_min ? lo : hi) = mid;
+    }
+    p = me + hi * dir;
+  }
+
+  // Where the cube will appear, fixed when the goal is given: the planned position lead_time
+  // ahead (linear between nodes), plus jump_fraction of the goal jump, plus jitter.
+  void spawn_point(const Vector3& jump, Vector3& p, Vector3& v) {
     const DynamicObstacleSettings& d = s_.dynamic_obstacle;
     const auto& xs = solver_.states();
     const double f = std::min(d.lead_time / s_.controller.dt, static_cast<double>(xs.size() - 1));
@@ -256,7 +278,7 @@ class Flight {
     p = (1.0 - a) * xs[k].segment<3>(QuadrotorModel::kPx) + a * xs[k1].segment<3>(QuadrotorModel::kPx);
     const double jx = spawn_rng_.uniform(-1.0, 1.0), jy = spawn_rng_.uniform(-1.0, 1.0),
                  jz = spawn_rng_.uniform(-1.0, 1.0);
-    p += d.jitter * Vector3(jx, jy, jz);
+    p += d.jump_fraction * jump + d.jitter * Vector3(jx, jy, jz);
     switch (d.direction) {
       case DirectionRule::per_axis: {
         const double vx = spawn_rng_.uniform(-1.0, 1.0), vy = spawn_rng_.uniform(-1.0, 1.0),

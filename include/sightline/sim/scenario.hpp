@@ -88,7 +88,7 @@ struct GoalSettings {
 enum class DirectionRule {
   sphere,           ///< uniform on the unit sphere, times `speed`
   per_axis,         ///< each axis uniform in [-speed, speed] (the reference implementation)
-  towards_vehicle,  ///< straight at the vehicle's position at the spawn, times `speed`
+  towards_vehicle,  ///< straight at the vehicle's position when the goal is given, times `speed`
 };
 
 [[nodiscard]] constexpr std::string_view to_string(DirectionRule r) noexcept {
@@ -100,17 +100,22 @@ enum class DirectionRule {
   return "unknown";
 }
 
-/// The moving cube of the paper's dynamic-obstacle experiments. After each new goal it
-/// appears, to the world and to the controller at once, `delay` seconds later on the
-/// vehicle's currently planned path `lead_time` ahead (plus jitter), then moves at constant
-/// velocity.
+/// The moving cube of the paper's dynamic-obstacle experiments (the reference's spawner).
+/// When a new goal is given, its spawn point is fixed on the vehicle's currently planned path:
+/// the plan's position `lead_time` ahead, plus `jump_fraction` of the goal jump, plus jitter.
+/// It appears there, to the world and to the controller at once, `delay` seconds later, then
+/// moves at constant velocity. The longer the delay, the nearer the vehicle is when it appears.
 struct DynamicObstacleSettings {
   bool enabled = false;        ///< spawn at all
   double delay = 0.2;          ///< [s] after the new goal
   double speed = 0.4;          ///< [m/s] (per_axis: the bound of each axis)
   DirectionRule direction = DirectionRule::per_axis;
   double size = 0.2;           ///< [m] cube edge
-  double lead_time = 2.0;      ///< [s] how far along the planned path it appears (2 s: the horizon's end)
+  double lead_time = 2.0;      ///< [s] how far along the planned path (2 s: the horizon's end)
+  double jump_fraction = 0.25; ///< [-] fraction of the goal jump added towards the new goal
+  /// [m] if, when it appears, the cube's surface is nearer than this to the vehicle's centre,
+  /// it is moved away from the vehicle to this distance (no collisions that nothing can avoid)
+  double min_appear_distance = 1.0;
   double jitter = 0.15;        ///< [m] uniform jitter per axis of the spawn point
   double min_goal_jump = 0.0;  ///< [m] spawn only when the goal moves at least this far
   double weight = 50.0;        ///< avoidance-cost weight of this obstacle [-]
@@ -332,6 +337,8 @@ inline void Scenario::validate() const {
   check::positive("dynamic_obstacle.size", dynamic_obstacle.size);
   check::non_negative("dynamic_obstacle.lead_time", dynamic_obstacle.lead_time);
   check::non_negative("dynamic_obstacle.jitter", dynamic_obstacle.jitter);
+  check::in_range("dynamic_obstacle.jump_fraction", dynamic_obstacle.jump_fraction, 0.0, 1.0);
+  check::non_negative("dynamic_obstacle.min_appear_distance", dynamic_obstacle.min_appear_distance);
   check::non_negative("dynamic_obstacle.min_goal_jump", dynamic_obstacle.min_goal_jump);
   check::non_negative("dynamic_obstacle.weight", dynamic_obstacle.weight);
   check::non_negative("noise.position", noise.position);

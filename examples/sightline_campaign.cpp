@@ -1,0 +1,281 @@
+// sightline_campaign: many flights on all cores; the paper's Tables I and II with our numbers
+// beside the paper's. Output folder: flights.csv (one line per flight, byte-identical for the
+// same seeds whatever the thread count), table.md (the same numbers as Markdown), timing.csv
+// and timing.md (compute time per phase: these vary from run to run), compute_time.png.
+// A large campaign can be split with --shard K/N and merged with --merge (docs/experiments.md).
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <optional>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include <CLI/CLI.hpp>
+#include <fmt/format.h>
+
+#include <sightline/sim/campaign.hpp>
+
+namespace {
+
+using namespace sightline;
+
+/// One row of a paper table: the dynamic obstacle's setting and the paper's numbers.
+struct PaperRow {
+  std::optional<double> delay;  ///< [s]; none = static obstacles only
+  std::optional<double> speed;  ///< [m/s]; none = the spawner's default rule
+  double failure_pct, avg_px, max_px, torque, thrust_g;
+};
+
+// Tables I and II of the paper (sigma = 2 cm in every row).
+const std::vector<PaperRow> kTable1 = {{std::nullopt, std::nullopt, 0.2, 53, 98, 0.029, 1.35},
+                                       {0.2, std::nullopt, 0.4, 79, 129, 0.030, 1.39},
+                                       {0.4, std::nullopt, 2.0, 84, 142, 0.031, 1.41},
+                                       {0.6, std::nullopt, 10.4, 90, 151, 0.040, 1.47},
+                                       {0.8, std::nullopt, 18.9, 92, 155, 0.040, 1.50},
+                                       {1.0, std::nullopt, 24.8, 98, 157, 0.041, 1.52}};
+const std::vector<PaperRow> kTable2 = {{0.2, 0.2, 1.9, 81, 101, 0.031, 1.40}, {0.2, 0.4, 3.5, 89, 111, 0.031, 1.41},
+                                       {0.2, 0.6, 4.8, 90, 113, 0.034, 1.44}, {0.4, 0.2, 3.9, 93, 140, 0.032, 1.45},
+                                       {0.4, 0.4, 7.4, 94, 147, 0.034, 1.44}, {0.4, 0.6, 11.9, 107, 151, 0.035, 1.49}};
+
+std::string row_label(const PaperRow& r) {
+  if (!r.delay) return "static";
+  if (!r.speed) return fmt::format("dynamic, delay {:.1f} s", *r.delay);
+  return fmt::format("dynamic, delay {:.1f} s, speed {:.1f} m/s", *r.delay, *r.speed);
+}
+
+/// Table I: the spawner's direction rule of the scenario (per_axis, +-0.4 m/s by default);
+/// Table II: a uniformly random direction at exactly the row's speed.
+std::vector<CampaignRow> table_rows(const Scenario& base, int table) {
+  std::vector<CampaignRow> rows;
+  for (const PaperRow& p : table == 1 ? kTable1 : kTable2) {
+    Scenario s = base;
+    s.dynamic_obstacle.enabled = p.delay.has_value();
+    if (p.delay) s.dynamic_obstacle.delay = *p.delay;
+    if (p.speed) {
+      s.dynamic_obstacle.speed = *p.speed;
+      s.dynamic_obstacle.direction = DirectionRule::sphere;
+    }
+    rows.push_back({row_label(p), s});
+  }
+  return rows;
+}
+
+
+/// The deterministic part: failure rate, pixel errors, torque, thrust, next to the paper's.
+std::string markdown_table(const std::vector<CampaignRow>& rows, const std::vector<RowSummary>& sums, int table,
+                           const Scenario& base) {
+  std::string o;
+  const std::vector<PaperRow>* paper = table == 1 ? &kTable1 : table == 2 ? &kTable2 : nullptr;
+  o += fmt::format("{}\n\n", paper ? fmt::format("Table {} (ours / paper)", table == 1 ? "I" : "II")
+                                   : std::string("Campaign"));
+  o += "| row | delay [s] | speed [m/s] | flights | failure rate [%] | avg pixel error [px] | max pixel error [px] "
+       "| torque [N m] | T_cmd [g] | sigma [cm] |\n";
+  o += "|---|---|---|---|---|---|---|---|---|---|\n";
+  for (std::size_t i = 0; i < rows.size(); ++i) {
+    const RowSummary& s = sums[i];
+    const Scenario& sc = rows[i].scenario;
+    const bool dyn = sc.dynamic_obstacle.enabled;
+    const std::string delay = dyn ? fmt::format("{:.1f}", sc.dynamic_obstacle.delay) : "-";
+    const std::string speed =
+        dyn ? fmt::format("{:.1f}{}", sc.dynamic_obstacle.speed,
+                          sc.dynamic_obstacle.direction == DirectionRule::per_axis ? " (per axis)" : "")
+            : "-";
+    auto pair = [&](double ours, double theirs, int digits) {
+      return paper ? fmt::format("{:.{}f} / {:.{}f}", ours, digits, theirs, digits) : fmt::format("{:.{}f}", ours, digits);
+    };
+    const PaperRow* p = paper ? &(*paper)[i] : nullptr;
+    o += fmt::format("| {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.0f} |\n", rows[i].label, delay, speed, s.flights,
+                     pair(s.failure_rate_pct, p ? p->failure_pct : 0.0, 1), pair(s.avg_pixel_error, p ? p->avg_px : 0.0, 0),
+                     pair(s.max_pixel_error, p ? p->max_px : 0.0, 0), pair(s.avg_torque, p ? p->torque : 0.0, 3),
+                     pair(s.avg_thrust_g, p ? p->thrust_g : 0.0, 2), 100.0 * base.noise.obstacle);
+  }
+  o += "\nFailures by cause, fallbacks and failed QPs (all steps of all flights)\n\n";
+  o += "| row | obstacle | moving cube | ground | goal timeout | non-finite | min clearance [m] | fallback steps | "
+       "failed-QP steps |\n|---|---|---|---|---|---|---|---|---|\n";
+  for (std::size_t i = 0; i < rows.size(); ++i) {
+    const RowSummary& s = sums[i];
+    o += fmt::format("| {} | {} | {} | {} | {} | {} | {:.3f} | {} | {} |\n", rows[i].label,
+                     s.by_reason[static_cast<int>(FailureReason::obstacle_collision)],
+                     s.by_reason[static_cast<int>(FailureReason::dynamic_collision)],
+                     s.by_reason[static_cast<int>(FailureReason::ground_collision)],
+                     s.by_reason[static_cast<int>(FailureReason::goal_timeout)],
+                     s.by_reason[static_cast<int>(FailureReason::non_finite_command)], s.min_clearance, s.fallbacks,
+                     s.failed_qps);
+  }
+  return o;
+}
+
+std::vector<std::string> split(const std::string& line) {
+  std::vector<std::string> f;
+  std::stringstream ss(line);
+  for (std::string x; std::getline(ss, x, ',');) f.push_back(x);
+  return f;
+}
+
+FailureReason reason_from(const std::string& s) {
+  for (int r = 0; r < 6; ++r)
+    if (to_string(static_cast<FailureReason>(r)) == s) return static_cast<FailureReason>(r);
+  throw std::runtime_error(fmt::format("unknown failure reason '{}'", s));
+}
+
+/// flights.csv lines back into results (metrics only; no compute times).
+std::vector<FlightResult> read_flights(const std::vector<std::string>& files) {
+  std::vector<FlightResult> out;
+  for (const std::string& path : files) {
+    std::ifstream in(path);
+    if (!in) throw std::runtime_error(fmt::format("{}: cannot open", path));
+    std::string line;
+    std::getline(in, line);
+    if (line != kCampaignCsvHeader) throw std::runtime_error(fmt::format("{}: not a sightline_campaign flights.csv", path));
+    for (int n = 2; std::getline(in, line); ++n) {
+      if (line.empty() || line == kCampaignCsvHeader) continue;  // a concatenated file's header
+      const auto f = split(line);
+      if (f.size() != 17) throw std::runtime_error(fmt::format("{}:{}: expected 17 fields", path, n));
+      FlightResult r;
+      r.row = std::stoi(f[0]);
+      r.flight = std::stoi(f[2]);
+      r.seed = std::stoull(f[3]);
+      FlightMetrics& m = r.metrics;
+      m.failure = reason_from(f[5]);
+      m.failure_time = std::stod(f[6]);
+      m.steps = std::stoi(f[7]);
+      m.goals_reached = std::stoi(f[8]);
+      m.goals_given = std::stoi(f[9]);
+      m.avg_pixel_error = std::stod(f[10]);
+      m.max_pixel_error = std::stod(f[11]);
+      m.avg_torque = std::stod(f[12]);
+      m.avg_thrust_g = std::stod(f[13]);
+      m.min_clearance = std::stod(f[14]);
+      m.fallback_count = std::stoi(f[15]);
+      m.failed_qp_count = std::stoi(f[16]);
+      out.push_back(r);
+    }
+  }
+  std::sort(out.begin(), out.end(),
+            [](const FlightResult& a, const FlightResult& b) { return a.row != b.row ? a.row < b.row : a.flight < b.flight; });
+  return out;
+}
+
+std::vector<RowSummary> row_summaries(std::size_t n_rows, const std::vector<FlightResult>& results) {
+  std::vector<std::vector<FlightMetrics>> by_row(n_rows);
+  for (const FlightResult& r : results) {
+    if (r.row < 0 || static_cast<std::size_t>(r.row) >= n_rows)
+      throw std::runtime_error(fmt::format("flight of row {} outside the table's {} rows", r.row, n_rows));
+    by_row[static_cast<std::size_t>(r.row)].push_back(r.metrics);
+  }
+  std::vector<RowSummary> sums;
+  for (const auto& m : by_row) sums.push_back(summarize(m));
+  return sums;
+}
+
+void write_file(const std::filesystem::path& p, const std::string& text) {
+  std::ofstream out(p);
+  if (!out) throw std::runtime_error(fmt::format("cannot write {}", p.string()));
+  out << text;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"Fly many closed-loop flights on all cores and print the paper's Table I or II\n"
+               "(ours beside the paper's). Same seeds give byte-identical flights.csv and table.md\n"
+               "whatever --threads or --shard."};
+  std::string scenario_file, out_dir = "sightline_campaign", shard = "1/1", python = "/usr/bin/python3",
+                             plot_script = SIGHTLINE_PLOT_SCRIPT;
+  std::vector<std::string> merge;
+  int flights = 500, threads = 0, table = 0;
+  bool quiet = false, plots = false;
+  app.add_option("-s,--scenario", scenario_file, "YAML scenario (default: the built-in paper scene)")
+      ->check(CLI::ExistingFile);
+  app.add_option("-n,--flights", flights, "flights per row")->capture_default_str()->check(CLI::NonNegativeNumber);
+  app.add_option("-j,--threads", threads, "worker threads (0: all cores)")->capture_default_str();
+  app.add_option("--table", table, "rows of the paper's Table 1 or 2 (default: the scenario as one row)")
+      ->check(CLI::IsMember({1, 2}));
+  app.add_option("-o,--out", out_dir, "output folder")->capture_default_str();
+  app.add_option("--shard", shard, "run slice K of N (flights i with i mod N = K-1)")->capture_default_str();
+  app.add_option("--merge", merge, "instead of flying: merge these flights.csv files (e.g. of all shards)")
+      ->check(CLI::ExistingFile);
+  app.add_flag("-q,--quiet", quiet, "no progress line");
+  app.add_flag("--plots", plots, "plot compute time per phase (compute_time.png)");
+  app.add_option("--python", python, "Python interpreter with matplotlib")->capture_default_str();
+  app.add_option("--plot-script", plot_script, "the plotting script")->capture_default_str();
+  CLI11_PARSE(app, argc, argv);
+
+  try {
+    const Scenario base = scenario_file.empty() ? default_scenario() : load_scenario(scenario_file);
+    const std::vector<CampaignRow> rows =
+        table ? table_rows(base, table) : std::vector<CampaignRow>{{base.name, base}};
+    CampaignOptions o;
+    o.flights = flights;
+    o.threads = threads;
+    if (std::sscanf(shard.c_str(), "%d/%d", &o.shard_index, &o.shard_count) != 2)
+      throw std::runtime_error(fmt::format("--shard {}: expected K/N", shard));
+    const std::filesystem::path dir(out_dir);
+    std::filesystem::create_directories(dir);
+
+    std::vector<FlightResult> results;
+    if (!merge.empty()) {
+      results = read_flights(merge);
+    } else {
+      const auto t0 = std::chrono::steady_clock::now();
+      if (!quiet)
+        o.progress = [t0](int done, int total) {
+          const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+          const double rate = s > 0.0 ? done / s : 0.0;
+          const double eta = rate > 0.0 ? (total - done) / rate : 0.0;
+          fmt::print(stderr, "\r[{:>6}/{:<6}] {:5.1f} %  {:6.1f} flights/s  elapsed {:5.0f} s  eta {:5.0f} s ", done,
+                     total, total ? 100.0 * done / total : 100.0, rate, s, eta);
+          if (done == total) fmt::print(stderr, "\n");
+        };
+      results = run_campaign(rows, o);
+    }
+    write_file(dir / "flights.csv", campaign_csv(rows, results));
+    const std::vector<RowSummary> sums = row_summaries(rows.size(), results);
+    std::string md = markdown_table(rows, sums, table, base);
+    if (o.shard_count > 1 && merge.empty())
+      md += fmt::format("\nShard {}/{} only: merge all shards' flights.csv with --merge for the table.\n",
+                        o.shard_index, o.shard_count);
+    write_file(dir / "table.md", md);
+    fmt::print("{}\n", md);
+
+    if (merge.empty()) {  // compute times exist only for flights flown in this run
+      std::string csv = "row,label,phase,steps,mean_us,p1_us,median_us,p99_us,max_us\n";
+      std::string tmd = "Compute time per step [us] (prepare + feedback), by phase: median / p99 / max\n\n"
+                        "| row | planning | steady | emergency |\n|---|---|---|---|\n";
+      for (std::size_t r = 0; r < rows.size(); ++r) {
+        tmd += fmt::format("| {} |", rows[r].label);
+        for (int p = 0; p < kNumFlightPhases; ++p) {
+          std::vector<double> all;
+          for (const FlightResult& f : results)
+            if (f.row == static_cast<int>(r))
+              for (float us : f.compute_us[static_cast<std::size_t>(p)]) all.push_back(us);
+          std::vector<double> copy = all;
+          const double p1 = percentile(copy, 0.01);
+          const PhaseTiming t = phase_timing(std::move(all));
+          csv += fmt::format("{},{},{},{},{:.1f},{:.1f},{:.1f},{:.1f},{:.1f}\n", r, rows[r].label,
+                             to_string(static_cast<FlightPhase>(p)), t.steps, t.mean_us, p1, t.median_us, t.p99_us,
+                             t.max_us);
+          tmd += t.steps ? fmt::format(" {:.0f} / {:.0f} / {:.0f} |", t.median_us, t.p99_us, t.max_us) : " - |";
+        }
+        tmd += "\n";
+      }
+      write_file(dir / "timing.csv", csv);
+      write_file(dir / "timing.md", tmd);
+      fmt::print("{}\n", tmd);
+      if (plots) {
+        const std::string cmd = fmt::format("\"{}\" \"{}\" --campaign \"{}\"", python, plot_script, dir.string());
+        if (std::system(cmd.c_str()) != 0) fmt::print(stderr, "plotting failed: {}\n", cmd);
+      }
+    }
+    fmt::print("wrote {}/flights.csv, table.md{}\n", dir.string(), merge.empty() ? ", timing.csv, timing.md" : "");
+    return 0;
+  } catch (const std::exception& e) {
+    fmt::print(stderr, "sightline_campaign: {}\n", e.what());
+    return 3;
+  }
+}
