@@ -31,3 +31,16 @@ target_compile_definitions(sightline_fly PRIVATE SIGHTLINE_PLOT_SCRIPT="${CMAKE_
 sightline_add_example(sightline_campaign sightline_campaign.cpp)
 target_link_libraries(sightline_campaign PRIVATE CLI11::CLI11)
 target_compile_definitions(sightline_campaign PRIVATE SIGHTLINE_PLOT_SCRIPT="${CMAKE_CURRENT_SOURCE_DIR}/plot_flight.py")
+if(SIGHTLINE_BUILD_TESTS AND (NOT DEFINED BUILD_TESTING OR BUILD_TESTING))
+  # One flight of the default scenario, CSV and summary only (plots need matplotlib).
+  add_test(NAME example.fly COMMAND sightline_fly --no-plots -o ${CMAKE_CURRENT_BINARY_DIR}/fly_test)
+  add_test(NAME example.fly_help COMMAND sightline_fly --help)
+  add_test(NAME example.campaign_help COMMAND sightline_campaign --help)
+  set_tests_properties(example.fly example.fly_help example.campaign_help PROPERTIES LABELS "example")
+  # The full tables, 500 flights per row: minutes on two cores (`ctest -L heavy`).
+  foreach(table IN ITEMS 1 2)
+    add_test(NAME campaign.table${table}
+             COMMAND sightline_campaign --table ${table} -n 500 -q -o ${CMAKE_CURRENT_BINARY_DIR}/table${table})
+    set_tests_properties(campaign.table${table} PROPERTIES LABELS "heavy" TIMEOUT 7200)
+  endforeach()
+endif()
