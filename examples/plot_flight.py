@@ -143,6 +143,7 @@ def plot_campaign(timing, out):
             ax.bar(xs, med, width, yerr=[lo, hi], capsize=3, color=PHASE_COLOURS[phase], label=phase)
     ax.set_xticks(range(len(labels)))
     ax.set_xticklabels(labels, rotation=20)
+    ax.set_yscale("log")
     ax.set_ylabel("compute time per step [us] (median, p1-p99)")
     ax.set_title("controller compute time per flight phase (paper Fig. 6)")
     ax.legend()

@@ -44,8 +44,9 @@ const std::vector<PaperRow> kTable2 = {{0.2, 0.2, 1.9, 81, 101, 0.031, 1.40}, {0
 
 std::string row_label(const PaperRow& r) {
   if (!r.delay) return "static";
-  if (!r.speed) return fmt::format("dynamic, delay {:.1f} s", *r.delay);
-  return fmt::format("dynamic, delay {:.1f} s, speed {:.1f} m/s", *r.delay, *r.speed);
+  // No commas: labels are a CSV field.
+  if (!r.speed) return fmt::format("dynamic delay {:.1f} s", *r.delay);
+  return fmt::format("dynamic delay {:.1f} s speed {:.1f} m/s", *r.delay, *r.speed);
 }
 
 /// Table I: the spawner's direction rule of the scenario (per_axis, +-0.4 m/s by default);
@@ -208,8 +209,8 @@ int main(int argc, char** argv) {
 
   try {
     const Scenario base = scenario_file.empty() ? default_scenario() : load_scenario(scenario_file);
-    const std::vector<CampaignRow> rows =
-        table ? table_rows(base, table) : std::vector<CampaignRow>{{base.name, base}};
+    std::vector<CampaignRow> rows = table ? table_rows(base, table) : std::vector<CampaignRow>{{base.name, base}};
+    for (CampaignRow& r : rows) std::replace(r.label.begin(), r.label.end(), ',', ' ');  // a CSV field
     CampaignOptions o;
     o.flights = flights;
     o.threads = threads;
