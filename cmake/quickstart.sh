@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Sightline's quick start on a fresh Debian 12 machine, as root (idempotent, no prompts):
-#   bash cmake/quickstart.sh demo   # install what is missing, build and run the closed-loop demo
+#   bash cmake/quickstart.sh demo   # install what is missing, build and fly the default scenario
 #   bash cmake/quickstart.sh test   # install what is missing, build everything, run the tests
 # CI runs `test` through .ci/run. Both build in build/ at the repository root.
 set -euo pipefail
@@ -19,7 +19,7 @@ packages=(
 
 usage() {
   echo "usage: bash cmake/quickstart.sh {demo|test}" >&2
-  echo "  demo  build and run the closed-loop quick-start example (Release)" >&2
+  echo "  demo  build sightline_fly and fly the default scenario (Release); plots in build/flight" >&2
   echo "  test  build everything with warnings as errors and run ctest -LE heavy" >&2
 }
 
@@ -49,8 +49,9 @@ jobs="$(nproc)"
 
 demo() {
   cmake -S . -B build -DCMAKE_BUILD_TYPE=Release -DSIGHTLINE_BUILD_EXAMPLES=ON
-  cmake --build build --target sightline_quickstart -j"${jobs}"
-  ./build/examples/sightline_quickstart
+  cmake --build build --target sightline_fly -j"${jobs}"
+  # One closed-loop flight of the paper's scene: summary on stdout, log and plots in build/flight.
+  ./build/examples/sightline_fly -o build/flight
 }
 
 run_tests() {
