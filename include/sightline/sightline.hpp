@@ -37,8 +37,4 @@
 #endif
 
 #include "sightline/sim/attitude_controller.hpp"
-#include "sightline/sim/campaign.hpp"
-#include "sightline/sim/flight.hpp"
-#include "sightline/sim/metrics.hpp"
 #include "sightline/sim/multirotor_plant.hpp"
-#include "sightline/sim/scenario.hpp"
