@@ -34,6 +34,7 @@ inline void eigen_heap_allocation() { ++g_eigen_heap; }
 #include <chrono>
 #include <cmath>
 #include <cstdlib>
+#include <ctime>
 #include <map>
 #include <new>
 #include <optional>
@@ -71,6 +72,27 @@ using Clock = std::chrono::steady_clock;
 inline double us_between(Clock::time_point a, Clock::time_point b) {
   return std::chrono::duration<double, std::micro>(b - a).count();
 }
+
+/// Share of a run's wall time during which this thread was on a CPU. Below ~0.99 something
+/// else ran on the core (another build, say): the timings of that run are not clean.
+class CpuShare {
+ public:
+  CpuShare() : wall0_(Clock::now()), cpu0_(thread_cpu_s()) {}
+  [[nodiscard]] double value() const {
+    const double wall = 1e-6 * us_between(wall0_, Clock::now());
+    return wall > 0.0 ? (thread_cpu_s() - cpu0_) / wall : 1.0;
+  }
+  void report(benchmark::State& st) const { st.counters["cpu_share"] = value(); }
+
+ private:
+  static double thread_cpu_s() {
+    timespec ts{};
+    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+    return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+  }
+  Clock::time_point wall0_;
+  double cpu0_;
+};
 
 /// Counts heap allocations (Eigen's and operator new's) between start() and stop().
 class AllocationCounter {

@@ -103,11 +103,13 @@ template <class Body>
 void timed(benchmark::State& st, Body&& body, double calls_per_iteration = 1.0) {
   AllocationCounter counter;
   long allocations = 0;
+  const CpuShare share;
   for (auto _ : st) {
     counter.start();
     body();
     allocations += counter.stop();
   }
+  share.report(st);
   st.counters["allocs_per_iter"] = static_cast<double>(allocations) / static_cast<double>(st.iterations());
   if (calls_per_iteration != 1.0)
     st.counters["s_per_call"] =

@@ -25,6 +25,7 @@ void BM_Rti(benchmark::State& st) {
   AllocationCounter counter;
   long allocations = 0, mismatches = 0, qp_iterations = 0, steps = 0;
   std::size_t i = 0;
+  const CpuShare share;
   for (auto _ : st) {
     if (i == f.states.size()) {
       f.prime(solver);  // untimed, uncounted: back to the start of the flight
@@ -57,6 +58,7 @@ void BM_Rti(benchmark::State& st) {
     ++steps;
     ++i;
   }
+  share.report(st);
   report_latency(st, kTimed == Timed::step ? step.v : fb.v);
   if (kTimed == Timed::step) st.counters["feedback_median_us"] = median(fb.v);
   st.counters["prepare_median_us"] = median(prep.v);
@@ -109,6 +111,7 @@ void BM_ClosedLoop(benchmark::State& st) {
   Samples wall(st);
   double miss = 0.0;
   int non_solved = 0;
+  const CpuShare share;
   for (auto _ : st) {
     f.prime(solver);  // untimed
     plant.reset(plant.hover_state(start_state().head<3>()));
@@ -135,6 +138,7 @@ void BM_ClosedLoop(benchmark::State& st) {
     wall.add(us);
     miss = (x.head<3>() - goal_state().head<3>()).norm();
   }
+  share.report(st);
   const double flight_s = kFlightSteps * kControlPeriod;
   st.counters["sim_s_per_wall_s"] = flight_s / (1e-6 * median(wall.v));
   st.counters["step_us"] = median(wall.v) / kFlightSteps;
@@ -163,11 +167,12 @@ void BM_FullSolve(benchmark::State& st) {
   IpoptSettings is;
   is.tolerance = 1e-6;
   IpoptSolver ipopt(is);
-  Samples ipopt_us(st);
+  Samples ipopt_us(st), ipopt_inside_us(st);
   int ipopt_iterations = 0;
   double ipopt_objective = 0.0;
   bool ipopt_solved = false;
 #endif
+  const CpuShare share;
   for (auto _ : st) {
     sqp.emplace(ocp, rs);  // untimed: a new solver, so the solve starts from hover at x0
     const auto t0 = Clock::now();
@@ -183,17 +188,20 @@ void BM_FullSolve(benchmark::State& st) {
     OcpNlp<PaperOcp> nlp(ocp, x0);
     const IpoptResult r = ipopt.solve(nlp);
     ipopt_us.add(us_between(t1, Clock::now()));
+    ipopt_inside_us.add(r.solve_time_us);
     ipopt_iterations = r.iterations;
     ipopt_objective = r.objective;
     ipopt_solved = r.converged();
 #endif
   }
+  share.report(st);
   st.counters["sqp_median_us"] = median(rti_us.v);
   st.counters["sqp_iterations"] = sqp_iterations;
   st.counters["sqp_solved"] = sqp_solved;
   st.counters["sqp_objective"] = sqp_objective;
 #if SIGHTLINE_HAS_IPOPT
   st.counters["ipopt_median_us"] = median(ipopt_us.v);
+  st.counters["ipopt_solve_time_us"] = median(ipopt_inside_us.v);  // IpoptResult's own figure
   st.counters["ipopt_iterations"] = ipopt_iterations;
   st.counters["ipopt_solved"] = ipopt_solved;
   st.counters["ipopt_objective"] = ipopt_objective;
