@@ -72,48 +72,45 @@ DerivativeReport compare_jacobian(F&& f, const Vector<N>& z, const Matrix<M, N>&
   return rep;
 }
 
-/// df/dx and df/du of a continuous-time model; columns numbered x first, then u.
-template <class Model>
-DerivativeReport check_model(const Model& m, const typename Model::State& x, const typename Model::Input& u,
-                             const DerivativeCheckSettings& s = {}) {
+/// Checks a map f(x, u) -> R^nx whose Jacobians are written by `with_jacobians(x, u, f, A, B)`
+/// and whose value alone by `value(x, u, f)`; columns numbered x first, then u.
+template <class Model, class WithJacobians, class Value>
+DerivativeReport check_state_map(const typename Model::State& x, const typename Model::Input& u,
+                                 WithJacobians&& with_jacobians, Value&& value, const DerivativeCheckSettings& s) {
   constexpr int nx = Model::nx, nu = Model::nu;
-  typename Model::State xdot;
+  typename Model::State fx;
   typename Model::StateJacobian A;
   typename Model::InputJacobian B;
-  m.dynamics(x, u, xdot, A, B);
+  with_jacobians(x, u, fx, A, B);
   Vector<nx + nu> z;
   z << x, u;
   Matrix<nx, nx + nu> J;
   J << A, B;
   return compare_jacobian<nx, nx + nu>(
       [&](const Vector<nx + nu>& zz, Vector<nx>& out) {
-        typename Model::State xd;
-        m.dynamics(zz.template head<nx>(), zz.template tail<nu>(), xd);
-        out = xd;
+        typename Model::State f;
+        value(typename Model::State(zz.template head<nx>()), typename Model::Input(zz.template tail<nu>()), f);
+        out = f;
       },
       z, J, s);
+}
+
+/// df/dx and df/du of a continuous-time model.
+template <class Model>
+DerivativeReport check_model(const Model& m, const typename Model::State& x, const typename Model::Input& u,
+                             const DerivativeCheckSettings& s = {}) {
+  return check_state_map<Model>(
+      x, u, [&](const auto& xx, const auto& uu, auto& f, auto& A, auto& B) { m.dynamics(xx, uu, f, A, B); },
+      [&](const auto& xx, const auto& uu, auto& f) { m.dynamics(xx, uu, f); }, s);
 }
 
 /// dPhi/dx and dPhi/du of one RK4 shooting interval.
 template <class Model>
 DerivativeReport check_integrator(const Model& m, const Rk4<Model>& rk, const typename Model::State& x,
                                   const typename Model::Input& u, double dt, const DerivativeCheckSettings& s = {}) {
-  constexpr int nx = Model::nx, nu = Model::nu;
-  typename Model::State xn;
-  typename Model::StateJacobian A;
-  typename Model::InputJacobian B;
-  rk.integrate(m, x, u, dt, xn, A, B);
-  Vector<nx + nu> z;
-  z << x, u;
-  Matrix<nx, nx + nu> J;
-  J << A, B;
-  return compare_jacobian<nx, nx + nu>(
-      [&](const Vector<nx + nu>& zz, Vector<nx>& out) {
-        typename Model::State xs;
-        rk.integrate(m, zz.template head<nx>(), zz.template tail<nu>(), dt, xs);
-        out = xs;
-      },
-      z, J, s);
+  return check_state_map<Model>(
+      x, u, [&](const auto& xx, const auto& uu, auto& f, auto& A, auto& B) { rk.integrate(m, xx, uu, dt, f, A, B); },
+      [&](const auto& xx, const auto& uu, auto& f) { rk.integrate(m, xx, uu, dt, f); }, s);
 }
 
 /// dr/dx and dr/du of a cost term at one node.
