@@ -1,5 +1,6 @@
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <numbers>
 #include <random>
@@ -304,7 +305,9 @@ TEST(AvoidanceCost, JacobiansMatchFiniteDifferencesIncludingCentimetresAway) {
 
 TEST(ObstacleConstraint, ValueAndJacobian) {
   Sampler s(14);
-  for (int trial = 0; trial < 300; ++trial) {
+  int interior = 0;  // trials whose closest approach lies strictly inside the swept interval
+  for (int trial = 0; trial < 600; ++trial) {
+    const double sweep = trial % 2 == 0 ? 0.0 : 0.2;
     Environment env;
     const M::State x = s.state();
     for (int i = 0; i < 3; ++i) {
@@ -317,15 +320,31 @@ TEST(ObstacleConstraint, ValueAndJacobian) {
     const NodeContext c{3, 0.6, false};
     ObstacleConstraint::Values g;
     ObstacleConstraint::Jacobian J;
-    ObstacleConstraint::evaluate(c, env, x, g, &J);
+    ObstacleConstraint::evaluate(c, env, x, g, &J, sweep);
     EXPECT_EQ(ObstacleConstraint::rows(env), 3);
-    const Vector3 d = x.segment<3>(0) - env.obstacles.predicted_position(1, 0.6);
-    EXPECT_NEAR(g[1], d.dot(env.obstacles.weights(1).cwiseProduct(d)) - env.obstacles[1].d_min, 1e-12);
+    for (int i = 0; i < 3; ++i) {
+      // The row is the minimum of d(tau)' W d(tau) over tau in [0, sweep] (fine grid check).
+      const Vector3 d0 = x.segment<3>(0) - env.obstacles.predicted_position(i, 0.6);
+      const Vector3 dv = x.segment<3>(M::kVx) - env.obstacles[i].velocity;
+      const Vector3 w = env.obstacles.weights(i);
+      double grid_min = d0.dot(w.cwiseProduct(d0));
+      for (int j = 1; j <= 2000; ++j) {
+        const Vector3 d = d0 - (sweep * j / 2000.0) * dv;
+        grid_min = std::min(grid_min, d.dot(w.cwiseProduct(d)));
+      }
+      const double row = g[i] + env.obstacles[i].d_min;
+      EXPECT_LE(row, grid_min + 1e-12);
+      EXPECT_NEAR(row, grid_min, 1e-6 * (1.0 + grid_min));
+      if (sweep > 0.0 && J.block<1, 3>(i, M::kVx).norm() > 0.0) ++interior;
+    }
     const DerivativeReport rep = compare_jacobian<kMaxObstacles, 9>(
-        [&](const M::State& xx, ObstacleConstraint::Values& out) { ObstacleConstraint::evaluate(c, env, xx, out); },
+        [&](const M::State& xx, ObstacleConstraint::Values& out) {
+          ObstacleConstraint::evaluate(c, env, xx, out, nullptr, sweep);
+        },
         x, J);
     ASSERT_TRUE(rep.ok(kTol)) << rep.to_string();
   }
+  EXPECT_GT(interior, 50);  // the swept branch with its velocity columns is exercised
 }
 
 // ---------------------------------------------------------------- user terms by autodiff

@@ -80,6 +80,10 @@ struct OcpSettings {
   Input du_max = Input::Constant(kInf);
   ConstraintMode obstacle_mode = ConstraintMode::soft;  ///< minimum-distance constraints
   SlackPenalty obstacle_penalty{};                      ///< per unit of d'Wd below d_min
+  /// Each node's distance rows bound the closest approach over the interval that ends at the
+  /// node (constant velocities back from it), not the node alone: no passing between nodes.
+  /// Off by default: the paper's node rows; the flight scenarios turn it on.
+  bool obstacle_sweep = false;
   FieldOfViewSettings field_of_view{};
 
   void validate() const {
@@ -288,7 +292,7 @@ class Ocp {
       if (s_.obstacle_mode != ConstraintMode::off && env_.obstacles.size() > 0) {
         ObstacleConstraint::Values g;
         ObstacleConstraint::Jacobian J;
-        ObstacleConstraint::evaluate(c, env_, x, g, jacobian ? &J : nullptr);
+        ObstacleConstraint::evaluate(c, env_, x, g, jacobian ? &J : nullptr, s_.obstacle_sweep ? s_.dt : 0.0);
         const bool soft = s_.obstacle_mode == ConstraintMode::soft;
         for (int i = 0; i < env_.obstacles.size(); ++i) {
           const int r = rows.count++;
