@@ -51,7 +51,8 @@ int main(int argc, char** argv) {
   std::uint64_t seed = 0;
   bool no_plots = false;
   int goals = 0;
-  double dynamic_delay = -1.0, dynamic_speed = -1.0;
+  double dynamic_delay = -1.0, dynamic_speed = -1.0, compute_delay = -1.0;
+  bool delay_compensation = false;
   app.add_option("-s,--scenario", scenario_file, "YAML scenario file (default: the built-in paper scene)")
       ->check(CLI::ExistingFile);
   app.add_option("-o,--out", out_dir, "output folder (created if missing)")->capture_default_str();
@@ -61,6 +62,11 @@ int main(int argc, char** argv) {
       ->check(CLI::NonNegativeNumber);
   app.add_option("--dynamic-speed", dynamic_speed, "speed of the dynamic obstacle [m/s]")
       ->check(CLI::NonNegativeNumber);
+  app.add_option("--compute-delay", compute_delay,
+                 "simulated compute delay between measurement and command [s] (overrides controller.compute_delay)")
+      ->check(CLI::NonNegativeNumber);
+  app.add_flag("--delay-compensation", delay_compensation,
+               "predict the state over the compute delay before solving (controller.delay_compensation)");
   app.add_flag("--no-plots", no_plots, "write the CSV and summary only");
   app.add_option("--python", python, "Python interpreter with matplotlib")->capture_default_str();
   app.add_option("--plot-script", plot_script, "the plotting script")->capture_default_str();
@@ -74,6 +80,8 @@ int main(int argc, char** argv) {
       s.dynamic_obstacle.delay = dynamic_delay;
     }
     if (dynamic_speed >= 0.0) s.dynamic_obstacle.speed = dynamic_speed;
+    if (compute_delay >= 0.0) s.controller.compute_delay = compute_delay;
+    if (delay_compensation) s.controller.delay_compensation = true;
     s.validate();
     if (app.count("--seed") == 0) seed = s.seed;
 

@@ -243,13 +243,16 @@ void read_noise(const Reader& r, const YAML::Node& n, NoiseSettings& s) {
 void read_controller(const Reader& r, const YAML::Node& n, ControllerTuning& c) {
   const std::string p = "controller";
   r.mapping(n, p,
-            {"horizon", "dt", "control_period", "iterations_per_step", "q_stage", "q_terminal", "r_input",
-             "perception_h", "perception_h_terminal", "u_lb", "u_ub", "obstacle_mode", "obstacle_penalty", "d_min",
-             "static_weight", "shaping"});
+            {"horizon", "dt", "control_period", "iterations_per_step", "compute_delay", "delay_compensation", "q_stage", "q_terminal", "r_input",
+             "perception_h", "perception_h_terminal", "u_lb", "u_ub", "obstacle_mode", "obstacle_penalty",
+             "obstacle_sweep", "d_min", "static_weight", "shaping"});
   r.opt(n, "horizon", p, [&](const auto& x, const auto& k) { c.horizon = r.integer(x, k); });
   r.opt(n, "dt", p, [&](const auto& x, const auto& k) { c.dt = r.number(x, k); });
   r.opt(n, "control_period", p, [&](const auto& x, const auto& k) { c.control_period = r.number(x, k); });
   r.opt(n, "iterations_per_step", p, [&](const auto& x, const auto& k) { c.iterations_per_step = r.integer(x, k); });
+  r.opt(n, "compute_delay", p, [&](const auto& x, const auto& k) { c.compute_delay = r.number(x, k); });
+  r.opt(n, "delay_compensation", p,
+        [&](const auto& x, const auto& k) { c.delay_compensation = r.boolean(x, k); });
   r.opt(n, "q_stage", p, [&](const auto& x, const auto& k) { c.q_stage = r.vec<9>(x, k); });
   r.opt(n, "q_terminal", p, [&](const auto& x, const auto& k) { c.q_terminal = r.vec<9>(x, k); });
   r.opt(n, "r_input", p, [&](const auto& x, const auto& k) { c.r_input = r.vec<4>(x, k); });
@@ -270,6 +273,7 @@ void read_controller(const Reader& r, const YAML::Node& n, ControllerTuning& c) 
     r.opt(x, "l1", k, [&](const auto& y, const auto& kk) { c.obstacle_penalty.l1 = r.number(y, kk); });
     r.opt(x, "l2", k, [&](const auto& y, const auto& kk) { c.obstacle_penalty.l2 = r.number(y, kk); });
   });
+  r.opt(n, "obstacle_sweep", p, [&](const auto& x, const auto& k) { c.obstacle_sweep = r.boolean(x, k); });
   r.opt(n, "d_min", p, [&](const auto& x, const auto& k) { c.d_min = r.number(x, k); });
   r.opt(n, "static_weight", p, [&](const auto& x, const auto& k) { c.static_weight = r.number(x, k); });
   r.opt(n, "shaping", p, [&](const YAML::Node& x, const std::string& k) {
@@ -450,6 +454,8 @@ std::string to_yaml(const Scenario& s) {
   line(fmt::format("  dt: {}                        # [s]", t.dt));
   line(fmt::format("  control_period: {}           # [s]", t.control_period));
   line(fmt::format("  iterations_per_step: {}         # 1: one RTI", t.iterations_per_step));
+  line(fmt::format("  compute_delay: {}              # [s] measurement to command", t.compute_delay));
+  line(fmt::format("  delay_compensation: {}     # predict the state over compute_delay", t.delay_compensation));
   line(fmt::format("  q_stage: {}", seq<9>(t.q_stage)));
   line(fmt::format("  q_terminal: {}", seq<9>(t.q_terminal)));
   line(fmt::format("  r_input: {}    # (t, roll, pitch, yaw rate)", seq<4>(t.r_input)));
@@ -459,6 +465,8 @@ std::string to_yaml(const Scenario& s) {
   line(fmt::format("  u_ub: {}", seq<4>(t.u_ub)));
   line(fmt::format("  obstacle_mode: {}               # off, hard or soft", to_string(t.obstacle_mode)));
   line(fmt::format("  obstacle_penalty: {{l1: {}, l2: {}}}", t.obstacle_penalty.l1, t.obstacle_penalty.l2));
+  line(fmt::format("  obstacle_sweep: {}              # rows bound the closest approach between nodes",
+                   t.obstacle_sweep));
   line(fmt::format("  d_min: {}                       # d'Wd >= d_min", t.d_min));
   line(fmt::format("  static_weight: {}               # avoidance-cost weight of each box", t.static_weight));
   line(fmt::format("  shaping: {{box_scale: {}, body_radius: {}, uncertainty_gain: {}, velocity_time: {}}}",

@@ -91,6 +91,43 @@ TEST(Flight, DynamicObstacleAppearsOnThePlannedPathAfterTheDelay) {
   EXPECT_LT((later.dynamic_position - (log.spawns[0].position + 0.2 * log.spawns[0].velocity)).norm(), 1e-9);
 }
 
+TEST(Flight, ComputeDelayHoldsThePreviousCommandAndCompensationPredictsOverIt) {
+  Scenario s = short_flight();
+  s.goals.period = 1.5;
+  s.goals.reach_tolerance = 100.0;  // the first 1.5 s of the manoeuvre
+  const FlightLog ideal = fly(s, 2);
+  s.controller.delay_compensation = true;  // with no delay: nothing to predict, the same flight
+  const FlightLog zero = fly(s, 2);
+  s.controller.compute_delay = 0.01;  // one control period
+  const FlightLog compensated = fly(s, 2);
+  s.controller.delay_compensation = false;
+  const FlightLog delayed = fly(s, 2);
+  ASSERT_EQ(ideal.steps.size(), 150u);
+  ASSERT_EQ(zero.steps.size(), 150u);
+  ASSERT_EQ(delayed.steps.size(), 150u);
+  ASSERT_EQ(compensated.steps.size(), 150u);
+  for (std::size_t k = 0; k < ideal.steps.size(); ++k) EXPECT_EQ(zero.steps[k].command, ideal.steps[k].command);
+  // The first command comes from the same measurement; the delay shows from the next step on.
+  EXPECT_EQ(delayed.steps[0].command, ideal.steps[0].command);
+  EXPECT_NE(delayed.steps[1].position, ideal.steps[1].position);
+  // With a delay of one control period, the best a controller can do is the undelayed flight
+  // one step late; predicting over the delay gets much closer to it than ignoring the delay.
+  double err_delayed = 0.0, err_compensated = 0.0;
+  for (std::size_t k = 0; k + 1 < ideal.steps.size(); ++k) {
+    err_delayed += (delayed.steps[k + 1].position - ideal.steps[k].position).norm();
+    err_compensated += (compensated.steps[k + 1].position - ideal.steps[k].position).norm();
+  }
+  EXPECT_LT(err_compensated, 0.5 * err_delayed) << err_compensated << " vs " << err_delayed;
+
+  s.controller.compute_delay = 0.0101;  // longer than the control period
+  try {
+    (void)fly(s, 2);
+    ADD_FAILURE() << "a compute delay beyond the control period must be rejected";
+  } catch (const InvalidArgument& e) {
+    EXPECT_EQ(e.field(), "controller.compute_delay");
+  }
+}
+
 TEST(CollisionGeometry, SphereAgainstBoxAndGround) {
   const Vector3 c(1.0, 0.45, 2.0), size(0.15, 0.15, 4.0);
   EXPECT_FALSE(sphere_touches_box(Vector3(1.0, 0.0, 0.1), 0.32, c, size));   // the paper's start: 5.5 cm clear

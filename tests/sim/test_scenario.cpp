@@ -64,6 +64,9 @@ TEST(Scenario, RoundTripIsExact) {
   s.dynamic_obstacle.enabled = true;
   s.dynamic_obstacle.direction = sightline::DirectionRule::towards_vehicle;
   s.controller.obstacle_mode = sightline::ConstraintMode::hard;
+  s.controller.obstacle_sweep = false;
+  s.controller.compute_delay = 0.004;
+  s.controller.delay_compensation = true;
   s.controller.q_stage[4] = 0.1 + 0.2;
   s.obstacles.pop_back();
   const std::string y = to_yaml(s);
@@ -72,6 +75,9 @@ TEST(Scenario, RoundTripIsExact) {
   EXPECT_EQ(t.vehicle.params.mass, s.vehicle.params.mass);
   EXPECT_EQ(t.controller.q_stage[4], s.controller.q_stage[4]);
   EXPECT_EQ(t.seed, s.seed);
+  EXPECT_FALSE(t.controller.obstacle_sweep);
+  EXPECT_EQ(t.controller.compute_delay, 0.004);
+  EXPECT_TRUE(t.controller.delay_compensation);
   EXPECT_EQ(t.obstacles.size(), 3u);
   EXPECT_EQ(t.goals.list.size(), 2u);
 
@@ -111,6 +117,10 @@ TEST(Scenario, BadFilesNameTheKey) {
   EXPECT_EQ(key, "obstacles[0].size");
   error_of("dynamic_obstacle: {direction: sideways}\n", &key);
   EXPECT_EQ(key, "dynamic_obstacle.direction");
+  error_of("controller: {obstacle_sweep: 2}\n", &key);
+  EXPECT_EQ(key, "controller.obstacle_sweep");
+  error_of("controller: {compute_delay: 0.5}\n", &key);  // beyond the 10 ms control period
+  EXPECT_EQ(key, "controller.compute_delay");
   error_of("controller: {obstacle_mode: maybe}\n", &key);
   EXPECT_EQ(key, "controller.obstacle_mode");
   error_of("goals: {x_range: [5, -5]}\n", &key);

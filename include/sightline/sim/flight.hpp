@@ -15,6 +15,7 @@
 
 #include <fmt/format.h>
 
+#include "sightline/models/rk4.hpp"
 #include "sightline/ocp/paper_problem.hpp"
 #include "sightline/sim/attitude_controller.hpp"
 #include "sightline/sim/metrics.hpp"
@@ -33,6 +34,7 @@ namespace sightline {
   os.u_lb = c.u_lb;
   os.u_ub = c.u_ub;
   os.obstacle_mode = c.obstacle_mode;
+  os.obstacle_sweep = c.obstacle_sweep;
   os.obstacle_penalty = c.obstacle_penalty;
   PerceptionParams pp;
   pp.camera = s.camera.params();
@@ -70,6 +72,8 @@ class Flight {
     const int sub = std::max(1, static_cast<int>(std::lround(tc / s_.durations.plant_dt)));
     const double h = tc / sub;
     const int steps_per_goal = std::max(1, static_cast<int>(std::lround(s_.goals.period / tc)));
+    delay_substeps_ = std::min(sub, static_cast<int>(std::lround(s_.controller.compute_delay / h)));
+    delay_ = delay_substeps_ * h;
 
     // Goals: the start (optionally one more sampled goal), then the list or the sampler.
     Goal start{s_.vehicle.start, s_.vehicle.start_yaw};
@@ -88,6 +92,7 @@ class Flight {
     const int n_static = static_cast<int>(s_.obstacles.size());
     for (int i = 0; i < n_static; ++i) ocp.add_obstacle(detect_static(i));
     solver_.reset(estimate());
+    applied_ = M::Input(kGravity, 0.0, 0.0, 0.0);  // the hover command
 
     bool airborne = false, dyn_scheduled = false, dyn_present = false;
     double t_goal = 0.0, t_spawn = 0.0, t_appeared = -kInf;
@@ -133,7 +138,7 @@ class Flight {
       const M::State x_true = true_state();
       const M::State x_hat = estimate();
       const auto t0 = std::chrono::steady_clock::now();
-      const auto& sum = step_controller(x_hat);
+      const auto& sum = step_controller(compensated(x_hat));
       r.compute_us = std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count();
       r.command = sum.command;
       r.status = sum.status;
@@ -162,12 +167,15 @@ class Flight {
       if (fail == FailureReason::none) {
         double torque = 0.0;
         for (int k = 0; k < sub; ++k) {
-          const AttitudeControllerOutput out = attitude_.compute(r.command, plant_.attitude(), plant_.body_rates());
+          // The previous command stays applied for the compute delay.
+          const M::Input& u = k < delay_substeps_ ? applied_ : r.command;
+          const AttitudeControllerOutput out = attitude_.compute(u, plant_.attitude(), plant_.body_rates());
           torque += out.torque.norm();
           plant_.step(out.rotor_speed_commands, h);
           dyn_pos += h * dyn_vel;
         }
         r.torque_norm = torque / sub;
+        applied_ = r.command;
       }
       log.steps.push_back(r);
       if (fail == FailureReason::none && (step + 1) % steps_per_goal == 0 && !std::isfinite(gr.t_reached))
@@ -206,6 +214,15 @@ class Flight {
       return solver_.feedback(x_hat);
     }
     return solver_.solve(x_hat);
+  }
+
+  // The state the command will start from: the measurement predicted over the compute delay
+  // with the NMPC's model under the command still applied (when compensating).
+  [[nodiscard]] QuadrotorModel::State compensated(const QuadrotorModel::State& x_hat) const {
+    if (!s_.controller.delay_compensation || !(delay_ > 0.0)) return x_hat;
+    QuadrotorModel::State x_pred;
+    predictor_.integrate(solver_.ocp().model(), x_hat, applied_, delay_, x_pred);
+    return x_pred;
   }
 
   [[nodiscard]] QuadrotorModel::State true_state() const {
@@ -310,6 +327,10 @@ class Flight {
   AttitudeController attitude_;
   CameraParams camera_;
   Rng goal_rng_, noise_rng_, spawn_rng_;
+  Rk4<QuadrotorModel> predictor_{};               // delay compensation
+  QuadrotorModel::Input applied_ = QuadrotorModel::Input::Zero();  // command the plant runs on
+  int delay_substeps_ = 0;                         // plant steps on the previous command
+  double delay_ = 0.0;                             // [s] compute delay as simulated
 };
 
 /// One flight of `scenario` with `seed`.

@@ -135,6 +135,13 @@ struct ControllerTuning {
   double dt = 0.2;                  ///< [s] shooting interval
   double control_period = 0.01;     ///< [s] 100 Hz
   int iterations_per_step = 1;      ///< 1: one RTI (prepare + feedback); > 1: SQP capped at this many
+  /// [s] simulated compute delay: the new command reaches the attitude controller this long
+  /// after the state was measured (the previous command is held meanwhile); a fixed figure,
+  /// not the measured wall time, so flights stay deterministic. In [0, control_period].
+  double compute_delay = 0.0;
+  /// Predicts the measured state forward by compute_delay with the NMPC's model under the
+  /// command still being applied, and controls from that prediction.
+  bool delay_compensation = false;
   Vector<9> q_stage = Vector<9>::Constant(100.0);     ///< diag Q on (p, v, roll, pitch, yaw)
   Vector<9> q_terminal = Vector<9>::Constant(100.0);  ///< diag Q_N
   Vector<4> r_input{0.0, 100.0, 100.0, 100.0};        ///< diag R on (t, roll, pitch, yaw rate) commands
@@ -144,6 +151,7 @@ struct ControllerTuning {
   Vector<4> u_ub{20.0, 0.45, 0.45, 1.0};    ///< input upper bounds
   ConstraintMode obstacle_mode = ConstraintMode::soft;  ///< minimum-distance rows
   SlackPenalty obstacle_penalty{};                      ///< when soft
+  bool obstacle_sweep = true;        ///< rows bound the closest approach between nodes (OcpSettings)
   double d_min = 1.0;                ///< d'Wd >= d_min for every obstacle [-]
   double static_weight = 5.0;        ///< avoidance-cost weight of each static obstacle [-]
   EllipsoidShaping shaping{};        ///< how box size, speed and uncertainty shape W
@@ -353,6 +361,10 @@ inline void Scenario::validate() const {
   if (c.iterations_per_step < 1 || c.iterations_per_step > 100)
     throw InvalidArgument("controller.iterations_per_step", fmt::format("{}", c.iterations_per_step),
                           "must lie in [1, 100]");
+  check::non_negative("controller.compute_delay", c.compute_delay);
+  if (c.compute_delay > c.control_period)
+    throw InvalidArgument("controller.compute_delay", fmt::format("{}", c.compute_delay),
+                          fmt::format("must not exceed controller.control_period = {}", c.control_period));
   check::non_negative("controller.q_stage", c.q_stage);
   check::non_negative("controller.q_terminal", c.q_terminal);
   check::non_negative("controller.r_input", c.r_input);
