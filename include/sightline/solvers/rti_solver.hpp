@@ -36,7 +36,8 @@ struct RtiSettings {
                                      ///< of the Lagrangian, in the problem's units [-]
   int max_iterations = 200;          ///< solve(): SQP iterations [-] (GN converges linearly on active
                                      ///< non-convex constraints: docs/solver.md)
-  double time_budget_us = 0.0;       ///< solve(): wall-clock budget [us]; 0 = none
+  double time_budget_us = 0.0;       ///< solve(): wall-clock budget [us]; 0 = none. feedback() and
+                                     ///< solve() skip the Ipopt fallback when it would not fit
   bool line_search = true;           ///< solve(): backtracking on the L1 merit function
   double armijo = 1e-4;              ///< sufficient-decrease constant of the line search [-]
   double backtrack = 0.5;            ///< step reduction per backtrack [-]
@@ -47,6 +48,9 @@ struct RtiSettings {
   /// off by default because it allocates and takes milliseconds; the nominal path does not).
   bool ipopt_fallback = false;
   double ipopt_fallback_budget_s = 0.004;  ///< CPU-time limit of one fallback solve [s]
+  /// feedback()/solve(): an x0 entry beyond +-this is invalid_input like a non-finite one (an
+  /// estimator's garbage would otherwise become the trajectory) [state units]
+  double state_limit = 1e6;
 
   void validate() const {
     check::non_negative("RtiSettings.control_period", control_period);
@@ -61,6 +65,7 @@ struct RtiSettings {
       throw InvalidArgument("RtiSettings.max_backtracks", fmt::format("{}", max_backtracks), "must be >= 0");
     check::non_negative("RtiSettings.levenberg_marquardt", levenberg_marquardt);
     check::positive("RtiSettings.ipopt_fallback_budget_s", ipopt_fallback_budget_s);
+    check::positive("RtiSettings.state_limit", state_limit);
     if (ipopt_fallback && !SIGHTLINE_HAS_IPOPT)
       throw InvalidArgument("RtiSettings.ipopt_fallback", "true", "needs Sightline built with Ipopt");
     qp.validate();
@@ -183,7 +188,7 @@ class RtiSolver {
     SolverTimings prep = sum_.timing;
     reset_summary();
     plan_age_ += s_.control_period;
-    if (!x0.allFinite()) {
+    if (!valid_state(x0)) {
       sum_.status = SolverStatus::invalid_input;
       fall_back();
       sum_.timing.total_us = us_since(t0);
@@ -219,7 +224,7 @@ class RtiSolver {
     } else {
       sum_.status = qs == QpStatus::primal_infeasible ? SolverStatus::infeasible : SolverStatus::qp_failed;
       recover_after_failure(x0);
-      if (!fallback_solve(x0)) fall_back();
+      if (!fallback_solve(x0, t0)) fall_back();
     }
     sum_.timing.total_us = us_since(t0);
     return sum_;
@@ -230,7 +235,7 @@ class RtiSolver {
     const auto t0 = Clock::now();
     reset_summary();
     sum_.timing = SolverTimings{};
-    if (!x0.allFinite()) {
+    if (!valid_state(x0)) {
       sum_.status = SolverStatus::invalid_input;
       fall_back();
       return sum_;
@@ -283,7 +288,7 @@ class RtiSolver {
       ocp_.set_last_input(sum_.command);
     } else {
       recover_after_failure(x0);
-      if (!fallback_solve(x0)) fall_back();
+      if (!fallback_solve(x0, t0)) fall_back();
     }
     sum_.timing.total_us = us_since(t0);
     return sum_;
@@ -292,11 +297,27 @@ class RtiSolver {
   /// NLP objective of the current trajectory (costs plus slack penalties).
   [[nodiscard]] double objective() const { return objective_of(x_, u_, sl_); }
 
+  /// Changes RtiSettings::time_budget_us from the next call on (0 = none); throws
+  /// InvalidArgument on a negative or non-finite value. Allocation-free.
+  void set_time_budget_us(double us) {
+    check::non_negative("RtiSolver.time_budget_us", us);
+    s_.time_budget_us = us;
+  }
+
+  /// Fault injection, for robustness tests only (sim/soak.hpp, docs/reliability.md): the next
+  /// `qp` QP solves report QpStatus::max_iterations whatever they computed, and the next
+  /// `fallback` Ipopt fallback stages report failure without running. Counts add up.
+  void inject_failures(int qp, int fallback = 0) noexcept {
+    forced_qp_failures_ += std::max(0, qp);
+    forced_fallback_failures_ += std::max(0, fallback);
+  }
+
  private:
   using Clock = std::chrono::steady_clock;
   static double us_since(Clock::time_point t0) {
     return std::chrono::duration<double, std::micro>(Clock::now() - t0).count();
   }
+  bool valid_state(const State& x0) const { return x0.allFinite() && x0.cwiseAbs().maxCoeff() <= s_.state_limit; }
   static const RtiSettings& validated(const RtiSettings& s) {
     s.validate();
     return s;
@@ -371,7 +392,11 @@ class RtiSolver {
       lb_[nU + s] = 0.0;
       ub_[nU + s] = cond_.slack_used[s] ? kInf : 0.0;
     }
-    const QpStatus qs = qp_.solve(g_, lb_, ub_, cl_, cu_);
+    QpStatus qs = qp_.solve(g_, lb_, ub_, cl_, cu_);
+    if (forced_qp_failures_ > 0) {  // inject_failures()
+      --forced_qp_failures_;
+      if (qs == QpStatus::solved) qs = QpStatus::max_iterations;
+    }
     const DenseQpResults& r = qp_.results();
     sum_.qp_status = qs;
     sum_.sqp_iterations += 1;
@@ -531,11 +556,13 @@ class RtiSolver {
     plan_age_ = 0.0;
   }
 
-  /// After a failed QP: keep the trajectory if it is finite, else restart from hover at x0;
-  /// either way the QP starts cold next time so a bad active set is not inherited.
+  /// After a failed QP: keep the trajectory if it is finite and the QP's data was, else restart
+  /// from hover at x0 (re-linearising where the data was non-finite or the Hessian not convex
+  /// would fail again on every step); either way the QP starts cold next time so a bad active
+  /// set is not inherited.
   void recover_after_failure(const State& x0) {
     step_pending_ = false;
-    bool finite = true;
+    bool finite = sum_.qp_status != QpStatus::invalid_input && sum_.qp_status != QpStatus::not_convex;
     for (const auto& x : x_) finite = finite && x.allFinite();
     for (const auto& u : u_) finite = finite && u.allFinite();
     if (!finite || !sl_.allFinite()) {
@@ -550,9 +577,16 @@ class RtiSolver {
 
   /// The failure policy's second stage: Ipopt on the full NLP from the current trajectory. On
   /// success its solution becomes the trajectory (the next RTI continues from it).
-  bool fallback_solve(const State& x0) {
+  /// With a time budget, it runs only if its CPU-time limit fits in what is left of it.
+  bool fallback_solve(const State& x0, Clock::time_point t0) {
 #if SIGHTLINE_HAS_IPOPT
     if (!ipopt_) return false;
+    if (forced_fallback_failures_ > 0) {  // inject_failures()
+      --forced_fallback_failures_;
+      return false;
+    }
+    if (s_.time_budget_us > 0.0 && us_since(t0) + 1e6 * s_.ipopt_fallback_budget_s > s_.time_budget_us)
+      return false;
     try {
       OcpNlp<OcpT> nlp(ocp_, x0, x_, u_);
       const IpoptResult r = ipopt_->solve(nlp);
@@ -575,6 +609,7 @@ class RtiSolver {
     return true;
 #else
     (void)x0;
+    (void)t0;
     return false;
 #endif
   }
@@ -616,6 +651,8 @@ class RtiSolver {
   bool initialized_ = false;
   bool prepared_ = false;
   bool step_pending_ = false;
+  int forced_qp_failures_ = 0;        // inject_failures()
+  int forced_fallback_failures_ = 0;  // inject_failures()
 #if SIGHTLINE_HAS_IPOPT
   std::unique_ptr<IpoptSolver> ipopt_;
 #endif
