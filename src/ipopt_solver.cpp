@@ -32,6 +32,7 @@ void IpoptSettings::validate() const {
   if (max_iterations < 0)
     throw InvalidArgument("IpoptSettings.max_iterations", fmt::format("{}", max_iterations), "must be >= 0");
   check::positive("IpoptSettings.max_cpu_time_s", max_cpu_time_s);
+  check::non_negative("IpoptSettings.max_wall_time_s", max_wall_time_s);
   if (print_level < 0 || print_level > 12)
     throw InvalidArgument("IpoptSettings.print_level", fmt::format("{}", print_level), "must lie in [0, 12]");
   if (hessian != IpoptHessian::exact_if_available && hessian != IpoptHessian::limited_memory)
@@ -258,6 +259,12 @@ class NlpAdapter final : public Ipopt::TNLP {
   [[nodiscard]] const std::string& failure() const { return failure_; }
   [[nodiscard]] IpoptResult& result() { return result_; }
   [[nodiscard]] int last_iteration() const { return last_iteration_; }
+  /// Stop at the first iteration that ends after `deadline` (IpoptSettings::max_wall_time_s).
+  void set_deadline(std::chrono::steady_clock::time_point deadline) {
+    deadline_ = deadline;
+    has_deadline_ = true;
+  }
+  [[nodiscard]] bool deadline_hit() const { return deadline_hit_; }
 
   bool get_nlp_info(Index& n, Index& m, Index& nnz_jac_g, Index& nnz_h_lag, IndexStyleEnum& style) override {
     n = d_.n;
@@ -348,6 +355,10 @@ class NlpAdapter final : public Ipopt::TNLP {
                              const Ipopt::IpoptData* /*ip_data*/,
                              Ipopt::IpoptCalculatedQuantities* /*ip_cq*/) override {
     last_iteration_ = iter;
+    if (has_deadline_ && std::chrono::steady_clock::now() > deadline_) {
+      deadline_hit_ = true;
+      return false;  // User_Requested_Stop, reported as cpu_time_exceeded
+    }
     // Backstop: after a throw every callback already returns false, which normally ends the
     // solve at once; this makes sure Ipopt cannot keep iterating (User_Requested_Stop).
     return !threw_;
@@ -414,6 +425,9 @@ class NlpAdapter final : public Ipopt::TNLP {
   std::string failure_;
   bool threw_ = false;
   int last_iteration_ = 0;
+  std::chrono::steady_clock::time_point deadline_{};
+  bool has_deadline_ = false;
+  bool deadline_hit_ = false;
 };
 
 }  // namespace
@@ -514,6 +528,9 @@ IpoptResult IpoptSolver::solve_impl(NlpProblem& problem, const IpoptWarmStart* s
       return fail;
     }
     const auto t0 = std::chrono::steady_clock::now();
+    if (settings_.max_wall_time_s > 0.0)
+      adapter->set_deadline(t0 + std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                                     std::chrono::duration<double>(settings_.max_wall_time_s)));
     // Initialize(stream) re-applies print_level to the console journal; an empty stream,
     // not Initialize(), so that a stray ./ipopt.opt cannot change the solve.
     std::istringstream no_options_file;
@@ -526,8 +543,11 @@ IpoptResult IpoptSolver::solve_impl(NlpProblem& problem, const IpoptWarmStart* s
   result.iterations = adapter->last_iteration();
   result.solve_time_us = elapsed_us;
   result.exact_hessian = exact_hessian;
-  result.status = adapter->threw() ? IpoptStatus::error : map_status(status);
-  result.message = std::string(ipopt_text(status));
+  result.status = adapter->threw()          ? IpoptStatus::error
+                  : adapter->deadline_hit() ? IpoptStatus::cpu_time_exceeded
+                                            : map_status(status);
+  result.message = adapter->deadline_hit() ? std::string("Maximum wall-clock time exceeded.")
+                                           : std::string(ipopt_text(status));
   if (!adapter->failure().empty() && !result.converged())
     result.message += fmt::format(" [{}]", adapter->failure());
   return result;

@@ -32,6 +32,8 @@ struct IpoptSettings {
   double acceptable_tolerance = 1e-6;  ///< [-] Ipopt "acceptable_tol": "solved_acceptable" level
   int max_iterations = 3000;           ///< [iterations] Ipopt "max_iter"; 0 only evaluates the start
   double max_cpu_time_s = 1e6;         ///< [s] Ipopt "max_cpu_time"; process CPU time (all threads, getrusage)
+  double max_wall_time_s = 0.0;        ///< [s] wall-clock limit from the start of Ipopt, checked once per
+                                       ///< iteration (the overrun is one iteration); 0 = none
   int print_level = 0;                 ///< [0..12] Ipopt console verbosity; 0 prints nothing, not even the banner
   IpoptHessian hessian = IpoptHessian::exact_if_available;  ///< [-] see IpoptHessian
   IpoptMuStrategy mu_strategy = IpoptMuStrategy::monotone;  ///< [-] see IpoptMuStrategy
@@ -45,7 +47,7 @@ enum class IpoptStatus {
   solved,              ///< converged to `tolerance`
   solved_acceptable,   ///< converged to `acceptable_tolerance` only
   max_iterations,      ///< hit max_iterations
-  cpu_time_exceeded,   ///< hit max_cpu_time_s
+  cpu_time_exceeded,   ///< hit max_cpu_time_s or max_wall_time_s
   infeasible,          ///< converged to a point of local infeasibility
   restoration_failed,  ///< the feasibility restoration phase failed
   invalid_problem,     ///< non-finite evaluations, wrong sizes/structure/bounds, bad warm start

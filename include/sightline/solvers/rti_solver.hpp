@@ -577,7 +577,8 @@ class RtiSolver {
 
   /// The failure policy's second stage: Ipopt on the full NLP from the current trajectory. On
   /// success its solution becomes the trajectory (the next RTI continues from it).
-  /// With a time budget, it runs only if its CPU-time limit fits in what is left of it.
+  /// With a time budget, it runs only if its CPU-time limit fits in what is left of it, and
+  /// Ipopt stops at the first iteration past the budget (IpoptSettings::max_wall_time_s).
   bool fallback_solve(const State& x0, Clock::time_point t0) {
 #if SIGHTLINE_HAS_IPOPT
     if (!ipopt_) return false;
@@ -585,9 +586,14 @@ class RtiSolver {
       --forced_fallback_failures_;
       return false;
     }
-    if (s_.time_budget_us > 0.0 && us_since(t0) + 1e6 * s_.ipopt_fallback_budget_s > s_.time_budget_us)
-      return false;
+    const double left_us = s_.time_budget_us - us_since(t0);
+    if (s_.time_budget_us > 0.0 && left_us < 1e6 * s_.ipopt_fallback_budget_s) return false;
     try {
+      if (s_.time_budget_us > 0.0) {  // and a wall-clock cap at what is left of the budget
+        IpoptSettings is = ipopt_->settings();
+        is.max_wall_time_s = 1e-6 * left_us;
+        ipopt_->set_settings(is);
+      }
       OcpNlp<OcpT> nlp(ocp_, x0, x_, u_);
       const IpoptResult r = ipopt_->solve(nlp);
       if (!r.converged() || !r.w.allFinite()) return false;
