@@ -44,3 +44,11 @@ if(SIGHTLINE_BUILD_TESTS AND (NOT DEFINED BUILD_TESTING OR BUILD_TESTING))
     set_tests_properties(campaign.table${table} PROPERTIES LABELS "heavy" TIMEOUT 7200)
   endforeach()
 endif()
+
+# ---- Fault-injection soak (issue 6): 10^6 steps by default; docs/reliability.md ----
+sightline_add_example(sightline_soak sightline_soak.cpp)
+target_link_libraries(sightline_soak PRIVATE CLI11::CLI11)
+if(SIGHTLINE_BUILD_TESTS AND (NOT DEFINED BUILD_TESTING OR BUILD_TESTING))
+  add_test(NAME example.soak_help COMMAND sightline_soak --help)
+  set_tests_properties(example.soak_help PROPERTIES LABELS "example")
+endif()
