@@ -44,7 +44,12 @@ inline TargetProjection project_target(const CameraParams& cam, const QuadrotorM
 
   // ds/dp_CL (2 x 3), before the focal lengths.
   Matrix<2, 3> D;
-  if (out.bearing <= extension_angle) {
+  if (!(Z > 0.0) && out.bearing <= extension_angle) {
+    // The target exactly at the camera centre (p_CL = 0): no direction, so no residual and no
+    // gradient (1/Z made the cost NaN and every QP fail; found by the soak, docs/reliability.md).
+    out.s.setZero();
+    D.setZero();
+  } else if (out.bearing <= extension_angle) {
     const double iz = 1.0 / Z;  // Z >= |p_CL| cos(alpha_0) > 0 here
     out.s = Vector2(cam.fx * X * iz, cam.fy * Y * iz);
     D << iz, 0.0, -X * iz * iz,  //
