@@ -8,3 +8,7 @@ target_compile_definitions(test_scenario PRIVATE SIGHTLINE_SCENARIO_DIR="${PROJE
 sightline_add_test(test_flight test_flight.cpp)
 # A campaign of 20 short flights on 1 and 2 threads: identical results (well under 60 s).
 sightline_add_test(test_campaign test_campaign.cpp LABELS campaign)
+# The fault-injection soak, 20k steps (the 10^6-step run is examples/sightline_soak).
+sightline_add_test(test_soak test_soak.cpp LABELS soak)
+# Bitwise-identical commands across runs, solver instances and threads.
+sightline_add_test(test_determinism test_determinism.cpp)
