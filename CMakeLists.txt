@@ -24,6 +24,7 @@ include(GNUInstallDirs)
 include(CMakePackageConfigHelpers)
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
 include(SightlineWarnings)
+include(SightlineSanitize)  # SIGHTLINE_SANITIZE, SIGHTLINE_BUILD_FUZZERS
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(fmt REQUIRED)
