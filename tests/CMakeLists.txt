@@ -1,5 +1,6 @@
 find_package(GTest REQUIRED)
 include(GoogleTest)
+add_custom_target(sightline_tests)  # every gtest binary: what the sanitizer passes build
 
 # sightline_add_test(<name> <source>... [LABELS <label>...])
 # One gtest binary; its test cases are discovered when ctest runs. Label "heavy" keeps
@@ -10,6 +11,7 @@ function(sightline_add_test name)
   target_link_libraries(${name} PRIVATE Sightline::sightline GTest::gtest GTest::gtest_main)
   target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR}/tests)  # tests/support/
   sightline_set_warnings(${name})
+  add_dependencies(sightline_tests ${name})
   set(labels unit ${ARG_LABELS})
   gtest_discover_tests(${name} DISCOVERY_MODE PRE_TEST PROPERTIES LABELS "${labels}")
 endfunction()
@@ -19,6 +21,7 @@ add_subdirectory(models)
 add_subdirectory(costs)
 add_subdirectory(solvers)
 add_subdirectory(sim)
+add_subdirectory(fuzz)  # corpus replay; with SIGHTLINE_BUILD_FUZZERS the libFuzzer targets too
 
 # ---- Every public header compiles on its own: one generated translation unit each ----
 file(GLOB_RECURSE SIGHTLINE_PUBLIC_HEADERS CONFIGURE_DEPENDS
