@@ -91,6 +91,10 @@ struct OcpSettings {
       if (std::isnan(u_lb[i]) || std::isnan(u_ub[i]) || !(u_lb[i] <= u_ub[i]))
         throw InvalidArgument(fmt::format("OcpSettings.u_lb[{}]", i), fmt::format("{} (u_ub {})", u_lb[i], u_ub[i]),
                               "must not exceed u_ub");
+      // [+inf, +inf] or [-inf, -inf]: no finite command lies inside (kInf = 1e20 is "no bound").
+      if ((std::isinf(u_lb[i]) && u_lb[i] > 0.0) || (std::isinf(u_ub[i]) && u_ub[i] < 0.0))
+        throw InvalidArgument(fmt::format("OcpSettings.u_lb[{}]", i), fmt::format("{} (u_ub {})", u_lb[i], u_ub[i]),
+                              "the bounds must admit a finite value");
       if (std::isnan(du_max[i]) || !(du_max[i] > 0.0))
         throw InvalidArgument(fmt::format("OcpSettings.du_max[{}]", i), fmt::format("{}", du_max[i]), "must be > 0");
     }
