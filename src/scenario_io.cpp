@@ -2,6 +2,7 @@
 // against a closed list, every value against its type, then Scenario::validate() checks the
 // ranges; any failure throws ScenarioError "<file>:<line>: <key>: expected ..., got ...".
 #include <algorithm>
+#include <cctype>
 #include <fstream>
 #include <initializer_list>
 #include <sstream>
@@ -325,6 +326,25 @@ std::string seq(const Vector<N>& v) {
   return out + "]";
 }
 
+// A string as a YAML scalar that reads back as the same string: plain when that is safe, else
+// double-quoted with escapes ('#' too: align_comments looks for " #"). Found by fuzz_scenario.
+std::string scalar(const std::string& v) {
+  const auto safe = [](char c) {
+    return std::isalnum(static_cast<unsigned char>(c)) || c == '_' || c == '.' || c == '-' || c == '+';
+  };
+  const bool plain = !v.empty() && (std::isalnum(static_cast<unsigned char>(v[0])) || v[0] == '_') &&
+                     std::all_of(v.begin(), v.end(), safe) && v != "null" && v != "Null" && v != "NULL";
+  if (plain) return v;
+  std::string out = "\"";
+  for (const char c : v) {
+    const auto u = static_cast<unsigned char>(c);
+    if (c == '"' || c == '\\') out += fmt::format("\\{}", c);
+    else if (c == '#' || u < 0x20 || u == 0x7f) out += fmt::format("\\x{:02X}", u);
+    else out += c;
+  }
+  return out + '"';
+}
+
 // Trailing comments start in one column (the values before them never contain '#').
 std::string align_comments(const std::string& text) {
   std::string out;
@@ -372,7 +392,7 @@ std::string to_yaml(const Scenario& s) {
   const MultirotorParams& m = s.vehicle.params;
   const AttitudeControllerParams& a = s.vehicle.attitude;
   line("# Sightline scenario (docs/experiments.md). Keys left out keep the built-in defaults.");
-  line(fmt::format("name: {}", s.name));
+  line(fmt::format("name: {}", scalar(s.name)));
   line(fmt::format("seed: {}                          # base seed of goals, spawns and noise", s.seed));
   line("vehicle:                         # the plant: RotorS firefly hexarotor");
   line(fmt::format("  mass: {}                   # [kg]", m.mass));
@@ -407,7 +427,7 @@ std::string to_yaml(const Scenario& s) {
   line(fmt::format("  size: {}                      # [m]", s.target.size));
   line(s.obstacles.empty() ? "obstacles: []" : "obstacles:                       # boxes: centre and full extents [m]");
   for (const BoxObstacle& b : s.obstacles)
-    line(fmt::format("  - {{name: {}, center: {}, size: {}}}", b.name, seq<3>(b.center), seq<3>(b.size)));
+    line(fmt::format("  - {{name: {}, center: {}, size: {}}}", scalar(b.name), seq<3>(b.center), seq<3>(b.size)));
   const GoalSettings& g = s.goals;
   line("goals:                           # height and yaw of every goal face the target");
   if (g.list.empty()) {
