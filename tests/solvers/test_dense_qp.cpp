@@ -34,6 +34,7 @@ inline std::atomic<long> new_calls{0};
 [[gnu::noinline]] void operator delete(void* p, std::size_t /*size*/) noexcept { std::free(p); }
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <limits>
 #include <random>
@@ -1109,6 +1110,87 @@ TEST_F(DenseQpTest, NoHeapAllocationInSetMatricesAndSolve) {
     EXPECT_EQ(st[12], QpStatus::not_convex);
     EXPECT_EQ(st[13], QpStatus::not_convex);
   }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Active dimensions below the capacity (set_dimensions), as the RTI uses them.
+
+TEST_F(DenseQpTest, ActiveDimensionsBelowCapacityMatchAQpOfThatSize) {
+  // One capacity-sized solver runs QPs of several sizes in turn, warm-started from the
+  // previous one across the changes, and agrees with a solver built for exactly that size.
+  constexpr int ncap = 14, mcap = 11;
+  DenseQp big(ncap, mcap);
+  const std::vector<std::array<int, 3>> cases = {
+      {6, 4, 1}, {6, 4, 2}, {14, 11, 3}, {9, 0, 4}, {9, 7, 5}, {3, 11, 6}, {14, 2, 7}, {1, 0, 8}};
+  for (const auto& [n, m, seed] : cases) {
+    const Qp p = random_qp(n, m, 4000 + static_cast<unsigned>(seed));
+    DenseQp ref(n, m);
+    ASSERT_EQ(prepare_and_solve(ref, p), QpStatus::solved);
+    ASSERT_EQ(big.set_dimensions(n, m), QpStatus::solved);
+    EXPECT_EQ(big.num_variables(), n);
+    EXPECT_EQ(big.num_rows(), m);
+    EXPECT_EQ(big.capacity_variables(), ncap);
+    EXPECT_EQ(big.capacity_rows(), mcap);
+    QpStatus s = QpStatus::invalid_input;
+    {
+      AllocationGuard guard;
+      s = prepare_and_solve(big, p);
+      guard.release();
+      EXPECT_EQ(guard.eigen_allocations(), 0);
+      EXPECT_EQ(dense_qp_test::new_calls.load(), 0);
+      dense_qp_test::eigen_assert_failures -= guard.eigen_allocations();
+    }
+    ASSERT_EQ(s, QpStatus::solved) << "n=" << n << " m=" << m;
+    const DenseQpResults& r = big.results();
+    const DenseQpResults& e = ref.results();
+    const std::string what = "n=" + std::to_string(n) + " m=" + std::to_string(m);
+    ASSERT_EQ(r.z.size(), ncap);
+    ASSERT_EQ(r.y_row.size(), mcap);
+    ASSERT_EQ(r.active_set.size(), ncap + mcap);
+    EXPECT_LT((r.z.head(n) - e.z).lpNorm<Eigen::Infinity>(), 1e-7 * (1.0 + e.z.lpNorm<Eigen::Infinity>())) << what;
+    EXPECT_NEAR(r.objective, e.objective, 1e-7 * (1.0 + std::abs(e.objective))) << what;
+    EXPECT_LE(r.dual_residual, 1e-7 * (1.0 + p.g.lpNorm<Eigen::Infinity>())) << what;
+    EXPECT_LE(r.primal_residual, kTol) << what;
+    // Laid out at the capacity: row i at ncap + i, zeros beyond the active dimensions.
+    EXPECT_EQ(r.active_set.head(n), e.active_set.head(n)) << what;
+    EXPECT_EQ(r.active_set.segment(ncap, m), e.active_set.tail(m)) << what;
+    EXPECT_TRUE((r.active_set.segment(n, ncap - n).array() == 0).all()) << what;
+    EXPECT_TRUE((r.active_set.tail(mcap - m).array() == 0).all()) << what;
+    EXPECT_TRUE(r.z.tail(ncap - n).isZero(0.0)) << what;
+    EXPECT_TRUE(r.y_bound.tail(ncap - n).isZero(0.0)) << what;
+    EXPECT_TRUE(r.y_row.tail(mcap - m).isZero(0.0)) << what;
+    EXPECT_LT((r.y_row.head(m) - e.y_row).lpNorm<Eigen::Infinity>(), 1e-6 * (1.0 + e.y_row.lpNorm<Eigen::Infinity>()))
+        << what;
+    // The same QP again starts from its own solution: no step.
+    ASSERT_EQ(prepare_and_solve(big, p), QpStatus::solved);
+    EXPECT_EQ(big.results().iterations, 0) << what;
+  }
+}
+
+TEST_F(DenseQpTest, ActiveDimensionsAreValidatedAndNeedNewMatrices) {
+  const Qp p = random_qp(5, 3, 4100);
+  DenseQp qp(7, 4);
+  EXPECT_EQ(qp.set_dimensions(0, 1), QpStatus::invalid_input);
+  EXPECT_EQ(qp.set_dimensions(8, 1), QpStatus::invalid_input);
+  EXPECT_EQ(qp.set_dimensions(5, 5), QpStatus::invalid_input);
+  EXPECT_EQ(qp.set_dimensions(5, -1), QpStatus::invalid_input);
+  EXPECT_EQ(qp.num_variables(), 7);  // unchanged by the rejected calls
+  EXPECT_EQ(qp.num_rows(), 4);
+  EXPECT_EQ(qp.set_matrices(p.H, p.C), QpStatus::invalid_input);  // 5 x 5 on a 7 x 7 problem
+  ASSERT_EQ(qp.set_dimensions(5, 3), QpStatus::solved);
+  ASSERT_EQ(prepare_and_solve(qp, p), QpStatus::solved);
+  EXPECT_EQ(qp.solve(VectorXd::Zero(7), VectorXd::Zero(7), VectorXd::Zero(7), VectorXd::Zero(4),
+                     VectorXd::Zero(4)),
+            QpStatus::invalid_input);  // vectors of the active dimensions only
+  ASSERT_EQ(qp.set_dimensions(5, 3), QpStatus::solved);  // unchanged: the matrices stay
+  EXPECT_EQ(solve(qp, p), QpStatus::solved);
+  ASSERT_EQ(qp.set_dimensions(5, 2), QpStatus::solved);
+  EXPECT_EQ(qp.solve(p.g, p.lb, p.ub, p.cl.head(2), p.cu.head(2)), QpStatus::invalid_input);  // set matrices first
+  ASSERT_EQ(qp.set_matrices(p.H, p.C.topRows(2)), QpStatus::solved);
+  EXPECT_EQ(qp.solve(p.g, p.lb, p.ub, p.cl.head(2), p.cu.head(2)), QpStatus::solved);
+  // A given warm start is laid out at the capacity.
+  EXPECT_EQ(qp.set_warm_start(VectorXi::Zero(5 + 3)), QpStatus::invalid_input);
+  EXPECT_EQ(qp.set_warm_start(VectorXi::Zero(7 + 4)), QpStatus::solved);
 }
 
 }  // namespace

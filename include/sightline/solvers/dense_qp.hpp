@@ -7,7 +7,9 @@
 //
 // Settings / model / workspace / results as in ProxSuite's dense solver: everything is sized in
 // the constructor; set_matrices() (the RTI "preparation") and solve() (the "feedback") then run
-// without touching the heap.
+// without touching the heap. The constructor's n and m are a capacity: set_dimensions() lets the
+// following problems use only the leading n' <= n variables and m' <= m rows, at the cost of
+// that smaller problem (the RTI passes the slacks and rows in use).
 
 #include <algorithm>
 #include <chrono>
@@ -82,12 +84,14 @@ struct DenseQpSettings {
 /// One solve's outcome. Multipliers follow  H z + g + y_bound + C' y_row = 0  with y >= 0 where
 /// the upper side is active, y <= 0 where the lower side is active, y = 0 where inactive
 /// (equalities: either sign).
+/// Vectors have the capacity's lengths (n, m of the constructor); entries beyond the active
+/// dimensions (set_dimensions) are zero.
 struct DenseQpResults {
   Eigen::VectorXd z;           // primal solution (last iterate unless solved), n
   Eigen::VectorXd y_bound;     // multipliers of lb <= z <= ub, n
   Eigen::VectorXd y_row;       // multipliers of cl <= C z <= cu, m
-  Eigen::VectorXi active_set;  // n + m, bounds then rows: +1 upper active, -1 lower active, 0 not;
-                               //   an active equality shows the sign of its multiplier (0 -> -1)
+  Eigen::VectorXi active_set;  // n + m, bounds then rows (row i at n + i): +1 upper active, -1 lower
+                               //   active, 0 not; an active equality shows its multiplier's sign (0 -> -1)
   QpStatus status = QpStatus::invalid_input;
   int iterations = 0;          // dual steps (each adds or drops one constraint) [-]
   int active_set_changes = 0;  // constraints added to or dropped from the starting set [-]
@@ -106,11 +110,11 @@ class DenseQp {
 
   /// Allocates everything for n >= 1 variables and m >= 0 general rows; throws InvalidArgument.
   DenseQp(int n, int m, const DenseQpSettings& settings = {})
-      : n_(n), m_(m), settings_(validated(settings)) {
+      : ncap_(n), mcap_(m), n_(n), m_(m), settings_(validated(settings)) {
     if (n < 1) throw InvalidArgument("DenseQp.n", fmt::format("{}", n), "must be >= 1");
     if (m < 0) throw InvalidArgument("DenseQp.m", fmt::format("{}", m), "must be >= 0");
     const int nc = n + m;
-    max_iterations_ = settings.max_iterations > 0 ? settings.max_iterations : 10 * nc + 10;
+    update_max_iterations();
     H_.setZero(n, n);
     Ct_.setZero(n, m);
     row_scale_.setOnes(m);
@@ -143,9 +147,41 @@ class DenseQp {
     results_.active_set.setZero(nc);
   }
 
+  /// Active dimensions of the next problems: n in [1, capacity n] variables and m in
+  /// [0, capacity m] rows. Nothing is allocated. When they change, the matrices must be set
+  /// again; the working set keeps the bounds j < n and rows i < m it had (WarmStart::previous).
+  /// invalid_input (and nothing changes) when out of range.
+  QpStatus set_dimensions(int n, int m) {
+    if (n < 1 || n > ncap_ || m < 0 || m > mcap_) return QpStatus::invalid_input;
+    if (n == n_ && m == m_) return QpStatus::solved;
+    for (int j = 0; j < q_; ++j) state_[act_idx_[j]] = 0;
+    int q = 0;
+    for (int j = 0; j < q_; ++j) {
+      const int k = act_idx_[j];
+      const int kn = k < n_ ? (k < n ? k : -1) : (k - n_ < m ? n + (k - n_) : -1);
+      if (kn < 0) continue;
+      act_idx_[q] = kn;
+      act_side_[q] = act_side_[j];
+      act_eq_[q] = act_eq_[j];
+      u_[q] = u_[j];
+      state_[kn] = act_side_[j];
+      ++q;
+    }
+    q_ = q;
+    n_ = n;
+    m_ = m;
+    update_max_iterations();
+    matrix_status_ = QpStatus::invalid_input;
+    factor_is_given_ = false;
+    factored_ = false;
+    j0_valid_ = false;
+    return QpStatus::solved;
+  }
+
   /// Preparation: stores and factorises H = L L' and C, then refactorises the working set the
   /// next solve will start from. solved on success; not_convex when the Cholesky fails;
-  /// invalid_input on wrong dimensions (H n x n, C m x n), non-finite entries or asymmetric H.
+  /// invalid_input on wrong dimensions (H n x n, C m x n in the active dimensions), non-finite
+  /// entries or asymmetric H.
   /// Pass column-major storage (MatrixXd, fixed-size matrices, blocks): anything else makes
   /// Eigen::Ref build a temporary, which allocates.
   QpStatus set_matrices(const MatRef& H, const MatRef& C) {
@@ -163,7 +199,7 @@ class DenseQp {
     return status;
   }
 
-  /// Feedback: solves with the stored matrices. Bounds with |value| >= kInf are absent; a
+  /// Feedback: solves with the stored matrices (vectors of the active dimensions). Bounds with |value| >= kInf are absent; a
   /// present lb > ub or cl > cu gives primal_infeasible, a NaN anywhere or an infinite g
   /// invalid_input. The outcome is in results().
   QpStatus solve(const VecRef& g, const VecRef& lb, const VecRef& ub, const VecRef& cl,
@@ -197,11 +233,11 @@ class DenseQp {
     return status;
   }
 
-  /// Switches to WarmStart::given with this set (n + m entries in {-1, 0, +1}, bounds then rows,
-  /// as in DenseQpResults::active_set) and factorises it now if the matrices are set.
+  /// Switches to WarmStart::given with this set (capacity n + m entries in {-1, 0, +1}, bounds
+  /// then rows, as in DenseQpResults::active_set) and factorises it now if the matrices are set.
   /// invalid_input (and nothing changes) on a wrong length or value.
   QpStatus set_warm_start(const IVecRef& active_set) {
-    if (active_set.size() != n_ + m_) return QpStatus::invalid_input;
+    if (active_set.size() != ncap_ + mcap_) return QpStatus::invalid_input;
     for (Eigen::Index k = 0; k < active_set.size(); ++k)
       if (active_set[k] < -1 || active_set[k] > 1) return QpStatus::invalid_input;
     given_ = active_set;
@@ -223,8 +259,11 @@ class DenseQp {
 
   [[nodiscard]] const DenseQpResults& results() const noexcept { return results_; }
   [[nodiscard]] const DenseQpSettings& settings() const noexcept { return settings_; }
+  /// Active dimensions (set_dimensions; the capacity until then).
   [[nodiscard]] int num_variables() const noexcept { return n_; }
   [[nodiscard]] int num_rows() const noexcept { return m_; }
+  [[nodiscard]] int capacity_variables() const noexcept { return ncap_; }
+  [[nodiscard]] int capacity_rows() const noexcept { return mcap_; }
   /// Number of constraints in the current working set (the factorised one).
   [[nodiscard]] int working_set_size() const noexcept { return q_; }
 
@@ -233,6 +272,19 @@ class DenseQp {
     settings.validate();
     return settings;
   }
+  void update_max_iterations() {
+    max_iterations_ = settings_.max_iterations > 0 ? settings_.max_iterations : 10 * (n_ + m_) + 10;
+  }
+  // The active parts of the capacity-sized storage.
+  auto Hm() { return H_.topLeftCorner(n_, n_); }
+  auto Hm() const { return H_.topLeftCorner(n_, n_); }
+  auto Ctm() { return Ct_.topLeftCorner(n_, m_); }
+  auto Ctm() const { return Ct_.topLeftCorner(n_, m_); }
+  auto Lm() { return L_.topLeftCorner(n_, n_); }
+  auto J0m() { return J0_.topLeftCorner(n_, n_); }
+  auto Jm() { return J_.topLeftCorner(n_, n_); }
+  auto Jm() const { return J_.topLeftCorner(n_, n_); }
+
   static double elapsed_us(std::chrono::steady_clock::time_point t0) {
     return std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count();
   }
@@ -245,32 +297,50 @@ class DenseQp {
     const double hmax = H.cwiseAbs().maxCoeff();
     if ((H - H.transpose()).cwiseAbs().maxCoeff() > settings_.symmetry_tolerance * hmax)
       return QpStatus::invalid_input;
-    H_ = H;
-    Ct_ = C.transpose();
+    Hm() = H;
+    Ctm() = C.transpose();
     for (int i = 0; i < m_; ++i) {
-      const double norm = Ct_.col(i).norm();
+      const double norm = Ctm().col(i).norm();
       row_scale_[i] = norm > 0.0 ? 1.0 / norm : 1.0;  // rank violations by distance, not value
     }
+    j0_valid_ = false;  // built on demand (ensure_factor): most warm-started solves never need it
+    factored_ = false;
     if (!cholesky()) return QpStatus::not_convex;
-    // J0 = L^-T, upper triangular: column k solves L' y = e_k in its first k + 1 entries.
-    J0_.setZero();
-    for (int k = 0; k < n_; ++k) {
-      auto y = J0_.col(k).head(k + 1);
-      y[k] = 1.0;
-      L_.topLeftCorner(k + 1, k + 1).transpose().triangularView<Eigen::Upper>().solveInPlace(y);
-    }
     return QpStatus::solved;
+  }
+
+  // J0 = L^-T. X = L^-1 (lower) is built in J_'s storage (every set_matrices path rewrites J_
+  // afterwards) one column at a time from the last: with L = [l 0; c L2],
+  // X(k+1:, k) = -L2^-1 c / l, and L2^-1 is the trailing block already built (one
+  // triangular matrix-vector product per column instead of n triangular solves).
+  void invert_factor() {
+    auto X = Jm();
+    auto L = Lm();
+    for (int k = n_ - 1; k >= 0; --k) {
+      const double inv = 1.0 / L(k, k);
+      const int t = n_ - k - 1;
+      X.col(k).head(k).setZero();
+      X(k, k) = inv;
+      if (t > 0) {
+        auto col = X.col(k).tail(t);
+        col.noalias() = X.bottomRightCorner(t, t).template triangularView<Eigen::Lower>() * L.col(k).tail(t);
+        col *= -inv;
+      }
+    }
+    J0m() = X.transpose();
   }
 
   // Left-looking Cholesky of H_ into the lower triangle of L_ (level-2 only: no blocking buffers).
   bool cholesky() {
-    const double dmax = H_.diagonal().maxCoeff();
+    auto H = Hm();
+    auto L = Lm();
+    const double dmax = H.diagonal().maxCoeff();
     if (!(dmax > 0.0)) return false;
     const double tol = settings_.pivot_tolerance * dmax;
     for (int j = 0; j < n_; ++j) {
-      auto col = L_.col(j).tail(n_ - j);
-      col = H_.col(j).tail(n_ - j);
-      if (j > 0) col.noalias() -= L_.block(j, 0, n_ - j, j) * L_.row(j).head(j).transpose();
+      auto col = L.col(j).tail(n_ - j);
+      col = H.col(j).tail(n_ - j);
+      if (j > 0) col.noalias() -= L.block(j, 0, n_ - j, j) * L.row(j).head(j).transpose();
       if (!(col[0] > tol)) return false;
       col[0] = std::sqrt(col[0]);
       col.tail(n_ - j - 1) /= col[0];
@@ -299,32 +369,33 @@ class DenseQp {
     for (int i = 0; i < m_; ++i)
       if (!load(cl[i], cu[i], n_ + i)) return QpStatus::invalid_input;
     if (crossed) return QpStatus::primal_infeasible;
-    g_ = g;
+    g_.head(n_) = g;
     return QpStatus::solved;
   }
 
   // ---- constraints: k < n is the bound on z_k, k >= n the row k - n. In the GI form every
   // active constraint reads  n_k' z >= b_k  with n_k = -side a_k, b_k = lo (side -1) or -hi (+1).
   [[nodiscard]] double value(int k) const {
-    return k < n_ ? z_[k] : Ct_.col(k - n_).dot(z_);
+    return k < n_ ? z_[k] : Ctm().col(k - n_).dot(z_.head(n_));
   }
   [[nodiscard]] double rhs(int k, int side) const { return side < 0 ? lo_[k] : -hi_[k]; }
   [[nodiscard]] bool is_equality(int k) const { return lo_[k] == hi_[k]; }
 
   // d = J' n_k: the new normal in the J basis; d1 = d.head(q) lies in the active span.
   void compute_d(int k, int side) {
+    auto d = d_.head(n_);
     if (k < n_)
-      d_ = J_.row(k).transpose();
+      d = Jm().row(k).transpose();
     else
-      d_.noalias() = J_.transpose() * Ct_.col(k - n_);
-    if (side > 0) d_ = -d_;
+      d.noalias() = Jm().transpose() * Ctm().col(k - n_);
+    if (side > 0) d = -d;
   }
   [[nodiscard]] double free_part_sq() const {
-    return q_ < n_ ? d_.tail(n_ - q_).squaredNorm() : 0.0;
+    return q_ < n_ ? d_.segment(q_, n_ - q_).squaredNorm() : 0.0;
   }
   [[nodiscard]] bool independent(double free_sq) const {
     const double tol = settings_.dependence_tolerance;
-    return free_sq > tol * tol * d_.squaredNorm();
+    return free_sq > tol * tol * d_.head(n_).squaredNorm();
   }
 
   static void givens(double a, double b, double& c, double& s, double& h) {
@@ -398,24 +469,116 @@ class DenseQp {
   void clear_active() {
     for (int j = 0; j < q_; ++j) state_[act_idx_[j]] = 0;
     q_ = 0;
-    J_ = J0_;
+    factored_ = false;  // J = J0, built when needed
     factor_is_given_ = false;
   }
 
-  // Rebuilds the factorisation of the current working set for new matrices, in the same order,
-  // leaving out constraints that have become dependent.
+  // The working set stays as it is, in the same order, for new matrices; its factorisation is
+  // rebuilt only if the solve needs it (ensure_factor, which leaves out constraints that have
+  // become dependent).
   void refactor_current() {
+    factored_ = false;
+    factor_is_given_ = false;
+  }
+
+  // J = L^-T Q and R for the listed working set, from scratch, if they are not current.
+  void ensure_factor() {
+    if (factored_) return;
+    if (!j0_valid_) {
+      invert_factor();
+      j0_valid_ = true;
+    }
     const int q = q_;
     tmp_idx_.head(q) = act_idx_.head(q);
     tmp_side_.head(q) = act_side_.head(q);
-    clear_active();
+    for (int j = 0; j < q; ++j) state_[act_idx_[j]] = 0;
+    q_ = 0;
+    Jm() = J0m();
+    factored_ = true;
     for (int j = 0; j < q; ++j) try_add(tmp_idx_[j], tmp_side_[j]);
+  }
+
+  // Removes entry l of a working set that is not factorised (the list only).
+  void drop_listed(int l) {
+    state_[act_idx_[l]] = 0;
+    for (int j = l; j < q_ - 1; ++j) {
+      act_idx_[j] = act_idx_[j + 1];
+      act_side_[j] = act_side_[j + 1];
+      act_eq_[j] = act_eq_[j + 1];
+      u_[j] = u_[j + 1];
+    }
+    --q_;
+  }
+
+  // The warm start's common case without J: the listed set (all inequalities and equalities of
+  // the QP in it, independent) held as equalities, through the Cholesky factor alone,
+  //   V = L^-1 N, y = L^-1 g, (V'V) u = b + V'y, z = L^-T (V u - y),
+  // is already optimal: no multiplier clearly negative, no constraint violated. false leaves the
+  // decision to the full method (which needs J). Costs O(n^2 q) instead of O(n^3).
+  bool solved_without_factor() {
+    for (int k = 0; k < n_ + m_; ++k)
+      if (state_[k] == 0 && is_equality(k)) return false;  // step 2 of run() would add it
+    const int q = q_;
+    const auto L = Lm();
+    auto y = w_.head(n_);
+    y = g_.head(n_);
+    L.template triangularView<Eigen::Lower>().solveInPlace(y);
+    auto V = J_.topLeftCorner(n_, q);  // J is not current: its storage is free
+    for (int j = 0; j < q; ++j) {
+      auto v = V.col(j);
+      const int k = act_idx_[j];
+      const double sign = act_side_[j] < 0 ? 1.0 : -1.0;  // n_k = -side a_k
+      if (k < n_) {
+        v.setZero();
+        v[k] = sign;
+      } else {
+        v = sign * Ctm().col(k - n_);
+      }
+      L.template triangularView<Eigen::Lower>().solveInPlace(v);
+    }
+    // Cholesky of W = V'V in R's storage (lower). The pivot is the part of v_j outside the span
+    // of the earlier ones: the same independence test as try_add.
+    auto W = R_.topLeftCorner(q, q);
+    const double tol = settings_.dependence_tolerance;
+    for (int j = 0; j < q; ++j) {
+      const auto vj = V.col(j);
+      for (int i = j; i < q; ++i) W(i, j) = V.col(i).dot(vj);
+      const double size_sq = W(j, j);
+      double piv = size_sq - W.row(j).head(j).squaredNorm();
+      if (!(piv > tol * tol * size_sq)) return false;
+      piv = std::sqrt(piv);
+      W(j, j) = piv;
+      for (int i = j + 1; i < q; ++i) W(i, j) = (W(i, j) - W.row(i).head(j).dot(W.row(j).head(j))) / piv;
+    }
+    for (int j = 0; j < q; ++j) u_[j] = rhs(act_idx_[j], act_side_[j]) + V.col(j).dot(y);
+    if (q > 0) {
+      const auto Wl = W.template triangularView<Eigen::Lower>();
+      Wl.solveInPlace(u_.head(q));
+      Wl.transpose().solveInPlace(u_.head(q));
+    }
+    for (int j = 0; j < q; ++j)
+      if (act_eq_[j] == 0 && u_[j] < -settings_.dual_tolerance) return false;
+    auto z = z_.head(n_);
+    if (q > 0) {
+      z.noalias() = V * u_.head(q);
+      z -= y;
+    } else {
+      z = -y;
+    }
+    L.transpose().template triangularView<Eigen::Upper>().solveInPlace(z);
+    clamp_multipliers();
+    int p = -1;
+    int side = 0;
+    return !most_violated(p, side);
   }
 
   void factor_given() {
     clear_active();
-    for (int k = 0; k < n_ + m_; ++k)
-      if (given_[k] != 0) try_add(k, given_[k]);
+    ensure_factor();
+    for (int j = 0; j < n_; ++j)
+      if (given_[j] != 0) try_add(j, given_[j]);
+    for (int i = 0; i < m_; ++i)
+      if (given_[ncap_ + i] != 0) try_add(n_ + i, given_[ncap_ + i]);
     factor_is_given_ = true;
   }
 
@@ -431,18 +594,19 @@ class DenseQp {
   void recompute_primal_dual() {
     const int q = q_;
     const int f = n_ - q;
-    w_.noalias() = J_.transpose() * g_;
+    auto z = z_.head(n_);
+    w_.head(n_).noalias() = Jm().transpose() * g_.head(n_);
     if (q > 0) {
       for (int j = 0; j < q; ++j) v_[j] = rhs(act_idx_[j], act_side_[j]);
       const auto R1 = R_.topLeftCorner(q, q);
       R1.transpose().triangularView<Eigen::Lower>().solveInPlace(v_.head(q));
-      z_.noalias() = J_.leftCols(q) * v_.head(q);
+      z.noalias() = Jm().leftCols(q) * v_.head(q);
       u_.head(q) = v_.head(q) + w_.head(q);
       R1.triangularView<Eigen::Upper>().solveInPlace(u_.head(q));
     } else {
-      z_.setZero();
+      z.setZero();
     }
-    if (f > 0) z_.noalias() -= J_.rightCols(f) * w_.tail(f);
+    if (f > 0) z.noalias() -= Jm().rightCols(f) * w_.segment(q, f);
   }
   void clamp_multipliers() {
     for (int j = 0; j < q_; ++j)
@@ -452,7 +616,7 @@ class DenseQp {
   // Most violated constraint outside the working set, by distance to its bound; false if none
   // is violated by more than primal_tolerance.
   bool most_violated(int& p, int& side) {
-    if (m_ > 0) cz_.noalias() = Ct_.transpose() * z_;
+    if (m_ > 0) cz_.head(m_).noalias() = Ctm().transpose() * z_.head(n_);
     const double tol = settings_.primal_tolerance;
     double best = 0.0;
     p = -1;
@@ -484,12 +648,17 @@ class DenseQp {
     for (int j = q_ - 1; j >= 0; --j) {
       const int k = act_idx_[j];
       if (!std::isfinite(act_side_[j] < 0 ? lo_[k] : hi_[k])) {
-        drop_active(j);
+        if (factored_)
+          drop_active(j);
+        else
+          drop_listed(j);
         ++changes;
       } else {
         act_eq_[j] = is_equality(k) ? 1 : 0;
       }
     }
+    if (!factored_ && solved_without_factor()) return QpStatus::solved;
+    ensure_factor();
     // 2. Equalities join it (a dependent one is left to the dual steps, which prove it
     //    consistent or the QP infeasible).
     for (int k = 0; k < n_ + m_; ++k) {
@@ -565,11 +734,11 @@ class DenseQp {
           ++changes;
           continue;
         }
-        step_.noalias() = J_.rightCols(n_ - q) * d_.tail(n_ - q);
+        step_.head(n_).noalias() = Jm().rightCols(n_ - q) * d_.segment(q, n_ - q);
         const double slack = side < 0 ? value(p) - lo_[p] : hi_[p] - value(p);
         const double t2 = std::max(-slack / free_sq, 0.0);  // full step: p becomes active
         const double t = std::min(t1, t2);
-        z_ += t * step_;
+        z_.head(n_) += t * step_.head(n_);
         if (q > 0) u_.head(q) -= t * r_.head(q);
         up += t;
         if (t2 <= t1) {
@@ -586,28 +755,31 @@ class DenseQp {
   void extract_results(QpStatus status) {
     DenseQpResults& res = results_;
     res.status = status;
-    res.z = z_;
+    const auto z = z_.head(n_);
+    auto hz = hz_.head(n_);
+    res.z.setZero();
+    res.z.head(n_) = z;
     res.y_bound.setZero();
     res.y_row.setZero();
     res.active_set.setZero();
-    hz_.noalias() = H_ * z_;
-    res.objective = 0.5 * z_.dot(hz_) + g_.dot(z_);
-    hz_ += g_;  // from here on: the stationarity residual
+    hz.noalias() = Hm() * z;
+    res.objective = 0.5 * z.dot(hz) + g_.head(n_).dot(z);
+    hz += g_.head(n_);  // from here on: the stationarity residual
     for (int j = 0; j < q_; ++j) {
       const int k = act_idx_[j];
       const double y = act_side_[j] * u_[j];
       if (k < n_) {
         res.y_bound[k] = y;
-        hz_[k] += y;
+        hz[k] += y;
       } else {
         res.y_row[k - n_] = y;
-        hz_ += y * Ct_.col(k - n_);
+        hz += y * Ctm().col(k - n_);
       }
-      res.active_set[k] = act_eq_[j] != 0 ? (y > 0.0 ? 1 : -1) : act_side_[j];
+      res.active_set[k < n_ ? k : ncap_ + (k - n_)] = act_eq_[j] != 0 ? (y > 0.0 ? 1 : -1) : act_side_[j];
     }
-    res.dual_residual = hz_.lpNorm<Eigen::Infinity>();
+    res.dual_residual = hz.lpNorm<Eigen::Infinity>();
     // A solved run ends on a violation check of this very z, which left C z in cz_.
-    if (m_ > 0 && status != QpStatus::solved) cz_.noalias() = Ct_.transpose() * z_;
+    if (m_ > 0 && status != QpStatus::solved) cz_.head(m_).noalias() = Ctm().transpose() * z;
     double viol = 0.0;
     for (int k = 0; k < n_ + m_; ++k) {
       const double val = k < n_ ? z_[k] : cz_[k - n_];
@@ -617,14 +789,19 @@ class DenseQp {
   }
 
   // sizes and settings
-  int n_;
+  int ncap_;  // capacity
+  int mcap_;
+  int n_;     // active dimensions
   int m_;
   DenseQpSettings settings_;
   int max_iterations_ = 0;
   QpStatus matrix_status_ = QpStatus::invalid_input;  // of the last set_matrices()
   bool factor_is_given_ = true;  // the working set is exactly the factorised given set
+  bool j0_valid_ = false;        // J0 = L^-T is built for the current matrices
+  bool factored_ = false;        // J and R are those of the listed working set
 
   // model
+  // Storage has the capacity's size; the active problem is its leading part (Hm(), Ctm(), ...).
   Eigen::MatrixXd H_;          // n x n
   Eigen::MatrixXd Ct_;         // C', n x m: rows of C as contiguous columns
   Eigen::VectorXd row_scale_;  // 1 / |C_i|
