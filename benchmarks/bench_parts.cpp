@@ -81,9 +81,10 @@ struct PointQp {
       lb.segment<M::nu>(M::nu * k) = l - p.u[k];
       ub.segment<M::nu>(M::nu * k) = h - p.u[k];
     }
-    for (int s = 0; s < PaperOcp::max_slacks; ++s) {
-      lb[cond.num_inputs() + s] = 0.0;
-      ub[cond.num_inputs() + s] = cond.slack_used[s] ? kInf : 0.0;
+    // The slacks in use come first after the inputs; the rest are fixed at zero.
+    for (int c = cond.num_inputs(); c < n; ++c) {
+      lb[c] = 0.0;
+      ub[c] = c < cond.num_active_variables() ? kInf : 0.0;
     }
   }
   Cond cond;
@@ -239,7 +240,7 @@ BENCHMARK(BM_FeedbackVectors)->Name("FeedbackVectors")->ArgName("N")->Arg(10)->A
 void BM_Expand(benchmark::State& st) {
   const PointQp& q = point_qp(static_cast<int>(st.range(0)), 3);
   DenseQp qp(q.cond.num_variables(), q.cond.num_rows());
-  (void)qp.set_matrices(q.cond.H, q.cond.C);
+  (void)qp.set_matrices(q.cond.H, q.cond.C);  // the full capacity: same solution
   (void)qp.solve(q.g, q.lb, q.ub, q.cl, q.cu);
   const Eigen::VectorXd z = qp.results().z;
   std::vector<M::State> dx(q.cond.A.size() + 1);
@@ -256,27 +257,32 @@ BENCHMARK(BM_Expand)->Name("Expand")->ArgName("N")->Arg(10)->Arg(80);
 /// (what the RTI's warm start sees), or this QP's own solution (a repeated QP: 0 iterations).
 enum Start : int { kCold = 0, kPreviousStep = 1, kOwnSolution = 2 };
 
-/// The QP as RtiSolver passes it (all num_rows() reserved rows, unused ones with infinite
-/// bounds), or, as a what-if, trimmed to the rows_used() rows that carry constraints.
+/// The QP as RtiSolver passes it (trimmed: DenseQp::set_dimensions to the inputs, the slacks in
+/// use and the rows_used() rows), or, as a what-if, at its full capacity: every slack (the unused
+/// ones fixed at zero) and all num_rows() reserved rows (the unused ones with infinite bounds),
+/// which is what RtiSolver passed before set_dimensions existed.
 struct QpData {
   QpData(const PointQp& q, bool trimmed)
-      : m(trimmed ? q.cond.rows_used() : q.cond.num_rows()), H(q.cond.H), C(q.cond.C.topRows(m)), g(q.g), lb(q.lb),
-        ub(q.ub), cl(q.cl.head(m)), cu(q.cu.head(m)) {}
-  int m;
+      : n(trimmed ? q.cond.num_active_variables() : q.cond.num_variables()),
+        m(trimmed ? q.cond.rows_used() : q.cond.num_rows()), H(q.cond.H), C(q.cond.C), g(q.g), lb(q.lb), ub(q.ub),
+        cl(q.cl), cu(q.cu) {}
+  int n, m;
   Eigen::MatrixXd H, C;
   Eigen::VectorXd g, lb, ub, cl, cu;
-  QpStatus set(DenseQp& qp) const { return qp.set_matrices(H, C); }
-  QpStatus solve(DenseQp& qp) const { return qp.solve(g, lb, ub, cl, cu); }
+  QpStatus set(DenseQp& qp) const {
+    if (qp.set_dimensions(n, m) != QpStatus::solved) return QpStatus::invalid_input;
+    return qp.set_matrices(H.topLeftCorner(n, n), C.topLeftCorner(m, n));
+  }
+  QpStatus solve(DenseQp& qp) const { return qp.solve(g.head(n), lb.head(n), ub.head(n), cl.head(m), cu.head(m)); }
 };
 
 DenseQp make_qp(const QpData& d, const FlightPoint& p, int start) {
-  const int n = static_cast<int>(d.H.rows());
-  DenseQp qp(n, d.m);
+  DenseQp qp(static_cast<int>(d.H.rows()), static_cast<int>(d.C.rows()));  // the solver's capacity
   if (start == kCold) {
     qp.set_warm_start(WarmStart::cold);
   } else if (start == kPreviousStep) {
-    // Rows beyond the trimmed ones are unused, hence inactive.
-    (void)qp.set_warm_start(Eigen::VectorXi(p.previous_active_set.head(n + d.m)));
+    // The solver's active set, in the capacity layout (bounds, then rows).
+    (void)qp.set_warm_start(p.previous_active_set);
   } else {
     (void)d.set(qp);
     (void)d.solve(qp);
@@ -330,7 +336,8 @@ void BM_QpSolve(benchmark::State& st) {
 }
 
 void qp_args(benchmark::internal::Benchmark* b) {
-  // start: 0 cold, 1 previous step's set, 2 own solution; trimmed: 1 = only the used rows
+  // start: 0 cold, 1 previous step's set, 2 own solution; trimmed: 1 = as RtiSolver (the slacks
+  // and rows in use), 0 = the full capacity
   b->ArgNames({"N", "start", "trimmed"});
   for (int N : {10, 80})
     for (int s : {kCold, kPreviousStep, kOwnSolution})

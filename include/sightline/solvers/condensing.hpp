@@ -1,11 +1,15 @@
 #pragma once
 // Full condensing of the multiple-shooting Gauss-Newton QP onto the inputs (plus slacks):
 //   dx_k = Phi_k dx0 + abar_k + sum_{j<k} G_kj du_j,
-// built in O(N^2) by backward recursions. Everything that does not depend on the new initial
+// built in O(N^2). The Hessian's blocks come from the backward recursion of the cost-to-go
+//   P_N = Q_N,  P_k = Q_k + A_k' P_{k+1} A_k,  M_k = S_k + B_k' P_{k+1} A_k,
+//   H_kk = R_k + B_k' P_{k+1} B_k,  H_kj = M_k G_kj (k > j),  F_k = M_k Phi_k,
+// so the O(N^2) part is one 4x9x4 product per block (docs/performance.md). Everything that does not depend on the new initial
 // state is done in condense(); the x0-dependent parts are kept as matrices F (gradient) and
 // E (row bounds), so that feedback costs two matrix-vector products. Fixed-size block products
 // use lazyProduct (coefficient-based), not Eigen's GEMM path, which is slow at 9x9x4.
 
+#include <array>
 #include <vector>
 
 #include <Eigen/Core>
@@ -39,6 +43,7 @@ class Condenser {
     abar_.resize(N + 1);
     G_.resize(static_cast<std::size_t>(N) * N);
     lam_.resize(N + 1);
+    M_.resize(N);
     H.setZero(n_, n_);
     g0.setZero(n_);
     F.setZero(n_, NX);
@@ -54,6 +59,12 @@ class Condenser {
   [[nodiscard]] int num_rows() const noexcept { return m_; }
   [[nodiscard]] int num_inputs() const noexcept { return nU_; }
   [[nodiscard]] int rows_used() const noexcept { return m_used_; }
+  /// Variables the last condense() used: the inputs, then the slacks in use (slack_used),
+  /// compacted; the unused slacks are left out of the QP (their columns are zero).
+  [[nodiscard]] int num_active_variables() const noexcept { return n_active_; }
+  /// Column of slack s after the inputs in the last condense()'s QP (z[num_inputs() + it]),
+  /// or -1 when the slack is not in use.
+  [[nodiscard]] int slack_column(int s) const noexcept { return slack_col_[s]; }
 
   // ---- inputs of condense(), filled by the solver's linearisation
   std::vector<StateMat> A;   ///< dPhi/dx at node k
@@ -68,7 +79,10 @@ class Condenser {
   double levenberg_marquardt = 0.0;
 
   // ---- outputs: the dense QP  min 1/2 z'Hz + g'z, cl <= C z <= cu, with
-  //      g = g0 + F dx0, cl = cl0 - E dx0, cu = cu0 - E dx0
+  //      g = g0 + F dx0, cl = cl0 - E dx0, cu = cu0 - E dx0, on the leading
+  //      num_active_variables() variables and rows_used() rows. The rest of H is a unit
+  //      diagonal (a slack fixed at zero keeps the full-size QP positive definite), of g0,
+  //      F and C zero, of the row bounds -inf/inf.
   Eigen::MatrixXd H, F, C, E;
   Eigen::VectorXd g0, cl0, cu0;
 
@@ -87,51 +101,57 @@ class Condenser {
       G(k + 1, k) = B[k];
       for (int j = 0; j < k; ++j) G(k + 1, j).noalias() = A[k].lazyProduct(G(k, j));
     }
-    // Hessian, column block by column block: lam = sum_{i>k} (A...)' Q_i G_ij.
-    H.setZero();
-    for (int j = 0; j < N; ++j) {
-      lamG_.noalias() = quad[N].Q.lazyProduct(G(N, j));
-      for (int k = N - 1; k > j; --k) {
-        Hb_.noalias() = B[k].transpose().lazyProduct(lamG_);
-        Hb_.noalias() += quad[k].S.lazyProduct(G(k, j));
+    // Cost-to-go recursion: M_k, the diagonal blocks, then H_kj = M_k G_kj below them.
+    P_ = quad[N].Q;
+    for (int k = N - 1; k >= 0; --k) {
+      PA_.noalias() = P_.lazyProduct(A[k]);
+      PB_.noalias() = P_.lazyProduct(B[k]);
+      M_[k] = quad[k].S;
+      M_[k].noalias() += B[k].transpose().lazyProduct(PA_);
+      Hb_ = quad[k].R;
+      Hb_.noalias() += B[k].transpose().lazyProduct(PB_);
+      H.block<NU, NU>(NU * k, NU * k) = 0.5 * (Hb_ + Hb_.transpose());
+      if (k > 0) {
+        P_ = quad[k].Q;
+        P_.noalias() += A[k].transpose().lazyProduct(PA_);
+      }
+    }
+    for (int k = 1; k < N; ++k) {
+      for (int j = 0; j < k; ++j) {
+        Hb_.noalias() = M_[k].lazyProduct(G(k, j));
         H.block<NU, NU>(NU * k, NU * j) = Hb_;
         H.block<NU, NU>(NU * j, NU * k) = Hb_.transpose();
-        tmpG_.noalias() = quad[k].Q.lazyProduct(G(k, j));
-        tmpG_.noalias() += A[k].transpose().lazyProduct(lamG_);
-        lamG_ = tmpG_;
       }
-      Hb_ = quad[j].R;
-      Hb_.noalias() += B[j].transpose().lazyProduct(lamG_);
-      H.block<NU, NU>(NU * j, NU * j) = 0.5 * (Hb_ + Hb_.transpose());
     }
     for (int i = 0; i < nU_; ++i) H(i, i) += levenberg_marquardt;
     // Gradient and its x0 part: nu_k = Q_k c_k + q_k + A_k' nu_{k+1} with c_k = abar_k (+ Phi_k dx0).
     lam_[N].noalias() = quad[N].Q * abar_[N];
     lam_[N] += quad[N].q;
-    lamPhi_.noalias() = quad[N].Q.lazyProduct(Phi_[N]);
     for (int k = N - 1; k >= 0; --k) {
       auto gk = g0.segment<NU>(NU * k);
       gk = quad[k].r;
       gk.noalias() += quad[k].S * abar_[k];
       gk.noalias() += B[k].transpose() * lam_[k + 1];
-      auto Fk = F.block<NU, NX>(NU * k, 0);
-      Fk.noalias() = quad[k].S.lazyProduct(Phi_[k]);
-      Fk.noalias() += B[k].transpose().lazyProduct(lamPhi_);
+      F.block<NU, NX>(NU * k, 0).noalias() = M_[k].lazyProduct(Phi_[k]);
       if (k > 0) {
         lam_[k].noalias() = quad[k].Q * abar_[k];
         lam_[k] += quad[k].q;
         lam_[k].noalias() += A[k].transpose() * lam_[k + 1];
-        tmpPhi_.noalias() = quad[k].Q.lazyProduct(Phi_[k]);
-        tmpPhi_.noalias() += A[k].transpose().lazyProduct(lamPhi_);
-        lamPhi_ = tmpPhi_;
       }
     }
-    // Slacks: 1/2 (2 rho2) s^2 + rho1 s, or fixed at zero when unused (a unit diagonal keeps H
-    // positive definite).
+    // Slacks in use, compacted after the inputs: 1/2 (2 rho2) s^2 + rho1 s.
+    n_active_ = nU_;
+    for (int s = 0; s < NS; ++s) slack_col_[s] = slack_used[s] ? n_active_++ - nU_ : -1;
+    H.bottomRows<NS>().setZero();
+    H.rightCols<NS>().setZero();
+    g0.tail<NS>().setZero();
     for (int s = 0; s < NS; ++s) {
-      H(nU_ + s, nU_ + s) = slack_used[s] ? 2.0 * slack_l2[s] : 1.0;
-      g0[nU_ + s] = slack_used[s] ? slack_l1[s] : 0.0;
+      if (slack_col_[s] < 0) continue;
+      const int c = nU_ + slack_col_[s];
+      H(c, c) = 2.0 * slack_l2[s];
+      g0[c] = slack_l1[s];
     }
+    for (int c = n_active_; c < n_; ++c) H(c, c) = 1.0;
     F.bottomRows<NS>().setZero();
     // Path rows: lower - g - J abar_k <= J G_k U (+- s) <= upper - g - J abar_k, E = J Phi_k.
     C.topRows(m_used_).setZero();
@@ -140,7 +160,7 @@ class Condenser {
       const Rows& R = rows[k];
       for (int r = 0; r < R.count; ++r) {
         const bool two_sided = R.lower[r] > -kInf && R.upper[r] < kInf;
-        const int s = R.slack[r];
+        const int s = R.slack[r] >= 0 ? slack_col_[R.slack[r]] : -1;
         const int copies = (s >= 0 && two_sided) ? 2 : 1;
         for (int c = 0; c < copies; ++c) {
           const int row = m_used_++;
@@ -218,13 +238,15 @@ class Condenser {
   InputMat& G(int k, int j) { return G_[static_cast<std::size_t>(k - 1) * N_ + j]; }
   const InputMat& G(int k, int j) const { return G_[static_cast<std::size_t>(k - 1) * N_ + j]; }
 
-  int N_, nU_, n_, m_, m_used_ = 0;
+  int N_, nU_, n_, m_, m_used_ = 0, n_active_ = 0;
+  std::array<int, NS> slack_col_{};
   std::vector<StateMat> Phi_;
   std::vector<Vector<NX>> abar_, lam_;
   std::vector<InputMat> G_;
-  InputMat lamG_, tmpG_;
+  std::vector<Matrix<NU, NX>> M_;
   Matrix<NU, NU> Hb_;
-  StateMat lamPhi_, tmpPhi_;
+  StateMat P_, PA_;
+  InputMat PB_;
   Eigen::VectorXi row_node_, row_index_;
 };
 

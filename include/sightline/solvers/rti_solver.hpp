@@ -116,6 +116,7 @@ class RtiSolver {
     cl_.setZero(m);
     cu_.setZero(m);
     z_.setZero(n);
+    yb_.setZero(n);
     resid_.setZero(n);
     sl_.setZero();
 #if SIGHTLINE_HAS_IPOPT
@@ -350,7 +351,11 @@ class RtiSolver {
     const auto t1 = Clock::now();
     tm.linearize_us += std::chrono::duration<double, std::micro>(t1 - t0).count();
     cond_.condense(u_);
-    matrix_status_ = qp_.set_matrices(cond_.H, cond_.C);
+    // The QP gets only the slacks and rows in use (the condenser compacts them to the front).
+    const int na = cond_.num_active_variables(), mu = cond_.rows_used();
+    matrix_status_ = qp_.set_dimensions(na, mu);
+    if (matrix_status_ == QpStatus::solved)
+      matrix_status_ = qp_.set_matrices(cond_.H.topLeftCorner(na, na), cond_.C.topLeftCorner(mu, na));
     tm.condense_us += us_since(t1);
   }
 
@@ -367,19 +372,28 @@ class RtiSolver {
       lb_.template segment<nu>(nu * k) = lb - u_[k];
       ub_.template segment<nu>(nu * k) = ub - u_[k];
     }
-    for (int s = 0; s < ns; ++s) {
-      lb_[nU + s] = 0.0;
-      ub_[nU + s] = cond_.slack_used[s] ? kInf : 0.0;
-    }
-    const QpStatus qs = qp_.solve(g_, lb_, ub_, cl_, cu_);
+    const int na = cond_.num_active_variables(), mu = cond_.rows_used();
+    lb_.segment(nU, na - nU).setZero();
+    ub_.segment(nU, na - nU).setConstant(kInf);
+    const QpStatus qs = qp_.solve(g_.head(na), lb_.head(na), ub_.head(na), cl_.head(mu), cu_.head(mu));
     const DenseQpResults& r = qp_.results();
     sum_.qp_status = qs;
     sum_.sqp_iterations += 1;
     sum_.qp_iterations += r.iterations;
     sum_.active_set_changes += r.active_set_changes;
+    // Back to the full layout: inputs, then every slack (those not in use are zero).
+    yb_.head(nU) = r.y_bound.head(nU);
+    for (int s = 0; s < ns; ++s) {
+      const int c = cond_.slack_column(s);
+      yb_[nU + s] = c >= 0 ? r.y_bound[nU + c] : 0.0;
+    }
     if (qs == QpStatus::solved) {
       if (!r.z.allFinite()) return sum_.qp_status = QpStatus::invalid_input;
-      z_ = r.z;
+      z_.head(nU) = r.z.head(nU);
+      for (int s = 0; s < ns; ++s) {
+        const int c = cond_.slack_column(s);
+        z_[nU + s] = c >= 0 ? r.z[nU + c] : 0.0;
+      }
     }
     return qs;
   }
@@ -481,15 +495,25 @@ class RtiSolver {
 
   /// |reduced gradient of the Lagrangian|_inf at the current linearisation, with the last QP's
   /// multipliers: g0 (+ the slack gradient) + C' y_row + y_bound over the inputs and slacks.
+  /// The condensed QP holds the slacks in use; a slack not in use now has g0 = 0 and no row,
+  /// so only its bound multiplier (kept in the full layout, yb_) counts.
   double stationarity() {
     const DenseQpResults& r = qp_.results();
     if (r.y_row.size() != cond_.C.rows()) return kInf;
-    resid_ = cond_.g0;
-    for (int s = 0; s < ns; ++s)
-      if (cond_.slack_used[s]) resid_[cond_.num_inputs() + s] += 2.0 * cond_.slack_l2[s] * sl_[s];
-    resid_.noalias() += cond_.C.transpose() * r.y_row;
-    resid_ += r.y_bound;
-    return resid_.cwiseAbs().maxCoeff();
+    const int nU = cond_.num_inputs(), na = cond_.num_active_variables(), mu = cond_.rows_used();
+    auto res = resid_.head(na);
+    res = cond_.g0.head(na);
+    res.noalias() += cond_.C.topLeftCorner(mu, na).transpose() * r.y_row.head(mu);
+    res.head(nU) += yb_.head(nU);
+    double out = 0.0;
+    for (int s = 0; s < ns; ++s) {
+      const int c = cond_.slack_column(s);
+      if (c >= 0)
+        res[nU + c] += 2.0 * cond_.slack_l2[s] * sl_[s] + yb_[nU + s];
+      else
+        out = std::max(out, std::abs(yb_[nU + s]));
+    }
+    return std::max(out, res.cwiseAbs().maxCoeff());
   }
 
   struct Kkt {
@@ -608,7 +632,7 @@ class RtiSolver {
   std::vector<Input> u_, ut_, plan_;
   Slacks sl_;
   State dx0_ = State::Zero();
-  Eigen::VectorXd g_, lb_, ub_, cl_, cu_, z_, resid_;
+  Eigen::VectorXd g_, lb_, ub_, cl_, cu_, z_, yb_, resid_;  // z_, yb_: full layout (every slack)
   Summary sum_{};
   Kkt prep_kkt_{};
   double plan_age_ = 0.0;
