@@ -378,12 +378,52 @@ class Ocp {
     typename T::JacobianU Ju;
     t.evaluate(c, env_, x, u, r, &Jx, &Ju);
     out.cost += r.squaredNorm();
-    out.Q.noalias() += 2.0 * Jx.transpose().lazyProduct(Jx);
-    out.q.noalias() += 2.0 * Jx.transpose() * r;
-    if (!c.terminal) {
-      out.S.noalias() += 2.0 * Ju.transpose().lazyProduct(Jx);
-      out.R.noalias() += 2.0 * Ju.transpose().lazyProduct(Ju);
-      out.r.noalias() += 2.0 * Ju.transpose() * r;
+    // 2 J'J and 2 J'r on the part of J that is not structurally zero: terms fill fixed-capacity
+    // rows (the avoidance term one per obstacle slot), and most depend on x or u only. Exact
+    // zeros add nothing, so skipping them changes no result.
+    constexpr int nr = T::nr;
+    int rows = nr;
+    while (rows > 0 && r[rows - 1] == 0.0 && Jx.row(rows - 1).isZero(0.0) && Ju.row(rows - 1).isZero(0.0)) --rows;
+    if (rows == 0) return;
+    int x0 = 0;
+    int x1 = nx;
+    while (x0 < nx && Jx.col(x0).head(rows).isZero(0.0)) ++x0;
+    while (x1 > x0 && Jx.col(x1 - 1).head(rows).isZero(0.0)) --x1;
+    const bool has_u = !c.terminal && !Ju.topRows(rows).isZero(0.0);
+    if (rows == nr) {  // all rows: fixed-size products (faster than dynamic blocks)
+      if constexpr (nr == nx) {
+        // A diagonal Jx (the navigation term with diagonal weights): 2 Jx'Jx is diagonal too.
+        bool diagonal = x0 == 0 && x1 == nx;
+        for (int j = 0; j < nx && diagonal; ++j)
+          for (int i = 0; i < nx && diagonal; ++i) diagonal = i == j || Jx(i, j) == 0.0;
+        if (diagonal) {
+          const Vector<nx> dx = Jx.diagonal();
+          out.Q.diagonal() += 2.0 * dx.cwiseAbs2();
+          out.q += 2.0 * dx.cwiseProduct(r);
+          if (has_u) out.S.noalias() += 2.0 * Ju.transpose() * dx.asDiagonal();
+          x1 = x0;  // done
+        }
+      }
+      if (x0 == 0 && x1 == nx) {
+        out.Q.noalias() += 2.0 * Jx.transpose().lazyProduct(Jx);
+        out.q.noalias() += 2.0 * Jx.transpose() * r;
+        if (has_u) out.S.noalias() += 2.0 * Ju.transpose().lazyProduct(Jx);
+        x1 = x0;  // done
+      }
+      if (has_u) {
+        out.R.noalias() += 2.0 * Ju.transpose().lazyProduct(Ju);
+        out.r.noalias() += 2.0 * Ju.transpose() * r;
+      }
+    } else if (has_u) {
+      const auto ju = Ju.topRows(rows);
+      out.R.noalias() += 2.0 * ju.transpose().lazyProduct(ju);
+      out.r.noalias() += 2.0 * ju.transpose().lazyProduct(r.head(rows));
+    }
+    if (x1 > x0) {
+      const auto jx = Jx.block(0, x0, rows, x1 - x0);
+      out.Q.block(x0, x0, x1 - x0, x1 - x0).noalias() += 2.0 * jx.transpose().lazyProduct(jx);
+      out.q.segment(x0, x1 - x0).noalias() += 2.0 * jx.transpose().lazyProduct(r.head(rows));
+      if (has_u) out.S.middleCols(x0, x1 - x0).noalias() += 2.0 * Ju.topRows(rows).transpose().lazyProduct(jx);
     }
   }
 

@@ -293,11 +293,27 @@ class DenseQp {
   QpStatus load_matrices(const MatRef& H, const MatRef& C) {
     if (H.rows() != n_ || H.cols() != n_ || C.rows() != m_ || C.cols() != n_)
       return QpStatus::invalid_input;
-    if (!H.allFinite() || !C.allFinite()) return QpStatus::invalid_input;
-    const double hmax = H.cwiseAbs().maxCoeff();
-    if ((H - H.transpose()).cwiseAbs().maxCoeff() > settings_.symmetry_tolerance * hmax)
-      return QpStatus::invalid_input;
-    Hm() = H;
+    if (!C.allFinite()) return QpStatus::invalid_input;
+    // One pass over H: copy, finiteness (x * 0 is NaN exactly for inf and NaN), largest entry;
+    // then the asymmetry over one triangle.
+    auto Hs = Hm();
+    double hmax = 0.0;
+    double poison = 0.0;
+    for (int j = 0; j < n_; ++j) {
+      const double* src = H.col(j).data();
+      double* dst = Hs.col(j).data();
+      for (int i = 0; i < n_; ++i) {
+        const double a = src[i];
+        dst[i] = a;
+        poison += a * 0.0;
+        hmax = std::max(hmax, std::abs(a));
+      }
+    }
+    if (std::isnan(poison)) return QpStatus::invalid_input;
+    double asym = 0.0;
+    for (int j = 0; j < n_; ++j)
+      for (int i = j + 1; i < n_; ++i) asym = std::max(asym, std::abs(Hs(i, j) - Hs(j, i)));
+    if (asym > settings_.symmetry_tolerance * hmax) return QpStatus::invalid_input;
     Ctm() = C.transpose();
     for (int i = 0; i < m_; ++i) {
       const double norm = Ctm().col(i).norm();
