@@ -7,11 +7,12 @@ function(sightline_set_warnings target)
   endif()
   if(SIGHTLINE_NATIVE)
     target_compile_options(${target} PRIVATE -march=native)
-    # GCC 12 with AVX-512 reports "__Y may be used uninitialized" inside its own
-    # avx512fintrin.h, inlined from Eigen's packet reductions (DenseQp, RtiSolver, Ocp): a false
-    # positive in compiler headers. Silenced only for native builds, only for GCC.
+    # GCC 12 with AVX-512 reports "__Y is used uninitialized" / "may be used uninitialized"
+    # inside its own avx512fintrin.h (`__m256d __Y = __Y;` in _mm256_undefined_pd), inlined from
+    # Eigen's packet reductions (DenseQp, RtiSolver, Ocp): false positives in compiler headers.
+    # Silenced only for native builds, only for GCC.
     if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
-      target_compile_options(${target} PRIVATE -Wno-maybe-uninitialized)
+      target_compile_options(${target} PRIVATE -Wno-uninitialized -Wno-maybe-uninitialized)
     endif()
   endif()
 endfunction()
