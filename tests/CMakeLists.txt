@@ -2,7 +2,7 @@ find_package(GTest REQUIRED)
 include(GoogleTest)
 add_custom_target(sightline_tests)  # every gtest binary: what the sanitizer passes build
 
-# sightline_add_test(<name> <source>... [LABELS <label>...])
+# sightline_add_test(<name> <source>... [LABELS <label>])
 # One gtest binary; its test cases are discovered when ctest runs. Label "heavy" keeps
 # campaigns out of the default run (`ctest -LE heavy`).
 function(sightline_add_test name)
@@ -12,8 +12,17 @@ function(sightline_add_test name)
   target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR}/tests)  # tests/support/
   sightline_set_warnings(${name})
   add_dependencies(sightline_tests ${name})
-  set(labels unit ${ARG_LABELS})
-  gtest_discover_tests(${name} DISCOVERY_MODE PRE_TEST PROPERTIES LABELS "${labels}")
+  # One label per test ("unit" unless given): gtest_discover_tests flattens PROPERTIES, so a
+  # second label would be read as a property name and silently lost.
+  set(label unit)
+  if(ARG_LABELS)
+    list(LENGTH ARG_LABELS n)
+    if(n GREATER 1)
+      message(FATAL_ERROR "sightline_add_test(${name}): one label only, got ${ARG_LABELS}")
+    endif()
+    set(label ${ARG_LABELS})
+  endif()
+  gtest_discover_tests(${name} DISCOVERY_MODE PRE_TEST PROPERTIES LABELS ${label})
 endfunction()
 
 add_subdirectory(core)
