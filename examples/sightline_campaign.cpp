@@ -20,7 +20,11 @@
 
 #include <sightline/sim/campaign.hpp>
 
+#include "write_file.hpp"
+
 namespace {
+
+using sightline_tools::write_file;
 
 using namespace sightline;
 
@@ -172,12 +176,6 @@ std::vector<RowSummary> row_summaries(std::size_t n_rows, const std::vector<Flig
   std::vector<RowSummary> sums;
   for (const auto& m : by_row) sums.push_back(summarize(m));
   return sums;
-}
-
-void write_file(const std::filesystem::path& p, const std::string& text) {
-  std::ofstream out(p);
-  if (!out) throw std::runtime_error(fmt::format("cannot write {}", p.string()));
-  out << text;
 }
 
 }  // namespace

@@ -13,13 +13,11 @@
 
 #include <sightline/sim/flight.hpp>
 
+#include "write_file.hpp"
+
 namespace {
 
-void write_file(const std::filesystem::path& p, const std::string& text) {
-  std::ofstream out(p);
-  if (!out) throw std::runtime_error(fmt::format("cannot write {}", p.string()));
-  out << text;
-}
+using sightline_tools::write_file;
 
 std::string scene_csv(const sightline::Scenario& s, const sightline::FlightLog& log) {
   std::string o = "kind,name,x,y,z,sx,sy,sz,vx,vy,vz,t\n";

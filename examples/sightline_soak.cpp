@@ -14,15 +14,9 @@
 
 #include <sightline/sim/soak.hpp>
 
-namespace {
+#include "write_file.hpp"
 
-void write_file(const std::filesystem::path& p, const std::string& text) {
-  std::ofstream out(p);
-  if (!out) throw std::runtime_error(fmt::format("cannot write {}", p.string()));
-  out << text;
-}
-
-}  // namespace
+using sightline_tools::write_file;
 
 int main(int argc, char** argv) {
   CLI::App app{"Fault-injection soak of the Sightline NMPC in closed-loop flight (docs/reliability.md).\n"
