@@ -2,6 +2,7 @@
 // with Ipopt on the same NLP, zero-change warm start, the failure policy, no allocation,
 // thread independence.
 #include "support/allocation_counter.hpp"  // first: before anything includes Eigen
+#include "support/paper_instance.hpp"
 
 #include <gtest/gtest.h>
 
@@ -74,34 +75,13 @@ TEST(RtiSolver, LinearQuadraticProblemConvergesInOneIteration) {
 }
 
 // ------------------------------------------------------------------ the paper's problem
-struct Instance {
-  PaperOcp ocp = make_paper_ocp();
-  M::State x0;
-};
+using Instance = sightline_test::PaperInstance;
 
 /// A hover-to-goal instance with obstacles on the straight path, so constraints are active.
 Instance random_instance(unsigned seed, int obstacles, ConstraintMode mode = ConstraintMode::soft) {
-  std::mt19937 rng(seed);
-  auto uni = [&](double a, double b) { return std::uniform_real_distribution<double>(a, b)(rng); };
   OcpSettings<M> os;
   os.obstacle_mode = mode;
-  Instance in{make_paper_ocp(os), hover_state(Vector3(uni(-0.5, 0.5), uni(-0.5, 0.5), uni(0.8, 1.5)))};
-  Vector3 goal = in.x0.head<3>() + Vector3(uni(2.5, 4.0), uni(-1.0, 1.0), 0.0);
-  const Vector3 target(10.0, uni(-1.0, 1.0), 1.0);
-  // As the reference does, the goal's height puts the target on the pitched-down optical axis.
-  goal.z() = target.z() + (target - goal).head<2>().norm() * std::tan(0.21);
-  // As the reference does, the goal's yaw faces the target, so the objectives agree at the goal.
-  in.ocp.term<NavigationCost>().set_reference(
-      hover_state(goal, std::atan2(target.y() - goal.y(), target.x() - goal.x())));
-  in.ocp.set_target(target);
-  for (int i = 0; i < obstacles; ++i) {
-    Obstacle o;
-    const double f = (i + 1.0) / (obstacles + 1.0);
-    o.position = in.x0.head<3>() + f * (goal - in.x0.head<3>()) + Vector3(0.0, uni(-0.2, 0.2), uni(-0.2, 0.2));
-    o.size = Vector3(0.15, 0.15, 0.6);
-    in.ocp.add_obstacle(o);
-  }
-  return in;
+  return sightline_test::paper_instance(seed, obstacles, os);
 }
 
 TEST(RtiSolver, ConvergedSolutionMatchesIpoptOnTheSameNlp) {

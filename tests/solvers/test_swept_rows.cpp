@@ -3,8 +3,9 @@
 // through an obstacle between two nodes is kept outside by the swept rows.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
-#include <random>
+#include <vector>
 
 #include <fmt/format.h>
 
@@ -15,38 +16,20 @@
 #if SIGHTLINE_HAS_IPOPT
 #include "sightline/solvers/ipopt_solver.hpp"
 #endif
+#include "support/paper_instance.hpp"
 
 namespace {
 
 using namespace sightline;
 using M = QuadrotorModel;
 
-struct Instance {
-  PaperOcp ocp;
-  M::State x0;
-};
+using Instance = sightline_test::PaperInstance;
 
-/// Hover to a goal 2.5-4 m (times jump_scale) away with `obstacles` thin posts on the straight path.
+/// The shared test instance (tests/support/paper_instance.hpp), with or without swept rows.
 Instance instance(unsigned seed, int obstacles, bool sweep, double jump_scale = 1.0) {
-  std::mt19937 rng(seed);
-  auto uni = [&](double a, double b) { return std::uniform_real_distribution<double>(a, b)(rng); };
   OcpSettings<M> os;
   os.obstacle_sweep = sweep;
-  Instance in{make_paper_ocp(os), hover_state(Vector3(uni(-0.5, 0.5), uni(-0.5, 0.5), uni(0.8, 1.5)))};
-  Vector3 goal = in.x0.head<3>() + jump_scale * Vector3(uni(2.5, 4.0), uni(-1.0, 1.0), 0.0);
-  const Vector3 target(10.0, uni(-1.0, 1.0), 1.0);
-  goal.z() = target.z() + (target - goal).head<2>().norm() * std::tan(0.21);
-  in.ocp.term<NavigationCost>().set_reference(
-      hover_state(goal, std::atan2(target.y() - goal.y(), target.x() - goal.x())));
-  in.ocp.set_target(target);
-  for (int i = 0; i < obstacles; ++i) {
-    Obstacle o;
-    const double f = (i + 1.0) / (obstacles + 1.0);
-    o.position = in.x0.head<3>() + f * (goal - in.x0.head<3>()) + Vector3(0.0, uni(-0.2, 0.2), uni(-0.2, 0.2));
-    o.size = Vector3(0.15, 0.15, 0.6);
-    in.ocp.add_obstacle(o);
-  }
-  return in;
+  return sightline_test::paper_instance(seed, obstacles, os, jump_scale);
 }
 
 /// Smallest d'Wd - d_min of a plan over obstacles, sampled every 5 ms along the true motion
