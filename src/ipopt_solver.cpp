@@ -3,6 +3,7 @@
 
 #include "sightline/solvers/ipopt_solver.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <exception>
@@ -33,6 +34,7 @@ void IpoptSettings::validate() const {
     throw InvalidArgument("IpoptSettings.max_iterations", fmt::format("{}", max_iterations), "must be >= 0");
   check::positive("IpoptSettings.max_cpu_time_s", max_cpu_time_s);
   check::non_negative("IpoptSettings.max_wall_time_s", max_wall_time_s);
+  check::non_negative("IpoptSettings.iteration_time_estimate_s", iteration_time_estimate_s);
   if (print_level < 0 || print_level > 12)
     throw InvalidArgument("IpoptSettings.print_level", fmt::format("{}", print_level), "must lie in [0, 12]");
   if (hessian != IpoptHessian::exact_if_available && hessian != IpoptHessian::limited_memory)
@@ -64,11 +66,16 @@ using Ipopt::Number;
 static_assert(std::is_same_v<Index, int> && std::is_same_v<Number, double>,
               "the adapter maps Ipopt's arrays onto Eigen::VectorXi / VectorXd");
 
+using Clock = std::chrono::steady_clock;
 using Vec = Eigen::VectorXd;
 using IVec = Eigen::VectorXi;
 using MapVec = Eigen::Map<Vec>;
 using MapCVec = Eigen::Map<const Vec>;
 using MapIVec = Eigen::Map<IVec>;
+
+Clock::duration to_duration(double seconds) {
+  return std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(seconds));
+}
 
 // Sequential MUMPS and Ipopt's drand48/banner state are process-wide: one solve at a time.
 std::mutex& ipopt_mutex() {
@@ -259,12 +266,21 @@ class NlpAdapter final : public Ipopt::TNLP {
   [[nodiscard]] const std::string& failure() const { return failure_; }
   [[nodiscard]] IpoptResult& result() { return result_; }
   [[nodiscard]] int last_iteration() const { return last_iteration_; }
-  /// Stop at the first iteration that ends after `deadline` (IpoptSettings::max_wall_time_s).
-  void set_deadline(std::chrono::steady_clock::time_point deadline) {
+  /// Times the iterations from `start` (the start of solve()) on.
+  void set_start(Clock::time_point start) { last_callback_ = start; }
+  /// Stop at the first iteration after which one more iteration, predicted to take as long as
+  /// the longest so far and at least `iteration_estimate`, would end after `deadline`
+  /// (IpoptSettings::max_wall_time_s and iteration_time_estimate_s).
+  void set_deadline(Clock::time_point deadline, Clock::duration iteration_estimate) {
     deadline_ = deadline;
     has_deadline_ = true;
+    longest_ = iteration_estimate;
   }
   [[nodiscard]] bool deadline_hit() const { return deadline_hit_; }
+  /// [us] from the start of solve() to the first intermediate callback (Ipopt's iteration 0).
+  [[nodiscard]] double setup_time_us() const { return setup_us_; }
+  /// [us] the longest interval between two intermediate callbacks (one Ipopt iteration).
+  [[nodiscard]] double longest_iteration_us() const { return longest_iteration_us_; }
 
   bool get_nlp_info(Index& n, Index& m, Index& nnz_jac_g, Index& nnz_h_lag, IndexStyleEnum& style) override {
     n = d_.n;
@@ -355,7 +371,17 @@ class NlpAdapter final : public Ipopt::TNLP {
                              const Ipopt::IpoptData* /*ip_data*/,
                              Ipopt::IpoptCalculatedQuantities* /*ip_cq*/) override {
     last_iteration_ = iter;
-    if (has_deadline_ && std::chrono::steady_clock::now() > deadline_) {
+    const Clock::time_point now = Clock::now();
+    const Clock::duration took = now - last_callback_;
+    last_callback_ = now;
+    if (!seen_callback_) {
+      seen_callback_ = true;
+      setup_us_ = std::chrono::duration<double, std::micro>(took).count();
+    } else {
+      longest_iteration_us_ = std::max(longest_iteration_us_, std::chrono::duration<double, std::micro>(took).count());
+      longest_ = std::max(longest_, took);
+    }
+    if (has_deadline_ && now + longest_ > deadline_) {
       deadline_hit_ = true;
       return false;  // User_Requested_Stop, reported as cpu_time_exceeded
     }
@@ -425,9 +451,14 @@ class NlpAdapter final : public Ipopt::TNLP {
   std::string failure_;
   bool threw_ = false;
   int last_iteration_ = 0;
-  std::chrono::steady_clock::time_point deadline_{};
+  Clock::time_point last_callback_{};
+  Clock::time_point deadline_{};
+  Clock::duration longest_{};  // predicted length of the next iteration
   bool has_deadline_ = false;
   bool deadline_hit_ = false;
+  bool seen_callback_ = false;
+  double setup_us_ = 0.0;
+  double longest_iteration_us_ = 0.0;
 };
 
 }  // namespace
@@ -492,6 +523,7 @@ IpoptResult IpoptSolver::solve(NlpProblem& problem, const IpoptWarmStart& start)
 }
 
 IpoptResult IpoptSolver::solve_impl(NlpProblem& problem, const IpoptWarmStart* start) {
+  const Clock::time_point entry = Clock::now();  // max_wall_time_s counts from here
   IpoptResult fail;
   if (!impl_) {
     fail.message = "IpoptSolver used after being moved from";
@@ -527,21 +559,24 @@ IpoptResult IpoptSolver::solve_impl(NlpProblem& problem, const IpoptWarmStart* s
       fail.message = "Ipopt rejected an option derived from IpoptSettings";
       return fail;
     }
-    const auto t0 = std::chrono::steady_clock::now();
+    const auto t0 = Clock::now();
+    adapter->set_start(entry);
     if (settings_.max_wall_time_s > 0.0)
-      adapter->set_deadline(t0 + std::chrono::duration_cast<std::chrono::steady_clock::duration>(
-                                     std::chrono::duration<double>(settings_.max_wall_time_s)));
+      adapter->set_deadline(entry + to_duration(settings_.max_wall_time_s),
+                            to_duration(settings_.iteration_time_estimate_s));
     // Initialize(stream) re-applies print_level to the console journal; an empty stream,
     // not Initialize(), so that a stray ./ipopt.opt cannot change the solve.
     std::istringstream no_options_file;
     status = impl_->app->Initialize(no_options_file);
     if (status == Ipopt::Solve_Succeeded) status = impl_->app->OptimizeTNLP(tnlp);
-    elapsed_us = std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count();
+    elapsed_us = std::chrono::duration<double, std::micro>(Clock::now() - t0).count();
   }
 
   IpoptResult result = std::move(adapter->result());
   result.iterations = adapter->last_iteration();
   result.solve_time_us = elapsed_us;
+  result.setup_time_us = adapter->setup_time_us();
+  result.longest_iteration_us = adapter->longest_iteration_us();
   result.exact_hessian = exact_hessian;
   result.status = adapter->threw()          ? IpoptStatus::error
                   : adapter->deadline_hit() ? IpoptStatus::cpu_time_exceeded

@@ -305,6 +305,35 @@ TEST(IpoptSolver, CpuTimeLimitStopsTheSolve) {
   EXPECT_EQ(r.status, IpoptStatus::cpu_time_exceeded) << r.message;
 }
 
+// The wall-clock limit predicts the next iteration: it stops where one more iteration, as long
+// as the longest so far and at least iteration_time_estimate_s, would end past the limit.
+// Asserted through the iteration count only (no timing in unit tests).
+TEST(IpoptSolver, WallTimeLimitStopsBeforeAnIterationThatCannotFit) {
+  Rosenbrock p(true);
+  IpoptSettings s;
+  s.max_wall_time_s = 1e-9;  // already past at iteration 0
+  IpoptSolver solver(s);
+  IpoptResult r = solver.solve(p);
+  EXPECT_EQ(r.status, IpoptStatus::cpu_time_exceeded) << r.message;
+  EXPECT_EQ(r.iterations, 0);
+  EXPECT_GT(r.setup_time_us, 0.0);
+  // A generous limit, but an iteration predicted to take longer than all of it: stop at once.
+  s.max_wall_time_s = 100.0;
+  s.iteration_time_estimate_s = 1000.0;
+  solver.set_settings(s);
+  r = solver.solve(p);
+  EXPECT_EQ(r.status, IpoptStatus::cpu_time_exceeded) << r.message;
+  EXPECT_EQ(r.iterations, 0);
+  // Without the estimate the same limit lets it converge, and the iterations were timed.
+  s.iteration_time_estimate_s = 0.0;
+  solver.set_settings(s);
+  r = solver.solve(p);
+  EXPECT_TRUE(r.converged()) << r.message;
+  EXPECT_GE(r.iterations, 2);
+  EXPECT_GT(r.longest_iteration_us, 0.0);
+  EXPECT_GT(r.setup_time_us, 0.0);
+}
+
 TEST(IpoptSolver, OptionsDoNotLeakBetweenSolves) {
   Hs071 p;
   IpoptSettings s;
@@ -484,6 +513,8 @@ TEST(IpoptSettings, ValidateNamesTheBadField) {
   with("IpoptSettings.acceptable_tolerance", [](IpoptSettings& s) { s.acceptable_tolerance = 0.0; });
   with("IpoptSettings.max_iterations", [](IpoptSettings& s) { s.max_iterations = -1; });
   with("IpoptSettings.max_cpu_time_s", [](IpoptSettings& s) { s.max_cpu_time_s = 0.0; });
+  with("IpoptSettings.max_wall_time_s", [](IpoptSettings& s) { s.max_wall_time_s = -1.0; });
+  with("IpoptSettings.iteration_time_estimate_s", [](IpoptSettings& s) { s.iteration_time_estimate_s = kNaN; });
   with("IpoptSettings.print_level", [](IpoptSettings& s) { s.print_level = 13; });
   with("IpoptSettings.hessian", [](IpoptSettings& s) { s.hessian = static_cast<IpoptHessian>(7); });
   with("IpoptSettings.mu_strategy", [](IpoptSettings& s) { s.mu_strategy = static_cast<IpoptMuStrategy>(-1); });

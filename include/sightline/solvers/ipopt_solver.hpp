@@ -32,8 +32,13 @@ struct IpoptSettings {
   double acceptable_tolerance = 1e-6;  ///< [-] Ipopt "acceptable_tol": "solved_acceptable" level
   int max_iterations = 3000;           ///< [iterations] Ipopt "max_iter"; 0 only evaluates the start
   double max_cpu_time_s = 1e6;         ///< [s] Ipopt "max_cpu_time"; process CPU time (all threads, getrusage)
-  double max_wall_time_s = 0.0;        ///< [s] wall-clock limit from the start of Ipopt, checked once per
-                                       ///< iteration (the overrun is one iteration); 0 = none
+  double max_wall_time_s = 0.0;        ///< [s] wall-clock limit from the start of solve(); 0 = none.
+                                       ///< Ipopt is stopped after the first iteration (iteration 0
+                                       ///< included) after which one more iteration would end past
+                                       ///< it, predicted as long as the longest one so far and at
+                                       ///< least iteration_time_estimate_s. Set-up before iteration 0
+                                       ///< is not interruptible (IpoptResult::setup_time_us).
+  double iteration_time_estimate_s = 0.0;  ///< [s] lower bound on the predicted iteration time above
   int print_level = 0;                 ///< [0..12] Ipopt console verbosity; 0 prints nothing, not even the banner
   IpoptHessian hessian = IpoptHessian::exact_if_available;  ///< [-] see IpoptHessian
   IpoptMuStrategy mu_strategy = IpoptMuStrategy::monotone;  ///< [-] see IpoptMuStrategy
@@ -75,6 +80,8 @@ struct IpoptResult {
   double constraint_violation = std::numeric_limits<double>::quiet_NaN();  ///< [-] unscaled, max-norm
   double dual_infeasibility = std::numeric_limits<double>::quiet_NaN();    ///< [-] unscaled, max-norm
   double solve_time_us = 0.0;  ///< [us] wall time inside Ipopt, excluding the wait for the process lock
+  double setup_time_us = 0.0;  ///< [us] from the start of solve() to the end of Ipopt's iteration 0 (0 if never reached)
+  double longest_iteration_us = 0.0;  ///< [us] the longest Ipopt iteration after iteration 0
   bool exact_hessian = false;  ///< [-] true if the problem's Hessian callbacks were used
 
   [[nodiscard]] bool converged() const noexcept {

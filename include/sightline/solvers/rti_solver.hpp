@@ -15,6 +15,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdint>
 #include <memory>
 #include <vector>
 
@@ -131,6 +132,7 @@ class RtiSolver {
       is.acceptable_tolerance = 1e-4;
       is.max_cpu_time_s = s_.ipopt_fallback_budget_s;
       ipopt_ = std::make_unique<IpoptSolver>(is);
+      calibrate_fallback();
     }
 #endif
   }
@@ -225,7 +227,7 @@ class RtiSolver {
     } else {
       sum_.status = qs == QpStatus::primal_infeasible ? SolverStatus::infeasible : SolverStatus::qp_failed;
       recover_after_failure(x0);
-      if (!fallback_solve(x0, t0)) fall_back();
+      if (!fallback_solve(x0, t0, prep.total_us)) fall_back();
     }
     sum_.timing.total_us = us_since(t0);
     return sum_;
@@ -297,6 +299,14 @@ class RtiSolver {
 
   /// NLP objective of the current trajectory (costs plus slack penalties).
   [[nodiscard]] double objective() const { return objective_of(x_, u_, sl_); }
+
+  /// [us] what the Ipopt fallback needs of the time budget to run: its longest set-up (the NLP
+  /// and Ipopt up to iteration 0) plus two of its longest iterations measured so far (timed at
+  /// construction, then the longest seen); 0 without the fallback.
+  [[nodiscard]] double fallback_need_us() const noexcept { return fallback_setup_us_ + 2.0 * fallback_iteration_us_; }
+  /// Ipopt fallback solves started so far (not counting those skipped for the budget or
+  /// forced to fail by inject_failures, nor the timing solves at construction).
+  [[nodiscard]] std::int64_t fallback_solves() const noexcept { return fallback_solves_; }
 
   /// Changes RtiSettings::time_budget_us from the next call on (0 = none); throws
   /// InvalidArgument on a negative or non-finite value. Allocation-free.
@@ -601,25 +611,32 @@ class RtiSolver {
 
   /// The failure policy's second stage: Ipopt on the full NLP from the current trajectory. On
   /// success its solution becomes the trajectory (the next RTI continues from it).
-  /// With a time budget, it runs only if its CPU-time limit fits in what is left of it, and
-  /// Ipopt stops at the first iteration past the budget (IpoptSettings::max_wall_time_s).
-  bool fallback_solve(const State& x0, Clock::time_point t0) {
+  /// With a time budget (`spent_us` of it already used before t0, e.g. by prepare()), it runs
+  /// only if the longest set-up and two of the longest iterations measured so far fit in what
+  /// is left, and Ipopt stops where one more iteration would end past the budget
+  /// (IpoptSettings::max_wall_time_s and iteration_time_estimate_s).
+  bool fallback_solve(const State& x0, Clock::time_point t0, double spent_us = 0.0) {
 #if SIGHTLINE_HAS_IPOPT
     if (!ipopt_) return false;
     if (forced_fallback_failures_ > 0) {  // inject_failures()
       --forced_fallback_failures_;
       return false;
     }
-    const double left_us = s_.time_budget_us - us_since(t0);
-    if (s_.time_budget_us > 0.0 && left_us < 1e6 * s_.ipopt_fallback_budget_s) return false;
+    const bool budgeted = s_.time_budget_us > 0.0;
+    if (budgeted && s_.time_budget_us - spent_us - us_since(t0) < fallback_need_us()) return false;
     try {
-      if (s_.time_budget_us > 0.0) {  // and a wall-clock cap at what is left of the budget
-        IpoptSettings is = ipopt_->settings();
-        is.max_wall_time_s = 1e-6 * left_us;
-        ipopt_->set_settings(is);
-      }
+      const auto tn = Clock::now();
       OcpNlp<OcpT> nlp(ocp_, x0, x_, u_);
+      const double nlp_us = us_since(tn);
+      const double left_us = s_.time_budget_us - spent_us - us_since(t0);
+      IpoptSettings is = ipopt_->settings();
+      is.max_wall_time_s = budgeted ? std::max(1e-6 * left_us, 1e-9) : 0.0;
+      is.iteration_time_estimate_s = 1e-6 * fallback_iteration_us_;
+      ipopt_->set_settings(is);
+      ++fallback_solves_;
       const IpoptResult r = ipopt_->solve(nlp);
+      fallback_setup_us_ = std::max(fallback_setup_us_, nlp_us + r.setup_time_us);
+      fallback_iteration_us_ = std::max(fallback_iteration_us_, r.longest_iteration_us);
       if (!r.converged() || !r.w.allFinite()) return false;
       nlp.unpack(r.w, xt_, ut_);
       std::swap(x_, xt_);
@@ -640,9 +657,33 @@ class RtiSolver {
 #else
     (void)x0;
     (void)t0;
+    (void)spent_us;
     return false;
 #endif
   }
+
+#if SIGHTLINE_HAS_IPOPT
+  /// Times two short fallback solves from hover at the origin (the first pays one-off costs),
+  /// so that the budget check has a measured set-up and iteration time from the first fallback
+  /// on; later fallbacks keep the longest seen.
+  void calibrate_fallback() {
+    std::vector<State> xs(N_ + 1, State::Zero());
+    std::vector<Input> us(N_, clamp_input(0, ocp_.hover()));
+    IpoptSettings is = ipopt_->settings();
+    IpoptSettings probe = is;
+    probe.max_iterations = 3;
+    ipopt_->set_settings(probe);
+    for (int pass = 0; pass < 2; ++pass) {
+      const auto tn = Clock::now();
+      OcpNlp<OcpT> nlp(ocp_, xs[0], xs, us);
+      const double nlp_us = us_since(tn);
+      const IpoptResult r = ipopt_->solve(nlp);
+      fallback_setup_us_ = nlp_us + r.setup_time_us;
+      fallback_iteration_us_ = r.longest_iteration_us;
+    }
+    ipopt_->set_settings(is);
+  }
+#endif
 
   /// The failure policy's command: the last good plan at its current age, else hover.
   void fall_back() {
@@ -683,6 +724,9 @@ class RtiSolver {
   bool step_pending_ = false;
   int forced_qp_failures_ = 0;        // inject_failures()
   int forced_fallback_failures_ = 0;  // inject_failures()
+  double fallback_setup_us_ = 0.0;      // longest fallback set-up measured [us]
+  double fallback_iteration_us_ = 0.0;  // longest fallback Ipopt iteration measured [us]
+  std::int64_t fallback_solves_ = 0;    // fallback_solves()
 #if SIGHTLINE_HAS_IPOPT
   std::unique_ptr<IpoptSolver> ipopt_;
 #endif
