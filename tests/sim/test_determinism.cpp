@@ -6,7 +6,10 @@
 
 #include <gtest/gtest.h>
 
+#include "sightline/ocp/paper_problem.hpp"
+#include "sightline/sim/flight.hpp"
 #include "sightline/sim/soak.hpp"
+#include "sightline/solvers/rti_solver.hpp"
 
 namespace {
 

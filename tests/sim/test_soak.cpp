@@ -5,7 +5,10 @@
 
 #include <gtest/gtest.h>
 
+#include "sightline/ocp/paper_problem.hpp"
+#include "sightline/sim/flight.hpp"
 #include "sightline/sim/soak.hpp"
+#include "sightline/solvers/rti_solver.hpp"
 
 namespace {
 
@@ -170,17 +173,36 @@ TEST(SoakRegression, FallbackSkippedWhenTheBudgetCannotHoldIt) {
   RtiSettings rs;
   rs.ipopt_fallback = true;
   auto solver = make_solver(rs);
+  // Construction timed two short fallback solves: the budget check has figures from the start.
+  EXPECT_GT(solver.fallback_need_us(), 0.0);
   const M::State x = hover_state(Vector3(0.0, 0.0, 1.0));
   solver.prepare();
   ASSERT_TRUE(normal(solver.feedback(x)));
-  solver.set_time_budget_us(1.0);  // far below the 4 ms CPU-time limit of the fallback
+  solver.set_time_budget_us(1.0);  // far below what the fallback needs
   solver.inject_failures(1);
   solver.prepare();
   EXPECT_EQ(solver.feedback(x).source, CommandSource::previous_plan);
+  EXPECT_EQ(solver.fallback_solves(), 0);
   solver.inject_failures(1, 1);  // no budget, but the fallback is forced to fail
   solver.set_time_budget_us(0.0);
   solver.prepare();
   EXPECT_EQ(solver.feedback(x).source, CommandSource::previous_plan);
+  EXPECT_EQ(solver.fallback_solves(), 0);
+  // A budget that holds it: Ipopt runs (whether it converges within its CPU-time limit
+  // depends on the machine, so only the attempt and a sane command are checked).
+  solver.set_time_budget_us(1e9);
+  solver.inject_failures(1);
+  solver.prepare();
+  const auto& sum = solver.feedback(x);
+  EXPECT_EQ(solver.fallback_solves(), 1);
+  EXPECT_TRUE(sum.source == CommandSource::fallback_solver || sum.source == CommandSource::previous_plan);
+  EXPECT_TRUE(sum.command.allFinite());
+}
+
+TEST(SoakRegression, NoFallbackNothingToTime) {
+  RtiSettings rs;
+  rs.ipopt_fallback = false;
+  EXPECT_EQ(make_solver(rs).fallback_need_us(), 0.0);
 }
 #endif
 

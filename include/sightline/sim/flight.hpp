@@ -5,374 +5,50 @@
 // planned path, noise on the state estimate and on every obstacle detection. Everything
 // random comes from the flight's seed, so a flight is reproducible bit for bit (its compute
 // times are not). Protocol: docs/experiments.md.
+// Compiled into libsightline (src/sim/flight.cpp), so including this header does not
+// instantiate the solver.
 
-#include <chrono>
-#include <cmath>
 #include <cstdint>
-#include <limits>
+#include <memory>
 #include <string>
-#include <vector>
 
-#include <fmt/format.h>
-
-#include "sightline/models/rk4.hpp"
 #include "sightline/ocp/paper_problem.hpp"
-#include "sightline/sim/attitude_controller.hpp"
 #include "sightline/sim/metrics.hpp"
-#include "sightline/sim/multirotor_plant.hpp"
 #include "sightline/sim/scenario.hpp"
-#include "sightline/solvers/rti_solver.hpp"
 
 namespace sightline {
 
 /// The NMPC of a scenario: PaperOcp with its weights, bounds, camera, target and shaping.
-[[nodiscard]] inline PaperOcp make_scenario_ocp(const Scenario& s) {
-  const ControllerTuning& c = s.controller;
-  OcpSettings<QuadrotorModel> os;
-  os.horizon = c.horizon;
-  os.dt = c.dt;
-  os.u_lb = c.u_lb;
-  os.u_ub = c.u_ub;
-  os.obstacle_mode = c.obstacle_mode;
-  os.obstacle_sweep = c.obstacle_sweep;
-  os.obstacle_penalty = c.obstacle_penalty;
-  PerceptionParams pp;
-  pp.camera = s.camera.params();
-  pp.h = c.perception_h;
-  pp.h_terminal = c.perception_h_terminal;
-  PaperOcp ocp = make_paper_ocp(os, QuadrotorParams{}, pp);
-  ocp.term<NavigationCost>().set_weights(c.q_stage.asDiagonal(), c.q_terminal.asDiagonal());
-  ocp.term<ActionCost>().set_weight(c.r_input.asDiagonal());
-  ocp.set_target(s.target.position);
-  ocp.set_ellipsoid_shaping(c.shaping);
-  return ocp;
-}
+[[nodiscard]] PaperOcp make_scenario_ocp(const Scenario& s);
 
 /// One flight of a scenario with a seed. Construct, then run() once.
 class Flight {
  public:
-  Flight(const Scenario& scenario, std::uint64_t seed)
-      : s_(validated(scenario)),
-        seed_(seed),
-        solver_(make_scenario_ocp(s_), rti_settings(s_)),
-        plant_(s_.vehicle.params, s_.durations.plant_dt),
-        attitude_(s_.vehicle.params, s_.vehicle.attitude),
-        camera_(s_.camera.params()),
-        goal_rng_(Rng::derive(seed, 1)),
-        noise_rng_(Rng::derive(seed, 2)),
-        spawn_rng_(Rng::derive(seed, 3)) {}
+  /// Validates the scenario (InvalidArgument naming the field) and builds the controller.
+  Flight(const Scenario& scenario, std::uint64_t seed);
+  ~Flight();
+  Flight(Flight&&) noexcept;
+  Flight& operator=(Flight&&) noexcept;
+  Flight(const Flight&) = delete;
+  Flight& operator=(const Flight&) = delete;
 
   /// Flies every goal; stops at the first failure. Returns the log with its metrics.
-  FlightLog run() {
-    using M = QuadrotorModel;
-    FlightLog log;
-    log.seed = seed_;
-    log.body_radius = s_.vehicle.body_radius;
-    const double tc = s_.controller.control_period;
-    const int sub = std::max(1, static_cast<int>(std::lround(tc / s_.durations.plant_dt)));
-    const double h = tc / sub;
-    const int steps_per_goal = std::max(1, static_cast<int>(std::lround(s_.goals.period / tc)));
-    delay_substeps_ = std::min(sub, static_cast<int>(std::lround(s_.controller.compute_delay / h)));
-    delay_ = delay_substeps_ * h;
-
-    // Goals: the start (optionally one more sampled goal), then the list or the sampler.
-    Goal start{s_.vehicle.start, s_.vehicle.start_yaw};
-    if (s_.goals.start_at_random_goal) start = sample_goal(s_, goal_rng_);
-    std::vector<Goal> goals;
-    if (!s_.goals.list.empty()) {
-      for (const Vector2& xy : s_.goals.list)
-        goals.push_back(goal_facing_target(xy, s_.target.position, s_.camera.pitch));
-    } else {
-      for (int i = 0; i < s_.goals.count; ++i) goals.push_back(sample_goal(s_, goal_rng_));
-    }
-    log.steps.reserve(goals.size() * static_cast<std::size_t>(steps_per_goal));
-
-    plant_.reset(plant_.hover_state(start.position, start.yaw));
-    PaperOcp& ocp = solver_.ocp();
-    const int n_static = static_cast<int>(s_.obstacles.size());
-    for (int i = 0; i < n_static; ++i) ocp.add_obstacle(detect_static(i));
-    solver_.reset(estimate());
-    applied_ = M::Input(kGravity, 0.0, 0.0, 0.0);  // the hover command
-
-    bool airborne = false, dyn_scheduled = false, dyn_present = false;
-    double t_goal = 0.0, t_spawn = 0.0, t_appeared = -kInf;
-    Vector3 dyn_pos = Vector3::Zero(), dyn_vel = Vector3::Zero();
-    Vector3 dyn_pending_pos = Vector3::Zero(), dyn_pending_vel = Vector3::Zero();
-    Vector3 previous_goal = start.position;
-    const std::int64_t total = static_cast<std::int64_t>(goals.size()) * steps_per_goal;
-    for (std::int64_t step = 0; step < total; ++step) {
-      const double t = static_cast<double>(step) * tc;
-      const int gi = static_cast<int>(step / steps_per_goal);
-      if (step % steps_per_goal == 0) {  // a new goal
-        const Goal& g = goals[static_cast<std::size_t>(gi)];
-        ocp.term<NavigationCost>().set_reference(hover_state(g.position, g.yaw));
-        log.goals.push_back(GoalRecord{g, t});
-        t_goal = t;
-        if (s_.dynamic_obstacle.enabled &&
-            (g.position - previous_goal).norm() >= s_.dynamic_obstacle.min_goal_jump) {
-          dyn_scheduled = true;
-          t_spawn = t + s_.dynamic_obstacle.delay;
-          spawn_point(g.position - previous_goal, dyn_pending_pos, dyn_pending_vel);
-        }
-        previous_goal = g.position;
-      }
-      if (dyn_scheduled && t >= t_spawn - 1e-9) {
-        dyn_scheduled = false;
-        dyn_pos = dyn_pending_pos;
-        dyn_vel = dyn_pending_vel;
-        keep_clear_of_vehicle(dyn_pos);
-        dyn_present = true;
-        t_appeared = t;
-        log.spawns.push_back(SpawnRecord{t, dyn_pos, dyn_vel, s_.dynamic_obstacle.size});
-      }
-      // Fresh detections every step: the controller sees every obstacle with sigma noise.
-      for (int i = 0; i < n_static; ++i) ocp.set_obstacle(i, detect_static(i));
-      if (dyn_present) ocp.set_obstacle(n_static, detect_dynamic(dyn_pos, dyn_vel));
-
-      StepRecord r;
-      r.t = t;
-      r.goal = gi;
-      r.phase = dyn_present && t - t_appeared < s_.durations.emergency_window - 1e-9 ? FlightPhase::emergency
-                : t - t_goal < s_.durations.planning_window - 1e-9                   ? FlightPhase::planning
-                                                                                     : FlightPhase::steady;
-      const M::State x_true = true_state();
-      const M::State x_hat = estimate();
-      const auto t0 = std::chrono::steady_clock::now();
-      const auto& sum = step_controller(compensated(x_hat));
-      r.compute_us = std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count();
-      r.command = sum.command;
-      r.status = sum.status;
-      r.source = sum.source;
-      r.qp_iterations = sum.qp_iterations;
-      r.position = x_true.segment<3>(M::kPx);
-      r.velocity = x_true.segment<3>(M::kVx);
-      r.euler = x_true.segment<3>(M::kRoll);
-      const TargetProjection pr = project_target(camera_, x_true, s_.target.position, 1.2);
-      r.pixel = pr.s;
-      r.target_depth = pr.p_CL.z();
-      r.thrust_g = r.command[M::kThrust] / kGravity;
-      r.static_distance = nearest_box_distance(s_.obstacles, r.position);
-      if (dyn_present) {
-        r.dynamic_distance = box_distance(dyn_pos, Vector3::Constant(s_.dynamic_obstacle.size), r.position);
-        r.dynamic_position = dyn_pos;
-      }
-      const Goal& g = goals[static_cast<std::size_t>(gi)];
-      r.goal_distance = (r.position - g.position).norm();
-      GoalRecord& gr = log.goals.back();
-      if (!std::isfinite(gr.t_reached) && r.goal_distance <= s_.goals.reach_tolerance) gr.t_reached = t;
-
-      FailureReason fail = r.command.allFinite() ? collision_of(r, log.body_radius, airborne)
-                                                 : FailureReason::non_finite_command;
-      airborne = airborne || r.position.z() > log.body_radius;
-      if (fail == FailureReason::none) {
-        double torque = 0.0;
-        for (int k = 0; k < sub; ++k) {
-          // The previous command stays applied for the compute delay.
-          const M::Input& u = k < delay_substeps_ ? applied_ : r.command;
-          const AttitudeControllerOutput out = attitude_.compute(u, plant_.attitude(), plant_.body_rates());
-          torque += out.torque.norm();
-          plant_.step(out.rotor_speed_commands, h);
-          dyn_pos += h * dyn_vel;
-        }
-        r.torque_norm = torque / sub;
-        applied_ = r.command;
-      }
-      log.steps.push_back(r);
-      if (fail == FailureReason::none && (step + 1) % steps_per_goal == 0 && !std::isfinite(gr.t_reached))
-        fail = FailureReason::goal_timeout;
-      if (fail != FailureReason::none) {
-        log.failure = fail;
-        log.failure_time = fail == FailureReason::goal_timeout ? t + tc : t;
-        break;
-      }
-    }
-    log.metrics = compute_metrics(log, s_.goals.period);
-    return log;
-  }
-
-  [[nodiscard]] const Scenario& scenario() const noexcept { return s_; }
-  [[nodiscard]] const RtiSolver<PaperOcp>& solver() const noexcept { return solver_; }
+  FlightLog run();
+  [[nodiscard]] const Scenario& scenario() const noexcept;
 
  private:
-  using Summary = RtiSolver<PaperOcp>::Summary;
-
-  static const Scenario& validated(const Scenario& s) {
-    s.validate();
-    return s;
-  }
-  static RtiSettings rti_settings(const Scenario& s) {
-    RtiSettings rs;
-    rs.control_period = s.controller.control_period;
-    rs.max_iterations = s.controller.iterations_per_step;
-    return rs;
-  }
-
-  // One RTI (prepare with the current detections, then feedback), or a capped SQP.
-  const Summary& step_controller(const QuadrotorModel::State& x_hat) {
-    if (s_.controller.iterations_per_step == 1) {
-      solver_.prepare();
-      return solver_.feedback(x_hat);
-    }
-    return solver_.solve(x_hat);
-  }
-
-  // The state the command will start from: the measurement predicted over the compute delay
-  // with the NMPC's model under the command still applied (when compensating).
-  [[nodiscard]] QuadrotorModel::State compensated(const QuadrotorModel::State& x_hat) const {
-    if (!s_.controller.delay_compensation || !(delay_ > 0.0)) return x_hat;
-    QuadrotorModel::State x_pred;
-    predictor_.integrate(solver_.ocp().model(), x_hat, applied_, delay_, x_pred);
-    return x_pred;
-  }
-
-  [[nodiscard]] QuadrotorModel::State true_state() const {
-    QuadrotorModel::State x;
-    x << plant_.position(), plant_.velocity(), plant_.euler_zyx();
-    return x;
-  }
-  QuadrotorModel::State estimate() {
-    QuadrotorModel::State x = true_state();
-    const NoiseSettings& n = s_.noise;
-    for (int i = 0; i < 9; ++i) {
-      const double sigma = i < 3 ? n.position : i < 6 ? n.velocity : n.attitude;
-      if (sigma > 0.0) x[i] += sigma * noise_rng_.normal();
-    }
-    return x;
-  }
-  Vector3 noisy(const Vector3& p) {
-    const double sigma = s_.noise.obstacle;
-    if (!(sigma > 0.0)) return p;
-    const double a = noise_rng_.normal(), b = noise_rng_.normal(), c = noise_rng_.normal();
-    return p + sigma * Vector3(a, b, c);
-  }
-  Obstacle detect_static(int i) {
-    const BoxObstacle& b = s_.obstacles[static_cast<std::size_t>(i)];
-    Obstacle o;
-    o.position = noisy(b.center);
-    o.size = b.size;
-    o.uncertainty = s_.noise.obstacle;
-    o.d_min = s_.controller.d_min;
-    o.weight = s_.controller.static_weight;
-    return o;
-  }
-  Obstacle detect_dynamic(const Vector3& p, const Vector3& v) {
-    Obstacle o;
-    o.position = noisy(p);
-    o.velocity = v;
-    o.size = Vector3::Constant(s_.dynamic_obstacle.size);
-    o.uncertainty = s_.noise.obstacle;
-    o.d_min = s_.controller.d_min;
-    o.weight = s_.dynamic_obstacle.weight;
-    return o;
-  }
-
-  // Moves the cube centre p away from the vehicle until its surface is min_appear_distance
-  // from the vehicle's centre (along the line from the vehicle through p).
-  void keep_clear_of_vehicle(Vector3& p) const {
-    const double d_min = s_.dynamic_obstacle.min_appear_distance;
-    const Vector3 size = Vector3::Constant(s_.dynamic_obstacle.size);
-    const Vector3 me = plant_.position();
-    if (box_distance(p, size, me) >= d_min) return;
-    Vector3 dir = p - me;
-    dir = dir.norm() > 1e-9 ? Vector3(dir.normalized()) : Vector3::UnitX();
-    double lo = 0.0, hi = d_min + size.norm();  // bisection on the distance along dir
-    for (int i = 0; i < 50; ++i) {
-      const double mid = 0.5 * (lo + hi);
-      (box_distance(me + mid * dir, size, me) < d_min ? lo : hi) = mid;
-    }
-    p = me + hi * dir;
-  }
-
-  // Where the cube will appear, fixed when the goal is given: the planned position lead_time
-  // ahead (linear between nodes), plus jump_fraction of the goal jump, plus jitter.
-  void spawn_point(const Vector3& jump, Vector3& p, Vector3& v) {
-    const DynamicObstacleSettings& d = s_.dynamic_obstacle;
-    const auto& xs = solver_.states();
-    const double f = std::min(d.lead_time / s_.controller.dt, static_cast<double>(xs.size() - 1));
-    const auto k = static_cast<std::size_t>(std::floor(f));
-    const std::size_t k1 = std::min(k + 1, xs.size() - 1);
-    const double a = f - static_cast<double>(k);
-    p = (1.0 - a) * xs[k].segment<3>(QuadrotorModel::kPx) + a * xs[k1].segment<3>(QuadrotorModel::kPx);
-    const double jx = spawn_rng_.uniform(-1.0, 1.0), jy = spawn_rng_.uniform(-1.0, 1.0),
-                 jz = spawn_rng_.uniform(-1.0, 1.0);
-    p += d.jump_fraction * jump + d.jitter * Vector3(jx, jy, jz);
-    switch (d.direction) {
-      case DirectionRule::per_axis: {
-        const double vx = spawn_rng_.uniform(-1.0, 1.0), vy = spawn_rng_.uniform(-1.0, 1.0),
-                     vz = spawn_rng_.uniform(-1.0, 1.0);
-        v = d.speed * Vector3(vx, vy, vz);
-        break;
-      }
-      case DirectionRule::sphere: {
-        Vector3 u;
-        do {
-          const double ux = spawn_rng_.normal(), uy = spawn_rng_.normal(), uz = spawn_rng_.normal();
-          u = Vector3(ux, uy, uz);
-        } while (u.norm() < 1e-9);
-        v = d.speed * u.normalized();
-        break;
-      }
-      case DirectionRule::towards_vehicle: {
-        const Vector3 to = plant_.position() - p;
-        v = to.norm() > 1e-9 ? Vector3(d.speed * to.normalized()) : Vector3::Zero();
-        break;
-      }
-    }
-  }
-
-  Scenario s_;
-  std::uint64_t seed_;
-  RtiSolver<PaperOcp> solver_;
-  MultirotorPlant plant_;
-  AttitudeController attitude_;
-  CameraParams camera_;
-  Rng goal_rng_, noise_rng_, spawn_rng_;
-  Rk4<QuadrotorModel> predictor_{};               // delay compensation
-  QuadrotorModel::Input applied_ = QuadrotorModel::Input::Zero();  // command the plant runs on
-  int delay_substeps_ = 0;                         // plant steps on the previous command
-  double delay_ = 0.0;                             // [s] compute delay as simulated
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
 };
 
 /// One flight of `scenario` with `seed`.
-[[nodiscard]] inline FlightLog fly(const Scenario& scenario, std::uint64_t seed) {
-  return Flight(scenario, seed).run();
-}
+[[nodiscard]] FlightLog fly(const Scenario& scenario, std::uint64_t seed);
 
 /// The per-step log as CSV (one header line, one line per step). Compute times make it
 /// differ between runs; everything else is a function of the scenario and the seed.
-[[nodiscard]] inline std::string flight_csv(const FlightLog& log) {
-  std::string o =
-      "t,goal,phase,px,py,pz,vx,vy,vz,roll,pitch,yaw,cmd_thrust,cmd_roll,cmd_pitch,cmd_yaw_rate,status,source,"
-      "qp_iterations,compute_us,pixel_u,pixel_v,pixel_error,target_depth,torque_norm,thrust_g,static_distance,"
-      "dynamic_distance,goal_distance,goal_x,goal_y,goal_z,dyn_x,dyn_y,dyn_z\n";
-  for (const StepRecord& s : log.steps) {
-    const Goal& g = log.goals[static_cast<std::size_t>(s.goal)].goal;
-    o += fmt::format(
-        "{:.3f},{},{},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{},{},"
-        "{},{:.1f},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},"
-        "{:.6g}\n",
-        s.t, s.goal, to_string(s.phase), s.position.x(), s.position.y(), s.position.z(), s.velocity.x(),
-        s.velocity.y(), s.velocity.z(), s.euler.x(), s.euler.y(), s.euler.z(), s.command[0], s.command[1],
-        s.command[2], s.command[3], to_string(s.status), to_string(s.source), s.qp_iterations, s.compute_us,
-        s.pixel.x(), s.pixel.y(), s.pixel.norm(), s.target_depth, s.torque_norm, s.thrust_g, s.static_distance,
-        s.dynamic_distance, s.goal_distance, g.position.x(), g.position.y(), g.position.z(), s.dynamic_position.x(),
-        s.dynamic_position.y(), s.dynamic_position.z());
-  }
-  return o;
-}
+[[nodiscard]] std::string flight_csv(const FlightLog& log);
 
 /// One line: the flight's verdict and metrics.
-[[nodiscard]] inline std::string flight_summary(const FlightLog& log) {
-  const FlightMetrics& m = log.metrics;
-  return fmt::format(
-      "{} (seed {}): {:.2f} s, goals {}/{}, failure {}{}, pixel error avg {:.1f} max {:.1f} px, torque {:.4f} N m, "
-      "thrust {:.3f} g, min clearance {:.3f} m, fallbacks {}, non-solved steps {}, compute median {:.0f}/{:.0f}/{:.0f} "
-      "us (planning/steady/emergency)",
-      m.failed() ? "FAILED" : "ok", log.seed, log.steps.empty() ? 0.0 : log.steps.back().t, m.goals_reached,
-      m.goals_given, to_string(m.failure),
-      m.failed() ? fmt::format(" at {:.2f} s", m.failure_time) : std::string(), m.avg_pixel_error,
-      m.max_pixel_error, m.avg_torque, m.avg_thrust_g, m.min_clearance, m.fallback_count, m.failed_qp_count,
-      m.timing[0].median_us, m.timing[1].median_us, m.timing[2].median_us);
-}
+[[nodiscard]] std::string flight_summary(const FlightLog& log);
 
 }  // namespace sightline
