@@ -45,6 +45,10 @@ endforeach()
 add_library(sightline_header_check OBJECT ${header_tus})
 target_link_libraries(sightline_header_check PRIVATE Sightline::sightline)
 sightline_set_warnings(sightline_header_check)
+# Only the compiler's front end matters here (does the header parse and check on its own?):
+# -O0 skips optimising the inline code the headers define, which made these TUs the slowest
+# of the build. The optimiser-dependent warnings are covered by the real translation units.
+target_compile_options(sightline_header_check PRIVATE -O0)
 
 # ---- The installed package works for a consumer: install, configure, build, run ----
 set(consumer_prefix ${CMAKE_CURRENT_BINARY_DIR}/consumer/prefix)

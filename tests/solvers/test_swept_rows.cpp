@@ -75,6 +75,7 @@ TEST(SweptRows, ConvergedSolutionMatchesIpopt) {
       is.tolerance = 1e-10;
       is.acceptable_tolerance = 1e-9;
       is.mu_strategy = IpoptMuStrategy::adaptive;
+      is.max_iterations = 1000;  // converging instances take < 700; stalling ones would run to 3000
       IpoptSolver ipopt(is);
       // From the SQP's solution: the problem is non-convex, a common start may pick another side.
       OcpNlp<PaperOcp> nlp(in.ocp, in.x0, sqp.states(), sqp.inputs());
