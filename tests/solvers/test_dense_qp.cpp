@@ -913,6 +913,53 @@ TEST_F(DenseQpTest, WarmStartSurvivesChangedBoundsAndWrongGuesses) {
   }
 }
 
+// set_matrices() prepares the warm-start check of the listed set (V = L^-1 N and the Cholesky
+// factor of V'V); solve() reuses it for every gradient until the set or the matrices change.
+// Several feedbacks per preparation, one with a side of the set removed, must each give what a
+// cold solve of the same QP gives.
+TEST_F(DenseQpTest, PreparedWarmStartCheckServesEveryFeedback) {
+  int checked_without_steps = 0;
+  for (unsigned seed = 0; seed < 6; ++seed) {
+    const Qp a = random_qp(44, 30, 1300 + seed);
+    DenseQp qp(44, 30);
+    ASSERT_EQ(prepare_and_solve(qp, a), QpStatus::solved);
+    Qp b = a;  // the next preparation: nearby matrices
+    Rng rng(1400 + seed);
+    const MatrixXd dh = 1e-3 * rng.normal(44, 44);
+    b.H += dh + dh.transpose();
+    b.C += 1e-3 * rng.normal(30, 44);
+    ASSERT_EQ(qp.set_matrices(b.H, b.C), QpStatus::solved);
+    DenseQpSettings cs;
+    cs.warm_start = WarmStart::cold;
+    DenseQp cold(44, 30, cs);
+    ASSERT_EQ(cold.set_matrices(b.H, b.C), QpStatus::solved);
+    for (int f = 0; f < 4; ++f) {
+      Qp c = b;
+      c.g += (f == 0 ? 0.0 : 1e-4) * a.g.norm() * rng.normal_vec(44);
+      if (f == 3) {  // a side of the current set disappears: the check is rebuilt for the rest
+        const VectorXi& act = qp.results().active_set;
+        for (int j = 0; j < 44; ++j) {
+          if (act[j] > 0) c.ub[j] = kInf;
+          if (act[j] < 0) c.lb[j] = -kInf;
+          if (act[j] != 0) break;
+        }
+      }
+      ASSERT_EQ(solve(qp, c), QpStatus::solved) << seed << " " << f;
+      const DenseQpResults warm = qp.results();
+      if (warm.iterations == 0 && warm.active_set_changes == 0) ++checked_without_steps;
+      ASSERT_EQ(solve(cold, c), QpStatus::solved) << seed << " " << f;
+      expect_kkt(c, warm, fmt::format("seed={} feedback={}", seed, f));
+      EXPECT_LE(max_abs_diff(warm.z, cold.results().z), 1e-8) << seed << " " << f;
+      EXPECT_EQ(warm.active_set.cwiseAbs(), cold.results().active_set.cwiseAbs()) << seed << " " << f;
+      // The same gradient again: the same numbers, bit for bit.
+      ASSERT_EQ(solve(qp, c), QpStatus::solved);
+      EXPECT_EQ(qp.results().z, warm.z) << seed << " " << f;
+      EXPECT_EQ(qp.results().iterations, 0) << seed << " " << f;
+    }
+  }
+  EXPECT_GT(checked_without_steps, 6);  // the prepared check itself was exercised
+}
+
 TEST_F(DenseQpTest, RtiSequenceOfSlowlyVaryingQps) {
   // Prepare (set_matrices) and feedback (solve) every step on a drifting QP.
   const int n = 44;

@@ -175,6 +175,7 @@ class DenseQp {
     factor_is_given_ = false;
     factored_ = false;
     j0_valid_ = false;
+    listed_ready_ = false;
     return QpStatus::solved;
   }
 
@@ -194,6 +195,9 @@ class DenseQp {
         case WarmStart::previous: refactor_current(); break;
         case WarmStart::given: factor_given(); break;
       }
+      // The state-independent half of the warm-start check (V = L^-1 N, chol(V'V)) belongs
+      // to the preparation: the next solve only does the g-dependent part.
+      if (!factored_) prepare_listed_normals();
     }
     results_.setup_time_us = elapsed_us(t0);
     return status;
@@ -321,6 +325,7 @@ class DenseQp {
     }
     j0_valid_ = false;  // built on demand (ensure_factor): most warm-started solves never need it
     factored_ = false;
+    listed_ready_ = false;
     if (!cholesky()) return QpStatus::not_convex;
     return QpStatus::solved;
   }
@@ -444,6 +449,7 @@ class DenseQp {
       rotate_j(j - 1, j, c, s);
     }
     R_.col(q_).head(q_ + 1) = d_.head(q_ + 1);
+    listed_ready_ = false;
     act_idx_[q_] = k;
     act_side_[q_] = side;
     act_eq_[q_] = equality ? 1 : 0;
@@ -456,6 +462,7 @@ class DenseQp {
   void drop_active(int l) {
     const int q = q_;
     state_[act_idx_[l]] = 0;
+    listed_ready_ = false;
     for (int j = l; j < q - 1; ++j) {
       act_idx_[j] = act_idx_[j + 1];
       act_side_[j] = act_side_[j + 1];
@@ -487,6 +494,7 @@ class DenseQp {
     q_ = 0;
     factored_ = false;  // J = J0, built when needed
     factor_is_given_ = false;
+    listed_ready_ = false;
   }
 
   // The working set stays as it is, in the same order, for new matrices; its factorisation is
@@ -509,7 +517,8 @@ class DenseQp {
     tmp_side_.head(q) = act_side_.head(q);
     for (int j = 0; j < q; ++j) state_[act_idx_[j]] = 0;
     q_ = 0;
-    Jm() = J0m();
+    Jm() = J0m();  // overwrites V (prepare_listed_normals)
+    listed_ready_ = false;
     factored_ = true;
     for (int j = 0; j < q; ++j) try_add(tmp_idx_[j], tmp_side_[j]);
   }
@@ -517,6 +526,7 @@ class DenseQp {
   // Removes entry l of a working set that is not factorised (the list only).
   void drop_listed(int l) {
     state_[act_idx_[l]] = 0;
+    listed_ready_ = false;
     for (int j = l; j < q_ - 1; ++j) {
       act_idx_[j] = act_idx_[j + 1];
       act_side_[j] = act_side_[j + 1];
@@ -530,42 +540,21 @@ class DenseQp {
   // the QP in it, independent) held as equalities, through the Cholesky factor alone,
   //   V = L^-1 N, y = L^-1 g, (V'V) u = b + V'y, z = L^-T (V u - y),
   // is already optimal: no multiplier clearly negative, no constraint violated. false leaves the
-  // decision to the full method (which needs J). Costs O(n^2 q) instead of O(n^3).
+  // decision to the full method (which needs J). Costs O(n^2 q) instead of O(n^3), of which
+  // V and the Cholesky factor of V'V do not depend on g: prepare_listed_normals() builds them
+  // in set_matrices(), and they stay valid until the list, L or J's storage changes.
   bool solved_without_factor() {
     for (int k = 0; k < n_ + m_; ++k)
       if (state_[k] == 0 && is_equality(k)) return false;  // step 2 of run() would add it
+    if (!listed_ready_) prepare_listed_normals();
+    if (!listed_independent_) return false;
     const int q = q_;
     const auto L = Lm();
     auto y = w_.head(n_);
     y = g_.head(n_);
     L.template triangularView<Eigen::Lower>().solveInPlace(y);
-    auto V = J_.topLeftCorner(n_, q);  // J is not current: its storage is free
-    for (int j = 0; j < q; ++j) {
-      auto v = V.col(j);
-      const int k = act_idx_[j];
-      const double sign = act_side_[j] < 0 ? 1.0 : -1.0;  // n_k = -side a_k
-      if (k < n_) {
-        v.setZero();
-        v[k] = sign;
-      } else {
-        v = sign * Ctm().col(k - n_);
-      }
-      L.template triangularView<Eigen::Lower>().solveInPlace(v);
-    }
-    // Cholesky of W = V'V in R's storage (lower). The pivot is the part of v_j outside the span
-    // of the earlier ones: the same independence test as try_add.
-    auto W = R_.topLeftCorner(q, q);
-    const double tol = settings_.dependence_tolerance;
-    for (int j = 0; j < q; ++j) {
-      const auto vj = V.col(j);
-      for (int i = j; i < q; ++i) W(i, j) = V.col(i).dot(vj);
-      const double size_sq = W(j, j);
-      double piv = size_sq - W.row(j).head(j).squaredNorm();
-      if (!(piv > tol * tol * size_sq)) return false;
-      piv = std::sqrt(piv);
-      W(j, j) = piv;
-      for (int i = j + 1; i < q; ++i) W(i, j) = (W(i, j) - W.row(i).head(j).dot(W.row(j).head(j))) / piv;
-    }
+    const auto V = J_.topLeftCorner(n_, q);
+    const auto W = R_.topLeftCorner(q, q);
     for (int j = 0; j < q; ++j) u_[j] = rhs(act_idx_[j], act_side_[j]) + V.col(j).dot(y);
     if (q > 0) {
       const auto Wl = W.template triangularView<Eigen::Lower>();
@@ -586,6 +575,43 @@ class DenseQp {
     int p = -1;
     int side = 0;
     return !most_violated(p, side);
+  }
+
+  // V = L^-1 N for the listed (not factorised) working set, in J's storage (J is not current),
+  // and the Cholesky factor of W = V'V in R's (lower). The pivot is the part of v_j outside
+  // the span of the earlier ones: the same independence test as try_add. Sets
+  // listed_independent_ (false: the listed normals are dependent, the full method decides).
+  void prepare_listed_normals() {
+    listed_ready_ = true;
+    listed_independent_ = false;
+    const int q = q_;
+    const auto L = Lm();
+    auto V = J_.topLeftCorner(n_, q);
+    for (int j = 0; j < q; ++j) {
+      auto v = V.col(j);
+      const int k = act_idx_[j];
+      const double sign = act_side_[j] < 0 ? 1.0 : -1.0;  // n_k = -side a_k
+      if (k < n_) {
+        v.setZero();
+        v[k] = sign;
+      } else {
+        v = sign * Ctm().col(k - n_);
+      }
+      L.template triangularView<Eigen::Lower>().solveInPlace(v);
+    }
+    auto W = R_.topLeftCorner(q, q);
+    const double tol = settings_.dependence_tolerance;
+    for (int j = 0; j < q; ++j) {
+      const auto vj = V.col(j);
+      for (int i = j; i < q; ++i) W(i, j) = V.col(i).dot(vj);
+      const double size_sq = W(j, j);
+      double piv = size_sq - W.row(j).head(j).squaredNorm();
+      if (!(piv > tol * tol * size_sq)) return;
+      piv = std::sqrt(piv);
+      W(j, j) = piv;
+      for (int i = j + 1; i < q; ++i) W(i, j) = (W(i, j) - W.row(i).head(j).dot(W.row(j).head(j))) / piv;
+    }
+    listed_independent_ = true;
   }
 
   void factor_given() {
@@ -815,6 +841,8 @@ class DenseQp {
   bool factor_is_given_ = true;  // the working set is exactly the factorised given set
   bool j0_valid_ = false;        // J0 = L^-T is built for the current matrices
   bool factored_ = false;        // J and R are those of the listed working set
+  bool listed_ready_ = false;    // V and chol(V'V) of the listed set are in J_ and R_
+  bool listed_independent_ = false;  // ... and the listed normals passed the independence test
 
   // model
   // Storage has the capacity's size; the active problem is its leading part (Hm(), Ctm(), ...).
