@@ -7,6 +7,7 @@
 #include "sightline/diff/derivative_checker.hpp"
 #include "sightline/models/quadrotor_model.hpp"
 #include "sightline/models/rk4.hpp"
+#include "sightline/solvers/condensing.hpp"
 
 namespace sightline {
 namespace {
@@ -148,6 +149,169 @@ TEST(Rk4, DoesNotAllocate) {
   counter.stop();
   EXPECT_EQ(counter.eigen() + counter.news(), 0);
   EXPECT_TRUE(xn.allFinite());
+}
+
+// The condenser's structured products rely on the exact form of the RK4 map's Jacobian:
+// A = [I diag(a) X; 0 I Y; 0 0 Z] over (position, velocity, attitude). If the model changes so
+// that this no longer holds, the condenser silently takes its dense path; this test says so.
+TEST(Rk4, StateJacobianHasTheDoubleIntegratorFormExactly) {
+  const M m;
+  std::mt19937 rng(6);
+  for (int substeps : {1, 2}) {
+    const Rk4<M> rk(Rk4Settings{substeps});
+    for (int trial = 0; trial < 100; ++trial) {
+      const auto x = random_state(rng, 1.5);
+      const auto u = random_input(rng);
+      M::State xn;
+      M::StateJacobian A;
+      M::InputJacobian B;
+      rk.integrate(m, x, u, 0.2, xn, A, B);
+      for (int c = 0; c < 6; ++c) {
+        for (int r = 0; r < 9; ++r) {
+          if (!(c >= 3 && r == c - 3)) {
+            ASSERT_EQ(A(r, c), r == c ? 1.0 : 0.0) << r << "," << c;
+          }
+        }
+      }
+      for (int i = 0; i < 3; ++i) ASSERT_NEAR(A(i, i + 3), 0.2, 1e-15);
+    }
+  }
+}
+
+// ---- Condenser: the structured path (exploit_structure) against the dense one.
+template <int NX, int NU, int NS>
+struct CondenserCase {
+  using C = Condenser<NX, NU, NS>;
+  C structured, dense;
+  std::vector<Vector<NU>> u;
+  explicit CondenserCase(int N) : structured(N), dense(N), u(N) { dense.exploit_structure = false; }
+
+  /// Random data; A in the double-integrator form when `kinematic`, dense otherwise; when
+  /// `quadrotor`, A and B are the quadrotor's RK4 linearisation instead.
+  void fill(std::mt19937& rng, int N, bool kinematic, bool quadrotor) {
+    std::normal_distribution<double> nd(0.0, 1.0);
+    auto mat = [&](auto& X, double scale) {
+      for (int j = 0; j < X.cols(); ++j)
+        for (int i = 0; i < X.rows(); ++i) X(i, j) = scale * nd(rng);
+    };
+    std::vector<Matrix<NX, NX>> A(N);
+    std::vector<Matrix<NX, NU>> B(N);
+    for (int k = 0; k < N; ++k) {
+      if constexpr (NX == 9 && NU == 4) {
+        if (quadrotor) {
+          const M model;
+          const Rk4<M> rk;
+          M::State xn;
+          rk.integrate(model, random_state(rng, 0.6), random_input(rng), 0.2, xn, A[k], B[k]);
+          continue;
+        }
+      }
+      mat(A[k], 0.3);
+      A[k].diagonal().array() += 1.0;
+      if (kinematic) {
+        A[k].leftCols(6).setZero();
+        for (int i = 0; i < 6; ++i) A[k](i, i) = 1.0;
+        for (int i = 0; i < 3; ++i) A[k](i, i + 3) = 0.2 + 0.01 * nd(rng);
+      }
+      mat(B[k], 0.5);
+    }
+    std::uniform_int_distribution<int> extent_of(0, 2);
+    for (C* c : {&structured, &dense}) {
+      c->A = A;
+      c->B = B;
+    }
+    for (int k = 0; k < N; ++k) {
+      Vector<NX> dk;
+      mat(dk, 0.1);
+      for (C* c : {&structured, &dense}) c->d[k] = dk;
+    }
+    for (int k = 0; k <= N; ++k) {
+      NodeQuadratic<NX, NU> q;
+      Matrix<NX + NU, NX + NU> J;
+      mat(J, 1.0);
+      const Matrix<NX + NU, NX + NU> W = J.transpose() * J + Matrix<NX + NU, NX + NU>::Identity();
+      q.Q = W.template topLeftCorner<NX, NX>();
+      q.S = W.template bottomLeftCorner<NU, NX>();
+      q.R = W.template bottomRightCorner<NU, NU>();
+      mat(q.q, 1.0);
+      mat(q.r, 1.0);
+      PathRows<NX> rows;
+      if (k > 0) {
+        rows.count = 3;
+        for (int r = 0; r < rows.count; ++r) {
+          rows.J.row(r).setZero();
+          const int e = NX > 6 ? std::array<int, 3>{3, 6, NX}[extent_of(rng)] : NX;
+          for (int i = 0; i < e; ++i) rows.J(r, i) = nd(rng);
+          rows.g[r] = nd(rng);
+          rows.lower[r] = r == 2 ? -kInf : -1.0;
+          rows.upper[r] = r == 0 ? kInf : 1.0;
+          rows.slack[r] = r < NS ? r : -1;
+        }
+      }
+      for (C* c : {&structured, &dense}) {
+        c->quad[k] = q;
+        c->rows[k] = rows;
+      }
+    }
+    for (int k = 0; k < N; ++k) mat(u[k], 1.0);
+    for (C* c : {&structured, &dense}) {
+      c->slack_used.setConstant(true);
+      c->du_max.setConstant(0.5);
+      c->levenberg_marquardt = 1e-3;
+    }
+  }
+
+  void compare(const std::string& what) {
+    structured.condense(u);
+    dense.condense(u);
+    ASSERT_EQ(structured.rows_used(), dense.rows_used()) << what;
+    ASSERT_EQ(structured.num_active_variables(), dense.num_active_variables()) << what;
+    const auto close = [&](const Eigen::MatrixXd& a, const Eigen::MatrixXd& b, const char* name) {
+      const double scale = std::max(1.0, b.cwiseAbs().maxCoeff());
+      EXPECT_LE((a - b).cwiseAbs().maxCoeff(), 1e-12 * scale) << what << ": " << name;
+      // The same zero pattern: nothing structural is lost or invented.
+      EXPECT_EQ((a.array() == 0.0).count(), (b.array() == 0.0).count()) << what << ": " << name;
+    };
+    close(structured.H, dense.H, "H");
+    close(structured.F, dense.F, "F");
+    close(structured.C, dense.C, "C");
+    close(structured.E, dense.E, "E");
+    close(structured.g0, dense.g0, "g0");
+    const int m = dense.rows_used();
+    close(structured.cl0.head(m).cwiseMax(-1e30), dense.cl0.head(m).cwiseMax(-1e30), "cl0");
+    close(structured.cu0.head(m).cwiseMin(1e30), dense.cu0.head(m).cwiseMin(1e30), "cu0");
+  }
+};
+
+TEST(Condenser, StructuredProductsEqualTheDenseOnes) {
+  std::mt19937 rng(7);
+  for (int N : {1, 2, 5, 10}) {
+    CondenserCase<9, 4, 3> quadrotor(N), kinematic(N), generic(N);
+    quadrotor.fill(rng, N, true, true);
+    quadrotor.compare(fmt::format("quadrotor RK4, N={}", N));
+    kinematic.fill(rng, N, true, false);
+    kinematic.compare(fmt::format("random double-integrator A, N={}", N));
+    generic.fill(rng, N, false, false);  // no structure: the dense path, exactly
+    generic.compare(fmt::format("random dense A, N={}", N));
+    generic.structured.condense(generic.u);
+    generic.dense.condense(generic.u);
+    EXPECT_EQ(generic.structured.H, generic.dense.H);
+    // A model too small for the form (NX <= 6) compiles and takes the dense path.
+    CondenserCase<5, 2, 1> small(N);
+    small.fill(rng, N, false, false);
+    small.compare(fmt::format("NX=5, N={}", N));
+  }
+}
+
+TEST(Condenser, DoesNotAllocate) {
+  std::mt19937 rng(8);
+  CondenserCase<9, 4, 3> c(10);
+  c.fill(rng, 10, true, true);
+  c.structured.condense(c.u);
+  sightline_test::AllocationCounter counter;
+  c.structured.condense(c.u);
+  counter.stop();
+  EXPECT_EQ(counter.eigen() + counter.news(), 0);
 }
 
 TEST(QuadrotorParams, RejectsBadValuesNamingTheField) {

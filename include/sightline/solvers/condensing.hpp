@@ -8,8 +8,22 @@
 // state is done in condense(); the x0-dependent parts are kept as matrices F (gradient) and
 // E (row bounds), so that feedback costs two matrix-vector products. Fixed-size block products
 // use lazyProduct (coefficient-based), not Eigen's GEMM path, which is slow at 9x9x4.
+//
+// Structure (exploit_structure, on by default), detected at run time from exact zeros and ones
+// only, so any model gets the right answer and a model without it the dense path:
+//  - a state Jacobian of "double-integrator" form in its first six states (positions p, then
+//    velocities v, then the others o; the quadrotor's RK4 map has it exactly):
+//        A = [I diag(a) X; 0 I Y; 0 0 Z],
+//    which products with A, A' and Phi_k (a product of such matrices has the same form) use:
+//    about a third of the multiplications of a dense 9x9 product;
+//  - the symmetry of P_k, of which only the upper blocks are formed;
+//  - path rows whose Jacobian ends early (an obstacle's distance row depends on p, or on p
+//    and v when swept): their products with G_kj and Phi_k use only those leading columns.
+// The results agree with the dense path to rounding (the sums are formed in another order);
+// tests/models/test_quadrotor_model.cpp compares the two.
 
 #include <array>
+#include <cmath>
 #include <vector>
 
 #include <Eigen/Core>
@@ -44,6 +58,8 @@ class Condenser {
     G_.resize(static_cast<std::size_t>(N) * N);
     lam_.resize(N + 1);
     M_.resize(N);
+    kin_.assign(N, 0);
+    phi_kin_.assign(N + 1, 0);
     H.setZero(n_, n_);
     g0.setZero(n_);
     F.setZero(n_, NX);
@@ -77,6 +93,9 @@ class Condenser {
   Vector<NS> slack0 = Vector<NS>::Zero();  ///< current slack values (rows are written in absolute slack)
   Vector<NU> du_max = Vector<NU>::Constant(kInf);
   double levenberg_marquardt = 0.0;
+  /// Use the structure of A_k, P_k and the path rows where it is present (see the top of the
+  /// file); false: dense products throughout (the reference the tests compare with).
+  bool exploit_structure = true;
 
   // ---- outputs: the dense QP  min 1/2 z'Hz + g'z, cl <= C z <= cu, with
   //      g = g0 + F dx0, cl = cl0 - E dx0, cu = cu0 - E dx0, on the leading
@@ -92,25 +111,41 @@ class Condenser {
   void condense(const InputSeq& u) {
     const int N = N_;
     // Forward: Phi_k, abar_k (defect propagation) and the sensitivity blocks G_kj.
+    for (int k = 0; k < N; ++k) kin_[k] = exploit_structure && is_kinematic(A[k]);
     Phi_[0].setIdentity();
+    phi_kin_[0] = exploit_structure && kMaybeKinematic;
     abar_[0].setZero();
     for (int k = 0; k < N; ++k) {
-      Phi_[k + 1].noalias() = A[k].lazyProduct(Phi_[k]);
+      mul_a(A[k], kin_[k], Phi_[k], Phi_[k + 1]);
+      phi_kin_[k + 1] = exploit_structure && is_kinematic(Phi_[k + 1]);
       abar_[k + 1].noalias() = A[k] * abar_[k];
       abar_[k + 1] += d[k];
       G(k + 1, k) = B[k];
-      for (int j = 0; j < k; ++j) G(k + 1, j).noalias() = A[k].lazyProduct(G(k, j));
+      for (int j = 0; j < k; ++j) mul_a(A[k], kin_[k], G(k, j), G(k + 1, j));
     }
     // Cost-to-go recursion: M_k, the diagonal blocks, then H_kj = M_k G_kj below them.
     P_ = quad[N].Q;
     for (int k = N - 1; k >= 0; --k) {
-      PA_.noalias() = P_.lazyProduct(A[k]);
       PB_.noalias() = P_.lazyProduct(B[k]);
-      M_[k] = quad[k].S;
-      M_[k].noalias() += B[k].transpose().lazyProduct(PA_);
       Hb_ = quad[k].R;
       Hb_.noalias() += B[k].transpose().lazyProduct(PB_);
       H.block<NU, NU>(NU * k, NU * k) = 0.5 * (Hb_ + Hb_.transpose());
+      if constexpr (kMaybeKinematic) {
+        if (kin_[k]) {
+          // M_k = S_k + (P B_k)' A_k (P symmetric), P_k = Q_k + A_k' (P A_k) on its upper blocks.
+          BtP_ = PB_.transpose();
+          times_a(BtP_, A[k], M_[k]);
+          M_[k] += quad[k].S;
+          if (k > 0) {
+            times_a(P_, A[k], PA_);
+            cost_to_go_kinematic(A[k], quad[k].Q);
+          }
+          continue;
+        }
+      }
+      PA_.noalias() = P_.lazyProduct(A[k]);
+      M_[k] = quad[k].S;
+      M_[k].noalias() += B[k].transpose().lazyProduct(PA_);
       if (k > 0) {
         P_ = quad[k].Q;
         P_.noalias() += A[k].transpose().lazyProduct(PA_);
@@ -132,7 +167,12 @@ class Condenser {
       gk = quad[k].r;
       gk.noalias() += quad[k].S * abar_[k];
       gk.noalias() += B[k].transpose() * lam_[k + 1];
-      F.block<NU, NX>(NU * k, 0).noalias() = M_[k].lazyProduct(Phi_[k]);
+      if (phi_kin_[k]) {
+        times_a(M_[k], Phi_[k], Mphi_);
+        F.block<NU, NX>(NU * k, 0) = Mphi_;
+      } else {
+        F.block<NU, NX>(NU * k, 0).noalias() = M_[k].lazyProduct(Phi_[k]);
+      }
       if (k > 0) {
         lam_[k].noalias() = quad[k].Q * abar_[k];
         lam_[k] += quad[k].q;
@@ -162,11 +202,15 @@ class Condenser {
         const bool two_sided = R.lower[r] > -kInf && R.upper[r] < kInf;
         const int s = R.slack[r] >= 0 ? slack_col_[R.slack[r]] : -1;
         const int copies = (s >= 0 && two_sided) ? 2 : 1;
+        const int extent = exploit_structure ? leading_extent(R.J, r) : NX;
         for (int c = 0; c < copies; ++c) {
           const int row = m_used_++;
-          auto Crow = C.row(row);
-          for (int j = 0; j < k; ++j) Crow.segment<NU>(NU * j).noalias() = R.J.row(r) * G(k, j);
-          E.row(row).noalias() = R.J.row(r).lazyProduct(Phi_[k]);
+          if (c == 0) {
+            path_row_products(R.J, r, extent, k, row);
+          } else {  // the second copy of a two-sided row: the same coefficients
+            C.row(row).head(NU * k) = C.row(row - 1).head(NU * k);
+            E.row(row) = E.row(row - 1);
+          }
           const double base = R.g[r] + R.J.row(r).dot(abar_[k]);
           double lo = R.lower[r] > -kInf ? R.lower[r] - base : -kInf;
           double hi = R.upper[r] < kInf ? R.upper[r] - base : kInf;
@@ -238,6 +282,120 @@ class Condenser {
   InputMat& G(int k, int j) { return G_[static_cast<std::size_t>(k - 1) * N_ + j]; }
   const InputMat& G(int k, int j) const { return G_[static_cast<std::size_t>(k - 1) * N_ + j]; }
 
+  // ---- the double-integrator structure  A = [I diag(a) X; 0 I Y; 0 0 Z]  (blocks 3, 3, NX - 6)
+  static constexpr bool kMaybeKinematic = NX > 6;
+  static constexpr int kO = kMaybeKinematic ? NX - 6 : 1;  // the other states (1: unused)
+
+  /// A has the form exactly: unit and zero entries in the position and velocity columns, and
+  /// finite a (an infinite a would make the dense product's 0 * a a NaN).
+  static bool is_kinematic(const StateMat& Ak) {
+    if constexpr (!kMaybeKinematic) {
+      (void)Ak;
+      return false;
+    } else {
+      for (int c = 0; c < 6; ++c) {
+        for (int r = 0; r < NX; ++r) {
+          if (c >= 3 && r == c - 3) {
+            if (!std::isfinite(Ak(r, c))) return false;
+          } else if (Ak(r, c) != (r == c ? 1.0 : 0.0)) {
+            return false;
+          }
+        }
+      }
+      return true;
+    }
+  }
+
+  /// out = A X (out must not be X).
+  template <int C>
+  static void mul_a(const StateMat& Ak, bool kinematic, const Matrix<NX, C>& X, Matrix<NX, C>& out) {
+    if constexpr (kMaybeKinematic) {
+      if (kinematic) {
+        const auto Xo = X.template bottomRows<kO>();
+        out.template topRows<3>() = X.template topRows<3>();
+        out.template topRows<3>() += Ak.template block<3, 3>(0, 3).diagonal().asDiagonal() * X.template middleRows<3>(3);
+        out.template topRows<3>().noalias() += Ak.template block<3, kO>(0, 6).lazyProduct(Xo);
+        out.template middleRows<3>(3) = X.template middleRows<3>(3);
+        out.template middleRows<3>(3).noalias() += Ak.template block<3, kO>(3, 6).lazyProduct(Xo);
+        out.template bottomRows<kO>().noalias() = Ak.template block<kO, kO>(6, 6).lazyProduct(Xo);
+        return;
+      }
+    }
+    out.noalias() = Ak.lazyProduct(X);
+  }
+
+  /// out = Y A for a kinematic A (out must not be Y).
+  template <int R>
+  static void times_a(const Matrix<R, NX>& Y, const StateMat& Ak, Matrix<R, NX>& out) {
+    if constexpr (kMaybeKinematic) {
+      const auto Yp = Y.template leftCols<3>();
+      const auto Yv = Y.template middleCols<3>(3);
+      out.template leftCols<3>() = Yp;
+      out.template middleCols<3>(3) = Yv;
+      out.template middleCols<3>(3) += Yp * Ak.template block<3, 3>(0, 3).diagonal().asDiagonal();
+      out.template rightCols<kO>().noalias() = Yp.lazyProduct(Ak.template block<3, kO>(0, 6));
+      out.template rightCols<kO>().noalias() += Yv.lazyProduct(Ak.template block<3, kO>(3, 6));
+      out.template rightCols<kO>().noalias() += Y.template rightCols<kO>().lazyProduct(Ak.template block<kO, kO>(6, 6));
+    } else {
+      out.noalias() = Y.lazyProduct(Ak);
+    }
+  }
+
+  /// P_ = Q + A' PA_ for a kinematic Ak, on the upper blocks of the 3 x 3 block partition; the
+  /// lower ones are their transposes (P is symmetric).
+  void cost_to_go_kinematic(const StateMat& Ak, const StateMat& Q) {
+    if constexpr (kMaybeKinematic) {
+      const auto a = Ak.template block<3, 3>(0, 3).diagonal().asDiagonal();
+      const StateMat& T = PA_;  // rows p of A' T are those of T
+      P_.template topRows<3>() = Q.template topRows<3>() + T.template topRows<3>();
+      // rows v: diag(a) T_p + T_v, on the blocks vv and vo
+      P_.template block<3, NX - 3>(3, 3) = Q.template block<3, NX - 3>(3, 3) + T.template block<3, NX - 3>(3, 3);
+      P_.template block<3, NX - 3>(3, 3) += a * T.template block<3, NX - 3>(0, 3);
+      // block oo: X' T_po + Y' T_vo + Z' T_oo
+      auto Poo = P_.template block<kO, kO>(6, 6);
+      Poo = Q.template block<kO, kO>(6, 6);
+      Poo.noalias() += Ak.template block<3, kO>(0, 6).transpose().lazyProduct(T.template block<3, kO>(0, 6));
+      Poo.noalias() += Ak.template block<3, kO>(3, 6).transpose().lazyProduct(T.template block<3, kO>(3, 6));
+      Poo.noalias() += Ak.template block<kO, kO>(6, 6).transpose().lazyProduct(T.template block<kO, kO>(6, 6));
+      P_.template block<3, 3>(3, 0) = P_.template block<3, 3>(0, 3).transpose();
+      P_.template block<kO, 6>(6, 0) = P_.template block<6, kO>(0, 6).transpose();
+    } else {
+      (void)Ak;
+      (void)Q;
+    }
+  }
+
+  /// 1 + the index of the last non-zero entry of row r of J (0 for a zero row), rounded up
+  /// to 3, 6 or NX: the products below use only those leading columns.
+  static int leading_extent(const Matrix<Rows::capacity, NX>& J, int r) {
+    int e = NX;
+    while (e > 0 && J(r, e - 1) == 0.0) --e;
+    return e <= 3 ? 3 : (e <= 6 && NX > 6) ? 6 : NX;
+  }
+
+  /// Row `row` of C (input columns of nodes before k) and of E for path row r of node k.
+  void path_row_products(const Matrix<Rows::capacity, NX>& J, int r, int extent, int k, int row) {
+    auto Crow = C.row(row);
+    if constexpr (NX > 6) {
+      if (extent == 3) {
+        const Matrix<1, 3> jr = J.template block<1, 3>(r, 0);
+        for (int j = 0; j < k; ++j) Crow.template segment<NU>(NU * j).noalias() = jr.lazyProduct(G(k, j).template topRows<3>());
+        E.row(row).noalias() = jr.lazyProduct(Phi_[k].template topRows<3>());
+        return;
+      }
+      if (extent == 6) {
+        const Matrix<1, 6> jr = J.template block<1, 6>(r, 0);
+        for (int j = 0; j < k; ++j) Crow.template segment<NU>(NU * j).noalias() = jr.lazyProduct(G(k, j).template topRows<6>());
+        E.row(row).noalias() = jr.lazyProduct(Phi_[k].template topRows<6>());
+        return;
+      }
+    }
+    (void)extent;
+    const Matrix<1, NX> jr = J.row(r);
+    for (int j = 0; j < k; ++j) Crow.template segment<NU>(NU * j).noalias() = jr * G(k, j);
+    E.row(row).noalias() = jr.lazyProduct(Phi_[k]);
+  }
+
   int N_, nU_, n_, m_, m_used_ = 0, n_active_ = 0;
   std::array<int, NS> slack_col_{};
   std::vector<StateMat> Phi_;
@@ -247,6 +405,8 @@ class Condenser {
   Matrix<NU, NU> Hb_;
   StateMat P_, PA_;
   InputMat PB_;
+  Matrix<NU, NX> BtP_, Mphi_;
+  std::vector<char> kin_, phi_kin_;  // A_k, Phi_k have the double-integrator form
   Eigen::VectorXi row_node_, row_index_;
 };
 
