@@ -297,26 +297,27 @@ class DenseQp {
   QpStatus load_matrices(const MatRef& H, const MatRef& C) {
     if (H.rows() != n_ || H.cols() != n_ || C.rows() != m_ || C.cols() != n_)
       return QpStatus::invalid_input;
-    if (!C.allFinite()) return QpStatus::invalid_input;
-    // One pass over H: copy, finiteness (x * 0 is NaN exactly for inf and NaN), largest entry;
-    // then the asymmetry over one triangle.
+    // Finiteness by x * 0 (NaN exactly for inf and NaN), summed.
+    if (C.rows() > 0 && std::isnan((C.array() * 0.0).sum())) return QpStatus::invalid_input;
     auto Hs = Hm();
+    Hs = H;
+    // One pass over the pairs (i, j), (j, i) of the copy: finiteness, largest entry, asymmetry.
     double hmax = 0.0;
     double poison = 0.0;
+    double asym = 0.0;
     for (int j = 0; j < n_; ++j) {
-      const double* src = H.col(j).data();
-      double* dst = Hs.col(j).data();
-      for (int i = 0; i < n_; ++i) {
-        const double a = src[i];
-        dst[i] = a;
-        poison += a * 0.0;
-        hmax = std::max(hmax, std::abs(a));
+      const double* col = Hs.col(j).data();
+      poison += col[j] * 0.0;
+      hmax = std::max(hmax, std::abs(col[j]));
+      for (int i = j + 1; i < n_; ++i) {
+        const double a = col[i];
+        const double b = Hs(j, i);
+        poison += a * 0.0 + b * 0.0;
+        hmax = std::max(hmax, std::max(std::abs(a), std::abs(b)));
+        asym = std::max(asym, std::abs(a - b));
       }
     }
     if (std::isnan(poison)) return QpStatus::invalid_input;
-    double asym = 0.0;
-    for (int j = 0; j < n_; ++j)
-      for (int i = j + 1; i < n_; ++i) asym = std::max(asym, std::abs(Hs(i, j) - Hs(j, i)));
     if (asym > settings_.symmetry_tolerance * hmax) return QpStatus::invalid_input;
     Ctm() = C.transpose();
     for (int i = 0; i < m_; ++i) {
@@ -592,12 +593,15 @@ class DenseQp {
       const int k = act_idx_[j];
       const double sign = act_side_[j] < 0 ? 1.0 : -1.0;  // n_k = -side a_k
       if (k < n_) {
+        // L^-1 e_k is zero above k: solve with the trailing block only (the RTI's bounds are
+        // mostly the slacks, the last variables).
         v.setZero();
         v[k] = sign;
+        L.bottomRightCorner(n_ - k, n_ - k).template triangularView<Eigen::Lower>().solveInPlace(v.tail(n_ - k));
       } else {
         v = sign * Ctm().col(k - n_);
+        L.template triangularView<Eigen::Lower>().solveInPlace(v);
       }
-      L.template triangularView<Eigen::Lower>().solveInPlace(v);
     }
     auto W = R_.topLeftCorner(q, q);
     const double tol = settings_.dependence_tolerance;
