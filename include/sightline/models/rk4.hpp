@@ -54,11 +54,17 @@ class Rk4 {
     A.setIdentity();
     B.setZero();
     for (int i = 0; i < s_.substeps; ++i) {
-      // Stage 1.
+      // Stage 1. In the first substep A = I and B = 0 exactly, so Kx = Ak and Ku = Bk (the
+      // same numbers the products give, without them).
       m.dynamics(xs, u, k, Ak, Bk);
-      product(Ak, A, Kx);
-      product(Ak, B, Ku);
-      Ku += Bk;
+      if (i == 0) {
+        Kx = Ak;
+        Ku = Bk;
+      } else {
+        product(Ak, A, Kx);
+        product(Ak, B, Ku);
+        Ku += Bk;
+      }
       State sum = k;
       Sx = Kx;
       Su = Ku;
