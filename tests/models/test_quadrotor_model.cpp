@@ -303,6 +303,36 @@ TEST(Condenser, StructuredProductsEqualTheDenseOnes) {
   }
 }
 
+// A condenser reused with fewer path rows (and no rate rows) clears what the last call left:
+// the same output as a fresh one, bit for bit.
+TEST(Condenser, ReuseWithFewerRowsEqualsAFreshCondenser) {
+  std::mt19937 rng(9);
+  const int N = 6;
+  CondenserCase<9, 4, 3> c(N);
+  c.fill(rng, N, true, true);
+  c.structured.condense(c.u);
+  for (int k = 1; k <= N; ++k) c.structured.rows[k].count = k % 2;
+  c.structured.du_max.setConstant(kInf);
+  c.structured.condense(c.u);
+  Condenser<9, 4, 3> fresh(N);
+  fresh.A = c.structured.A;
+  fresh.B = c.structured.B;
+  fresh.d = c.structured.d;
+  fresh.quad = c.structured.quad;
+  fresh.rows = c.structured.rows;
+  fresh.slack_used = c.structured.slack_used;
+  fresh.du_max = c.structured.du_max;
+  fresh.levenberg_marquardt = c.structured.levenberg_marquardt;
+  fresh.condense(c.u);
+  ASSERT_EQ(fresh.rows_used(), c.structured.rows_used());
+  EXPECT_EQ(fresh.C, c.structured.C);
+  EXPECT_EQ(fresh.E, c.structured.E);
+  EXPECT_EQ(fresh.cl0, c.structured.cl0);
+  EXPECT_EQ(fresh.cu0, c.structured.cu0);
+  EXPECT_EQ(fresh.H, c.structured.H);
+  EXPECT_EQ(fresh.g0, c.structured.g0);
+}
+
 TEST(Condenser, DoesNotAllocate) {
   std::mt19937 rng(8);
   CondenserCase<9, 4, 3> c(10);

@@ -67,6 +67,7 @@ class Condenser {
     cl0.setZero(m_);
     cu0.setZero(m_);
     E.setZero(m_, NX);
+    dirty_rows_ = m_;  // cl0, cu0 start at zero: the first condense() sets them to -inf, inf
     row_node_.setZero(m_);
     row_index_.setZero(m_);
   }
@@ -126,14 +127,16 @@ class Condenser {
     // Cost-to-go recursion: M_k, the diagonal blocks, then H_kj = M_k G_kj below them.
     P_ = quad[N].Q;
     for (int k = N - 1; k >= 0; --k) {
-      PB_.noalias() = P_.lazyProduct(B[k]);
-      Hb_ = quad[k].R;
-      Hb_.noalias() += B[k].transpose().lazyProduct(PB_);
-      H.block<NU, NU>(NU * k, NU * k) = 0.5 * (Hb_ + Hb_.transpose());
       if constexpr (kMaybeKinematic) {
         if (kin_[k]) {
-          // M_k = S_k + (P B_k)' A_k (P symmetric), P_k = Q_k + A_k' (P A_k) on its upper blocks.
-          BtP_ = PB_.transpose();
+          // P is symmetric here: B' P as a 4 x 9 product (its columns vectorise, those of the
+          // 9 x 4 P B do not), H_kk = R_k + (B'P) B_k, M_k = S_k + (B'P) A_k, and
+          // P_k = Q_k + A_k' (P A_k) on its upper blocks.
+          Bt_ = B[k].transpose();
+          BtP_.noalias() = Bt_.lazyProduct(P_);
+          Hb_ = quad[k].R;
+          Hb_.noalias() += BtP_.lazyProduct(B[k]);
+          H.block<NU, NU>(NU * k, NU * k) = 0.5 * (Hb_ + Hb_.transpose());
           times_a(BtP_, A[k], M_[k]);
           M_[k] += quad[k].S;
           if (k > 0) {
@@ -143,6 +146,10 @@ class Condenser {
           continue;
         }
       }
+      PB_.noalias() = P_.lazyProduct(B[k]);
+      Hb_ = quad[k].R;
+      Hb_.noalias() += B[k].transpose().lazyProduct(PB_);
+      H.block<NU, NU>(NU * k, NU * k) = 0.5 * (Hb_ + Hb_.transpose());
       PA_.noalias() = P_.lazyProduct(A[k]);
       M_[k] = quad[k].S;
       M_[k].noalias() += B[k].transpose().lazyProduct(PA_);
@@ -194,7 +201,8 @@ class Condenser {
     for (int c = n_active_; c < n_; ++c) H(c, c) = 1.0;
     F.bottomRows<NS>().setZero();
     // Path rows: lower - g - J abar_k <= J G_k U (+- s) <= upper - g - J abar_k, E = J Phi_k.
-    C.topRows(m_used_).setZero();
+    // Every row written below is written in full; rows [m_used_, dirty_rows_) of the last
+    // call are cleared at the end, those beyond are clear already (no full-matrix clearing).
     m_used_ = 0;
     for (int k = 1; k <= N; ++k) {
       const Rows& R = rows[k];
@@ -211,6 +219,7 @@ class Condenser {
             C.row(row).head(NU * k) = C.row(row - 1).head(NU * k);
             E.row(row) = E.row(row - 1);
           }
+          C.row(row).tail(n_ - NU * k).setZero();  // later inputs and the slacks
           const double base = R.g[r] + R.J.row(r).dot(abar_[k]);
           double lo = R.lower[r] > -kInf ? R.lower[r] - base : -kInf;
           double hi = R.upper[r] < kInf ? R.upper[r] - base : kInf;
@@ -233,6 +242,7 @@ class Condenser {
       for (int i = 0; i < NU; ++i) {
         if (du_max[i] >= kInf) continue;
         const int row = m_used_++;
+        C.row(row).setZero();
         C(row, NU * k + i) = 1.0;
         C(row, NU * (k - 1) + i) = -1.0;
         E.row(row).setZero();
@@ -243,11 +253,13 @@ class Condenser {
         row_index_[row] = i;
       }
     }
-    for (int row = m_used_; row < m_; ++row) {
+    for (int row = m_used_; row < dirty_rows_; ++row) {
+      C.row(row).setZero();
       E.row(row).setZero();
       cl0[row] = -kInf;
       cu0[row] = kInf;
     }
+    dirty_rows_ = m_used_;
   }
 
   /// g = g0 + F dx0 and the row bounds for this dx0 (into preallocated vectors).
@@ -311,12 +323,11 @@ class Condenser {
   static void mul_a(const StateMat& Ak, bool kinematic, const Matrix<NX, C>& X, Matrix<NX, C>& out) {
     if constexpr (kMaybeKinematic) {
       if (kinematic) {
+        // Rows p and v together (six rows vectorise better than two blocks of three).
         const auto Xo = X.template bottomRows<kO>();
-        out.template topRows<3>() = X.template topRows<3>();
+        out.template topRows<6>() = X.template topRows<6>();
         out.template topRows<3>() += Ak.template block<3, 3>(0, 3).diagonal().asDiagonal() * X.template middleRows<3>(3);
-        out.template topRows<3>().noalias() += Ak.template block<3, kO>(0, 6).lazyProduct(Xo);
-        out.template middleRows<3>(3) = X.template middleRows<3>(3);
-        out.template middleRows<3>(3).noalias() += Ak.template block<3, kO>(3, 6).lazyProduct(Xo);
+        out.template topRows<6>().noalias() += Ak.template block<6, kO>(0, 6).lazyProduct(Xo);
         out.template bottomRows<kO>().noalias() = Ak.template block<kO, kO>(6, 6).lazyProduct(Xo);
         return;
       }
@@ -333,8 +344,7 @@ class Condenser {
       out.template leftCols<3>() = Yp;
       out.template middleCols<3>(3) = Yv;
       out.template middleCols<3>(3) += Yp * Ak.template block<3, 3>(0, 3).diagonal().asDiagonal();
-      out.template rightCols<kO>().noalias() = Yp.lazyProduct(Ak.template block<3, kO>(0, 6));
-      out.template rightCols<kO>().noalias() += Yv.lazyProduct(Ak.template block<3, kO>(3, 6));
+      out.template rightCols<kO>().noalias() = Y.template leftCols<6>().lazyProduct(Ak.template block<6, kO>(0, 6));
       out.template rightCols<kO>().noalias() += Y.template rightCols<kO>().lazyProduct(Ak.template block<kO, kO>(6, 6));
     } else {
       out.noalias() = Y.lazyProduct(Ak);
@@ -354,8 +364,7 @@ class Condenser {
       // block oo: X' T_po + Y' T_vo + Z' T_oo
       auto Poo = P_.template block<kO, kO>(6, 6);
       Poo = Q.template block<kO, kO>(6, 6);
-      Poo.noalias() += Ak.template block<3, kO>(0, 6).transpose().lazyProduct(T.template block<3, kO>(0, 6));
-      Poo.noalias() += Ak.template block<3, kO>(3, 6).transpose().lazyProduct(T.template block<3, kO>(3, 6));
+      Poo.noalias() += Ak.template block<6, kO>(0, 6).transpose().lazyProduct(T.template block<6, kO>(0, 6));
       Poo.noalias() += Ak.template block<kO, kO>(6, 6).transpose().lazyProduct(T.template block<kO, kO>(6, 6));
       P_.template block<3, 3>(3, 0) = P_.template block<3, 3>(0, 3).transpose();
       P_.template block<kO, 6>(6, 0) = P_.template block<6, kO>(0, 6).transpose();
@@ -397,6 +406,7 @@ class Condenser {
   }
 
   int N_, nU_, n_, m_, m_used_ = 0, n_active_ = 0;
+  int dirty_rows_ = 0;  // rows of C, E, cl0, cu0 from dirty_rows_ on are zero, zero, -inf, inf
   std::array<int, NS> slack_col_{};
   std::vector<StateMat> Phi_;
   std::vector<Vector<NX>> abar_, lam_;
@@ -405,7 +415,7 @@ class Condenser {
   Matrix<NU, NU> Hb_;
   StateMat P_, PA_;
   InputMat PB_;
-  Matrix<NU, NX> BtP_, Mphi_;
+  Matrix<NU, NX> Bt_, BtP_, Mphi_;
   std::vector<char> kin_, phi_kin_;  // A_k, Phi_k have the double-integrator form
   Eigen::VectorXi row_node_, row_index_;
 };
