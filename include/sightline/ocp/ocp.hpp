@@ -401,9 +401,14 @@ class Ocp {
     if (rows == nr) {  // all rows: fixed-size products (faster than dynamic blocks)
       if constexpr (nr == nx) {
         // A diagonal Jx (the navigation term with diagonal weights): 2 Jx'Jx is diagonal too.
+        // Off-diagonal part zero: its sum of magnitudes (vectorised) is 0, and NaN or inf
+        // if any entry is non-finite, which then takes the dense path as before.
         bool diagonal = x0 == 0 && x1 == nx;
-        for (int j = 0; j < nx && diagonal; ++j)
-          for (int i = 0; i < nx && diagonal; ++i) diagonal = i == j || Jx(i, j) == 0.0;
+        if (diagonal) {
+          typename T::JacobianX off = Jx;
+          off.diagonal().setZero();
+          diagonal = off.cwiseAbs().sum() == 0.0;
+        }
         if (diagonal) {
           const Vector<nx> dx = Jx.diagonal();
           out.Q.diagonal() += 2.0 * dx.cwiseAbs2();
