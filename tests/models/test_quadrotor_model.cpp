@@ -303,6 +303,88 @@ TEST(Condenser, StructuredProductsEqualTheDenseOnes) {
   }
 }
 
+// The condensed QP against its definition, built by brute force: the state trajectory as an
+// explicit linear map of dx0 and U (simulating unit inputs), the cost and the rows summed node by
+// node. Both the structured and the dense path must give it.
+template <int NX, int NU, int NS>
+void expect_condensed_qp_matches_definition(Condenser<NX, NU, NS>& c, const std::vector<Vector<NU>>& u, int N,
+                                            const std::string& what) {
+  using Eigen::MatrixXd;
+  using Eigen::VectorXd;
+  c.condense(u);
+  const int nU = NU * N;
+  // x_k = Phi_k dx0 + abar_k + Gbar_k U.
+  std::vector<MatrixXd> Phi(N + 1), Gbar(N + 1);
+  std::vector<VectorXd> abar(N + 1);
+  Phi[0] = MatrixXd::Identity(NX, NX);
+  Gbar[0] = MatrixXd::Zero(NX, nU);
+  abar[0] = VectorXd::Zero(NX);
+  for (int k = 0; k < N; ++k) {
+    Phi[k + 1] = c.A[k] * Phi[k];
+    Gbar[k + 1] = c.A[k] * Gbar[k];
+    Gbar[k + 1].middleCols(NU * k, NU) += c.B[k];
+    abar[k + 1] = c.A[k] * abar[k] + c.d[k];
+  }
+  MatrixXd H = MatrixXd::Zero(nU, nU), F = MatrixXd::Zero(nU, NX);
+  VectorXd g = VectorXd::Zero(nU);
+  for (int k = 0; k <= N; ++k) {
+    const auto& q = c.quad[k];
+    MatrixXd Ek = MatrixXd::Zero(NU, nU);  // selects u_k (none at N)
+    if (k < N) Ek.middleCols(NU * k, NU).setIdentity();
+    const MatrixXd Sk = k < N ? MatrixXd(q.S) : MatrixXd::Zero(NU, NX);
+    const MatrixXd Rk = k < N ? MatrixXd(q.R) : MatrixXd::Zero(NU, NU);
+    const VectorXd rk = k < N ? VectorXd(q.r) : VectorXd::Zero(NU);
+    const MatrixXd Qk = q.Q;
+    H += Gbar[k].transpose() * Qk * Gbar[k] + Ek.transpose() * Sk * Gbar[k] + Gbar[k].transpose() * Sk.transpose() * Ek +
+         Ek.transpose() * Rk * Ek;
+    g += Gbar[k].transpose() * (Qk * abar[k] + q.q) + Ek.transpose() * (Sk * abar[k] + rk);
+    F += Gbar[k].transpose() * Qk * Phi[k] + Ek.transpose() * Sk * Phi[k];
+  }
+  H.diagonal().array() += c.levenberg_marquardt;
+  const double hs = std::max(1.0, H.cwiseAbs().maxCoeff());
+  EXPECT_LE((c.H.topLeftCorner(nU, nU) - H).cwiseAbs().maxCoeff(), 1e-11 * hs) << what << ": H";
+  EXPECT_LE((c.g0.head(nU) - g).cwiseAbs().maxCoeff(), 1e-11 * std::max(1.0, g.cwiseAbs().maxCoeff())) << what << ": g0";
+  EXPECT_LE((c.F.topRows(nU) - F).cwiseAbs().maxCoeff(), 1e-11 * std::max(1.0, F.cwiseAbs().maxCoeff())) << what << ": F";
+  // Path rows, in the condenser's order (node, row, copy).
+  int row = 0;
+  for (int k = 1; k <= N; ++k) {
+    const auto& R = c.rows[k];
+    for (int r = 0; r < R.count; ++r) {
+      const bool two_sided = R.lower[r] > -kInf && R.upper[r] < kInf;
+      const int s = R.slack[r] >= 0 ? c.slack_column(R.slack[r]) : -1;
+      const int copies = (s >= 0 && two_sided) ? 2 : 1;
+      const Eigen::RowVectorXd Jr = R.J.row(r);
+      const Eigen::RowVectorXd crow = Jr * Gbar[k], erow = Jr * Phi[k];
+      const double scale = std::max(1.0, crow.cwiseAbs().maxCoeff());
+      for (int cp = 0; cp < copies; ++cp, ++row) {
+        EXPECT_LE((c.C.row(row).head(nU) - crow).cwiseAbs().maxCoeff(), 1e-11 * scale) << what << ": C row " << row;
+        EXPECT_LE((c.E.row(row) - erow).cwiseAbs().maxCoeff(), 1e-11 * std::max(1.0, erow.cwiseAbs().maxCoeff()))
+            << what << ": E row " << row;
+        const double base = R.g[r] + Jr.dot(abar[k]);
+        if (c.cl0[row] > -kInf) {
+          EXPECT_NEAR(c.cl0[row], R.lower[r] - base, 1e-11 * std::max(1.0, std::abs(base))) << what;
+        }
+        if (c.cu0[row] < kInf) {
+          EXPECT_NEAR(c.cu0[row], R.upper[r] - base, 1e-11 * std::max(1.0, std::abs(base))) << what;
+        }
+      }
+    }
+  }
+}
+
+TEST(Condenser, CondensedQpMatchesItsDefinition) {
+  std::mt19937 rng(10);
+  for (int N : {1, 3, 7}) {
+    for (int kind = 0; kind < 3; ++kind) {
+      CondenserCase<9, 4, 3> c(N);
+      c.fill(rng, N, kind != 2, kind == 0);
+      const std::string what = fmt::format("N={} kind={}", N, kind);
+      expect_condensed_qp_matches_definition(c.structured, c.u, N, what + " structured");
+      expect_condensed_qp_matches_definition(c.dense, c.u, N, what + " dense");
+    }
+  }
+}
+
 // A condenser reused with fewer path rows (and no rate rows) clears what the last call left:
 // the same output as a fresh one, bit for bit.
 TEST(Condenser, ReuseWithFewerRowsEqualsAFreshCondenser) {

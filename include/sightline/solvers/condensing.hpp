@@ -121,8 +121,8 @@ class Condenser {
       phi_kin_[k + 1] = exploit_structure && is_kinematic(Phi_[k + 1]);
       abar_[k + 1].noalias() = A[k] * abar_[k];
       abar_[k + 1] += d[k];
-      G(k + 1, k) = B[k];
-      for (int j = 0; j < k; ++j) mul_a(A[k], kin_[k], G(k, j), G(k + 1, j));
+      Gt(k + 1, k) = B[k].transpose();
+      for (int j = 0; j < k; ++j) times_at(Gt(k, j), A[k], kin_[k], Gt(k + 1, j));
     }
     // Cost-to-go recursion: M_k, the diagonal blocks, then H_kj = M_k G_kj below them.
     P_ = quad[N].Q;
@@ -160,7 +160,7 @@ class Condenser {
     }
     for (int k = 1; k < N; ++k) {
       for (int j = 0; j < k; ++j) {
-        Hb_.noalias() = M_[k].lazyProduct(G(k, j));
+        Hb_.noalias() = M_[k].lazyProduct(Gt(k, j).transpose());
         H.block<NU, NU>(NU * k, NU * j) = Hb_;
         H.block<NU, NU>(NU * j, NU * k) = Hb_.transpose();
       }
@@ -291,8 +291,27 @@ class Condenser {
   [[nodiscard]] int row_index(int row) const { return row_index_[row]; }
 
  private:
-  InputMat& G(int k, int j) { return G_[static_cast<std::size_t>(k - 1) * N_ + j]; }
-  const InputMat& G(int k, int j) const { return G_[static_cast<std::size_t>(k - 1) * N_ + j]; }
+  // G_kj is kept transposed (NU x NX): its columns are NU-vectors, which vectorise in every
+  // product below (the NX = 9 rows of G_kj do not, two doubles at a time).
+  Matrix<NU, NX>& Gt(int k, int j) { return G_[static_cast<std::size_t>(k - 1) * N_ + j]; }
+  const Matrix<NU, NX>& Gt(int k, int j) const { return G_[static_cast<std::size_t>(k - 1) * N_ + j]; }
+
+  /// out = Y A' (out must not be Y): G'_{k+1,j} = G'_kj A_k'. For a kinematic A, with
+  /// A' = [I 0 0; diag(a) I 0; X' Y' Z']: out_pv = Y_pv + Y_o [X; Y]' (+ Y_v diag(a) on p),
+  /// out_o = Y_o Z'.
+  static void times_at(const Matrix<NU, NX>& Y, const StateMat& Ak, bool kinematic, Matrix<NU, NX>& out) {
+    if constexpr (kMaybeKinematic) {
+      if (kinematic) {
+        const auto Yo = Y.template rightCols<kO>();
+        out.template leftCols<6>() = Y.template leftCols<6>();
+        out.template leftCols<3>() += Y.template middleCols<3>(3) * Ak.template block<3, 3>(0, 3).diagonal().asDiagonal();
+        out.template leftCols<6>().noalias() += Yo.lazyProduct(Ak.template block<6, kO>(0, 6).transpose());
+        out.template rightCols<kO>().noalias() = Yo.lazyProduct(Ak.template block<kO, kO>(6, 6).transpose());
+        return;
+      }
+    }
+    out.noalias() = Y.lazyProduct(Ak.transpose());
+  }
 
   // ---- the double-integrator structure  A = [I diag(a) X; 0 I Y; 0 0 Z]  (blocks 3, 3, NX - 6)
   static constexpr bool kMaybeKinematic = NX > 6;
@@ -388,20 +407,29 @@ class Condenser {
     if constexpr (NX > 6) {
       if (extent == 3) {
         const Matrix<1, 3> jr = J.template block<1, 3>(r, 0);
-        for (int j = 0; j < k; ++j) Crow.template segment<NU>(NU * j).noalias() = jr.lazyProduct(G(k, j).template topRows<3>());
+        for (int j = 0; j < k; ++j) {
+          const Vector<NU> v = Gt(k, j).template leftCols<3>().lazyProduct(jr.transpose());
+          Crow.template segment<NU>(NU * j) = v.transpose();
+        }
         E.row(row).noalias() = jr.lazyProduct(Phi_[k].template topRows<3>());
         return;
       }
       if (extent == 6) {
         const Matrix<1, 6> jr = J.template block<1, 6>(r, 0);
-        for (int j = 0; j < k; ++j) Crow.template segment<NU>(NU * j).noalias() = jr.lazyProduct(G(k, j).template topRows<6>());
+        for (int j = 0; j < k; ++j) {
+          const Vector<NU> v = Gt(k, j).template leftCols<6>().lazyProduct(jr.transpose());
+          Crow.template segment<NU>(NU * j) = v.transpose();
+        }
         E.row(row).noalias() = jr.lazyProduct(Phi_[k].template topRows<6>());
         return;
       }
     }
     (void)extent;
     const Matrix<1, NX> jr = J.row(r);
-    for (int j = 0; j < k; ++j) Crow.template segment<NU>(NU * j).noalias() = jr * G(k, j);
+    for (int j = 0; j < k; ++j) {
+      const Vector<NU> v = Gt(k, j).lazyProduct(jr.transpose());
+      Crow.template segment<NU>(NU * j) = v.transpose();
+    }
     E.row(row).noalias() = jr.lazyProduct(Phi_[k]);
   }
 
@@ -410,7 +438,7 @@ class Condenser {
   std::array<int, NS> slack_col_{};
   std::vector<StateMat> Phi_;
   std::vector<Vector<NX>> abar_, lam_;
-  std::vector<InputMat> G_;
+  std::vector<Matrix<NU, NX>> G_;  // G_kj', see Gt()
   std::vector<Matrix<NU, NX>> M_;
   Matrix<NU, NU> Hb_;
   StateMat P_, PA_;
