@@ -426,6 +426,65 @@ TEST(Condenser, DoesNotAllocate) {
   EXPECT_EQ(counter.eigen() + counter.news(), 0);
 }
 
+// Rk4 propagates only the columns of A after a model's ignored_leading_states. Two small
+// models, each with and without the declaration: one where x0 indeed does not enter f (the
+// results must agree with the full propagation), one that declares it wrongly (the stage check
+// must fall back to the full propagation, so the results agree as well).
+template <bool kDeclares, bool kDependsOnX0>
+struct OscillatorModel {
+  static constexpr int nx = 3;
+  static constexpr int nu = 1;
+  using State = Vector<nx>;
+  using Input = Vector<nu>;
+  using StateJacobian = Matrix<nx, nx>;
+  using InputJacobian = Matrix<nx, nu>;
+  void dynamics(const State& x, const Input& u, State& xdot) const {
+    xdot[0] = x[1];
+    xdot[1] = std::sin(x[2]) * u[0] - (kDependsOnX0 ? 0.3 * x[0] : 0.0);
+    xdot[2] = u[0] - x[2] * x[1];
+  }
+  void dynamics(const State& x, const Input& u, State& xdot, StateJacobian& A, InputJacobian& B) const {
+    dynamics(x, u, xdot);
+    A << 0.0, 1.0, 0.0,                                    //
+        kDependsOnX0 ? -0.3 : 0.0, 0.0, std::cos(x[2]) * u[0],  //
+        0.0, -x[2], -x[1];
+    B << 0.0, std::sin(x[2]), 1.0;
+  }
+};
+template <bool kDependsOnX0>
+struct DeclaringOscillator : OscillatorModel<true, kDependsOnX0> {
+  static constexpr int ignored_leading_states = 1;
+};
+
+template <class Declared, class Plain>
+void expect_same_sensitivities(double tolerance) {
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> ud(-1.0, 1.0);
+  for (int substeps : {1, 3}) {
+    const Rk4<Declared> rd(Rk4Settings{substeps});
+    const Rk4<Plain> rp(Rk4Settings{substeps});
+    for (int trial = 0; trial < 20; ++trial) {
+      const Vector<3> x(ud(rng), ud(rng), ud(rng));
+      const Vector<1> u(ud(rng));
+      Vector<3> xd, xp;
+      Matrix<3, 3> Ad, Ap;
+      Matrix<3, 1> Bd, Bp;
+      rd.integrate(Declared{}, x, u, 0.2, xd, Ad, Bd);
+      rp.integrate(Plain{}, x, u, 0.2, xp, Ap, Bp);
+      EXPECT_EQ(xd, xp);
+      EXPECT_LE((Ad - Ap).cwiseAbs().maxCoeff(), tolerance) << substeps;
+      EXPECT_LE((Bd - Bp).cwiseAbs().maxCoeff(), tolerance) << substeps;
+      EXPECT_EQ(Ad.col(0), Ap.col(0));
+    }
+  }
+}
+
+TEST(Rk4, IgnoredLeadingStatesGiveTheFullSensitivities) {
+  expect_same_sensitivities<DeclaringOscillator<false>, OscillatorModel<false, false>>(1e-15);
+  // Declared wrongly: the stage check takes the full propagation, the very same numbers.
+  expect_same_sensitivities<DeclaringOscillator<true>, OscillatorModel<false, true>>(0.0);
+}
+
 TEST(QuadrotorParams, RejectsBadValuesNamingTheField) {
   auto expect_field = [](QuadrotorParams p, const char* field) {
     try {

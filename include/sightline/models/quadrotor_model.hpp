@@ -33,6 +33,9 @@ class QuadrotorModel {
  public:
   static constexpr int nx = 9;
   static constexpr int nu = 4;
+  /// The positions (the first three states) do not enter f: Rk4 propagates only the other
+  /// columns of the sensitivity (and checks this at every stage).
+  static constexpr int ignored_leading_states = 3;
   using State = Vector<nx>;
   using Input = Vector<nu>;
   using StateJacobian = Matrix<nx, nx>;

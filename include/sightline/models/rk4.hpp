@@ -47,21 +47,52 @@ class Rk4 {
 
   void integrate(const Model& m, const State& x, const Input& u, double dt, State& x_next, StateJacobian& A,
                  InputJacobian& B) const {
+    // A model may declare that its first `ignored_leading_states` states do not enter f (the
+    // quadrotor's positions): then A keeps its first columns as unit vectors and only the
+    // others are propagated. Checked at every stage (the first columns of the stage Jacobian
+    // are exactly zero); if not, the full propagation runs instead.
+    if constexpr (requires { Model::ignored_leading_states; }) {
+      constexpr int z = Model::ignored_leading_states;
+      static_assert(z >= 0 && z < Model::nx, "ignored_leading_states must lie in [0, nx)");
+      if constexpr (z > 0) {
+        if (integrate_columns<z>(m, x, u, dt, x_next, A, B)) return;
+      }
+    }
+    integrate_columns<0>(m, x, u, dt, x_next, A, B);
+  }
+
+ private:
+  /// RK4 with sensitivities, propagating only the columns z.. of A (the first z stay unit
+  /// vectors). false (A, B, x_next unusable) when a stage Jacobian depends on the first z states.
+  template <int z>
+  bool integrate_columns(const Model& m, const State& x, const Input& u, double dt, State& x_next, StateJacobian& A,
+                         InputJacobian& B) const {
+    constexpr int nx = Model::nx;
+    constexpr int r = nx - z;
+    using Cols = Eigen::Matrix<double, nx, r>;
     const double h = dt / s_.substeps;
     State xs = x, k, xt;
-    StateJacobian Ak, Kx, Sx, Xs_x;  // stage Jacobian, stage sensitivity, running sums
+    StateJacobian Ak;       // stage Jacobian
+    Cols Kx, Sx, Xs_x;      // stage sensitivity, running sum, stage state (columns z..)
     InputJacobian Bk, Ku, Su, Xs_u;
     A.setIdentity();
     B.setZero();
+    auto Ar = A.template rightCols<r>();
+    const auto depends_on_ignored = [&]() {
+      if constexpr (z == 0) return false;
+      else return !(Ak.template leftCols<z>().cwiseAbs().sum() == 0.0);
+    };
     for (int i = 0; i < s_.substeps; ++i) {
       // Stage 1. In the first substep A = I and B = 0 exactly, so Kx = Ak and Ku = Bk (the
       // same numbers the products give, without them).
       m.dynamics(xs, u, k, Ak, Bk);
+      if (depends_on_ignored()) return false;
       if (i == 0) {
-        Kx = Ak;
+        Kx = Ak.template rightCols<r>();
         Ku = Bk;
       } else {
-        product(Ak, A, Kx);
+        Xs_x = Ar;
+        product(Ak, Xs_x, Kx);
         product(Ak, B, Ku);
         Ku += Bk;
       }
@@ -73,9 +104,10 @@ class Rk4 {
       const double w[3] = {2.0, 2.0, 1.0};
       for (int j = 0; j < 3; ++j) {
         xt = xs + c[j] * k;
-        Xs_x = A + c[j] * Kx;
+        Xs_x = Ar + c[j] * Kx;
         Xs_u = B + c[j] * Ku;
         m.dynamics(xt, u, k, Ak, Bk);
+        if (depends_on_ignored()) return false;
         product(Ak, Xs_x, Kx);
         product(Ak, Xs_u, Ku);
         Ku += Bk;
@@ -84,13 +116,13 @@ class Rk4 {
         Su += w[j] * Ku;
       }
       xs += (h / 6.0) * sum;
-      A += (h / 6.0) * Sx;
+      Ar += (h / 6.0) * Sx;
       B += (h / 6.0) * Su;
     }
     x_next = xs;
+    return true;
   }
 
- private:
   /// out = A X, through the model's structured product when it has one.
   template <class In, class Out>
   static void product(const StateJacobian& A, const In& X, Out& out) {
