@@ -7,6 +7,7 @@
 #include "sightline/diff/derivative_checker.hpp"
 #include "sightline/models/quadrotor_model.hpp"
 #include "sightline/models/rk4.hpp"
+#include "sightline/solvers/condensing.hpp"
 
 namespace sightline {
 namespace {
@@ -148,6 +149,340 @@ TEST(Rk4, DoesNotAllocate) {
   counter.stop();
   EXPECT_EQ(counter.eigen() + counter.news(), 0);
   EXPECT_TRUE(xn.allFinite());
+}
+
+// The condenser's structured products rely on the exact form of the RK4 map's Jacobian:
+// A = [I diag(a) X; 0 I Y; 0 0 Z] over (position, velocity, attitude). If the model changes so
+// that this no longer holds, the condenser silently takes its dense path; this test says so.
+TEST(Rk4, StateJacobianHasTheDoubleIntegratorFormExactly) {
+  const M m;
+  std::mt19937 rng(6);
+  for (int substeps : {1, 2}) {
+    const Rk4<M> rk(Rk4Settings{substeps});
+    for (int trial = 0; trial < 100; ++trial) {
+      const auto x = random_state(rng, 1.5);
+      const auto u = random_input(rng);
+      M::State xn;
+      M::StateJacobian A;
+      M::InputJacobian B;
+      rk.integrate(m, x, u, 0.2, xn, A, B);
+      for (int c = 0; c < 6; ++c) {
+        for (int r = 0; r < 9; ++r) {
+          if (!(c >= 3 && r == c - 3)) {
+            ASSERT_EQ(A(r, c), r == c ? 1.0 : 0.0) << r << "," << c;
+          }
+        }
+      }
+      for (int i = 0; i < 3; ++i) ASSERT_NEAR(A(i, i + 3), 0.2, 1e-15);
+    }
+  }
+}
+
+// ---- Condenser: the structured path (exploit_structure) against the dense one.
+template <int NX, int NU, int NS>
+struct CondenserCase {
+  using C = Condenser<NX, NU, NS>;
+  C structured, dense;
+  std::vector<Vector<NU>> u;
+  explicit CondenserCase(int N) : structured(N), dense(N), u(N) { dense.exploit_structure = false; }
+
+  /// Random data; A in the double-integrator form when `kinematic`, dense otherwise; when
+  /// `quadrotor`, A and B are the quadrotor's RK4 linearisation instead.
+  void fill(std::mt19937& rng, int N, bool kinematic, bool quadrotor) {
+    std::normal_distribution<double> nd(0.0, 1.0);
+    auto mat = [&](auto& X, double scale) {
+      for (int j = 0; j < X.cols(); ++j)
+        for (int i = 0; i < X.rows(); ++i) X(i, j) = scale * nd(rng);
+    };
+    std::vector<Matrix<NX, NX>> A(N);
+    std::vector<Matrix<NX, NU>> B(N);
+    for (int k = 0; k < N; ++k) {
+      if constexpr (NX == 9 && NU == 4) {
+        if (quadrotor) {
+          const M model;
+          const Rk4<M> rk;
+          M::State xn;
+          rk.integrate(model, random_state(rng, 0.6), random_input(rng), 0.2, xn, A[k], B[k]);
+          continue;
+        }
+      }
+      mat(A[k], 0.3);
+      A[k].diagonal().array() += 1.0;
+      if (kinematic) {
+        A[k].leftCols(6).setZero();
+        for (int i = 0; i < 6; ++i) A[k](i, i) = 1.0;
+        for (int i = 0; i < 3; ++i) A[k](i, i + 3) = 0.2 + 0.01 * nd(rng);
+      }
+      mat(B[k], 0.5);
+    }
+    std::uniform_int_distribution<int> extent_of(0, 2);
+    for (C* c : {&structured, &dense}) {
+      c->A = A;
+      c->B = B;
+    }
+    for (int k = 0; k < N; ++k) {
+      Vector<NX> dk;
+      mat(dk, 0.1);
+      for (C* c : {&structured, &dense}) c->d[k] = dk;
+    }
+    for (int k = 0; k <= N; ++k) {
+      NodeQuadratic<NX, NU> q;
+      Matrix<NX + NU, NX + NU> J;
+      mat(J, 1.0);
+      const Matrix<NX + NU, NX + NU> W = J.transpose() * J + Matrix<NX + NU, NX + NU>::Identity();
+      q.Q = W.template topLeftCorner<NX, NX>();
+      q.S = W.template bottomLeftCorner<NU, NX>();
+      q.R = W.template bottomRightCorner<NU, NU>();
+      mat(q.q, 1.0);
+      mat(q.r, 1.0);
+      PathRows<NX> rows;
+      if (k > 0) {
+        rows.count = 3;
+        for (int r = 0; r < rows.count; ++r) {
+          rows.J.row(r).setZero();
+          const int e = NX > 6 ? std::array<int, 3>{3, 6, NX}[extent_of(rng)] : NX;
+          for (int i = 0; i < e; ++i) rows.J(r, i) = nd(rng);
+          rows.g[r] = nd(rng);
+          rows.lower[r] = r == 2 ? -kInf : -1.0;
+          rows.upper[r] = r == 0 ? kInf : 1.0;
+          rows.slack[r] = r < NS ? r : -1;
+        }
+      }
+      for (C* c : {&structured, &dense}) {
+        c->quad[k] = q;
+        c->rows[k] = rows;
+      }
+    }
+    for (int k = 0; k < N; ++k) mat(u[k], 1.0);
+    for (C* c : {&structured, &dense}) {
+      c->slack_used.setConstant(true);
+      c->du_max.setConstant(0.5);
+      c->levenberg_marquardt = 1e-3;
+    }
+  }
+
+  void compare(const std::string& what) {
+    structured.condense(u);
+    dense.condense(u);
+    ASSERT_EQ(structured.rows_used(), dense.rows_used()) << what;
+    ASSERT_EQ(structured.num_active_variables(), dense.num_active_variables()) << what;
+    const auto close = [&](const Eigen::MatrixXd& a, const Eigen::MatrixXd& b, const char* name) {
+      const double scale = std::max(1.0, b.cwiseAbs().maxCoeff());
+      EXPECT_LE((a - b).cwiseAbs().maxCoeff(), 1e-12 * scale) << what << ": " << name;
+      // The same zero pattern: nothing structural is lost or invented.
+      EXPECT_EQ((a.array() == 0.0).count(), (b.array() == 0.0).count()) << what << ": " << name;
+    };
+    close(structured.H, dense.H, "H");
+    close(structured.F, dense.F, "F");
+    close(structured.C, dense.C, "C");
+    close(structured.E, dense.E, "E");
+    close(structured.g0, dense.g0, "g0");
+    const int m = dense.rows_used();
+    close(structured.cl0.head(m).cwiseMax(-1e30), dense.cl0.head(m).cwiseMax(-1e30), "cl0");
+    close(structured.cu0.head(m).cwiseMin(1e30), dense.cu0.head(m).cwiseMin(1e30), "cu0");
+  }
+};
+
+TEST(Condenser, StructuredProductsEqualTheDenseOnes) {
+  std::mt19937 rng(7);
+  for (int N : {1, 2, 5, 10}) {
+    CondenserCase<9, 4, 3> quadrotor(N), kinematic(N), generic(N);
+    quadrotor.fill(rng, N, true, true);
+    quadrotor.compare(fmt::format("quadrotor RK4, N={}", N));
+    kinematic.fill(rng, N, true, false);
+    kinematic.compare(fmt::format("random double-integrator A, N={}", N));
+    generic.fill(rng, N, false, false);  // no structure: the dense path, exactly
+    generic.compare(fmt::format("random dense A, N={}", N));
+    generic.structured.condense(generic.u);
+    generic.dense.condense(generic.u);
+    EXPECT_EQ(generic.structured.H, generic.dense.H);
+    // A model too small for the form (NX <= 6) compiles and takes the dense path.
+    CondenserCase<5, 2, 1> small(N);
+    small.fill(rng, N, false, false);
+    small.compare(fmt::format("NX=5, N={}", N));
+  }
+}
+
+// The condensed QP against its definition, built by brute force: the state trajectory as an
+// explicit linear map of dx0 and U (simulating unit inputs), the cost and the rows summed node by
+// node. Both the structured and the dense path must give it.
+template <int NX, int NU, int NS>
+void expect_condensed_qp_matches_definition(Condenser<NX, NU, NS>& c, const std::vector<Vector<NU>>& u, int N,
+                                            const std::string& what) {
+  using Eigen::MatrixXd;
+  using Eigen::VectorXd;
+  c.condense(u);
+  const int nU = NU * N;
+  // x_k = Phi_k dx0 + abar_k + Gbar_k U.
+  std::vector<MatrixXd> Phi(N + 1), Gbar(N + 1);
+  std::vector<VectorXd> abar(N + 1);
+  Phi[0] = MatrixXd::Identity(NX, NX);
+  Gbar[0] = MatrixXd::Zero(NX, nU);
+  abar[0] = VectorXd::Zero(NX);
+  for (int k = 0; k < N; ++k) {
+    Phi[k + 1] = c.A[k] * Phi[k];
+    Gbar[k + 1] = c.A[k] * Gbar[k];
+    Gbar[k + 1].middleCols(NU * k, NU) += c.B[k];
+    abar[k + 1] = c.A[k] * abar[k] + c.d[k];
+  }
+  MatrixXd H = MatrixXd::Zero(nU, nU), F = MatrixXd::Zero(nU, NX);
+  VectorXd g = VectorXd::Zero(nU);
+  for (int k = 0; k <= N; ++k) {
+    const auto& q = c.quad[k];
+    MatrixXd Ek = MatrixXd::Zero(NU, nU);  // selects u_k (none at N)
+    if (k < N) Ek.middleCols(NU * k, NU).setIdentity();
+    const MatrixXd Sk = k < N ? MatrixXd(q.S) : MatrixXd::Zero(NU, NX);
+    const MatrixXd Rk = k < N ? MatrixXd(q.R) : MatrixXd::Zero(NU, NU);
+    const VectorXd rk = k < N ? VectorXd(q.r) : VectorXd::Zero(NU);
+    const MatrixXd Qk = q.Q;
+    H += Gbar[k].transpose() * Qk * Gbar[k] + Ek.transpose() * Sk * Gbar[k] + Gbar[k].transpose() * Sk.transpose() * Ek +
+         Ek.transpose() * Rk * Ek;
+    g += Gbar[k].transpose() * (Qk * abar[k] + q.q) + Ek.transpose() * (Sk * abar[k] + rk);
+    F += Gbar[k].transpose() * Qk * Phi[k] + Ek.transpose() * Sk * Phi[k];
+  }
+  H.diagonal().array() += c.levenberg_marquardt;
+  const double hs = std::max(1.0, H.cwiseAbs().maxCoeff());
+  EXPECT_LE((c.H.topLeftCorner(nU, nU) - H).cwiseAbs().maxCoeff(), 1e-11 * hs) << what << ": H";
+  EXPECT_LE((c.g0.head(nU) - g).cwiseAbs().maxCoeff(), 1e-11 * std::max(1.0, g.cwiseAbs().maxCoeff())) << what << ": g0";
+  EXPECT_LE((c.F.topRows(nU) - F).cwiseAbs().maxCoeff(), 1e-11 * std::max(1.0, F.cwiseAbs().maxCoeff())) << what << ": F";
+  // Path rows, in the condenser's order (node, row, copy).
+  int row = 0;
+  for (int k = 1; k <= N; ++k) {
+    const auto& R = c.rows[k];
+    for (int r = 0; r < R.count; ++r) {
+      const bool two_sided = R.lower[r] > -kInf && R.upper[r] < kInf;
+      const int s = R.slack[r] >= 0 ? c.slack_column(R.slack[r]) : -1;
+      const int copies = (s >= 0 && two_sided) ? 2 : 1;
+      const Eigen::RowVectorXd Jr = R.J.row(r);
+      const Eigen::RowVectorXd crow = Jr * Gbar[k], erow = Jr * Phi[k];
+      const double scale = std::max(1.0, crow.cwiseAbs().maxCoeff());
+      for (int cp = 0; cp < copies; ++cp, ++row) {
+        EXPECT_LE((c.C.row(row).head(nU) - crow).cwiseAbs().maxCoeff(), 1e-11 * scale) << what << ": C row " << row;
+        EXPECT_LE((c.E.row(row) - erow).cwiseAbs().maxCoeff(), 1e-11 * std::max(1.0, erow.cwiseAbs().maxCoeff()))
+            << what << ": E row " << row;
+        const double base = R.g[r] + Jr.dot(abar[k]);
+        if (c.cl0[row] > -kInf) {
+          EXPECT_NEAR(c.cl0[row], R.lower[r] - base, 1e-11 * std::max(1.0, std::abs(base))) << what;
+        }
+        if (c.cu0[row] < kInf) {
+          EXPECT_NEAR(c.cu0[row], R.upper[r] - base, 1e-11 * std::max(1.0, std::abs(base))) << what;
+        }
+      }
+    }
+  }
+}
+
+TEST(Condenser, CondensedQpMatchesItsDefinition) {
+  std::mt19937 rng(10);
+  for (int N : {1, 3, 7}) {
+    for (int kind = 0; kind < 3; ++kind) {
+      CondenserCase<9, 4, 3> c(N);
+      c.fill(rng, N, kind != 2, kind == 0);
+      const std::string what = fmt::format("N={} kind={}", N, kind);
+      expect_condensed_qp_matches_definition(c.structured, c.u, N, what + " structured");
+      expect_condensed_qp_matches_definition(c.dense, c.u, N, what + " dense");
+    }
+  }
+}
+
+// A condenser reused with fewer path rows (and no rate rows) clears what the last call left:
+// the same output as a fresh one, bit for bit.
+TEST(Condenser, ReuseWithFewerRowsEqualsAFreshCondenser) {
+  std::mt19937 rng(9);
+  const int N = 6;
+  CondenserCase<9, 4, 3> c(N);
+  c.fill(rng, N, true, true);
+  c.structured.condense(c.u);
+  for (int k = 1; k <= N; ++k) c.structured.rows[k].count = k % 2;
+  c.structured.du_max.setConstant(kInf);
+  c.structured.condense(c.u);
+  Condenser<9, 4, 3> fresh(N);
+  fresh.A = c.structured.A;
+  fresh.B = c.structured.B;
+  fresh.d = c.structured.d;
+  fresh.quad = c.structured.quad;
+  fresh.rows = c.structured.rows;
+  fresh.slack_used = c.structured.slack_used;
+  fresh.du_max = c.structured.du_max;
+  fresh.levenberg_marquardt = c.structured.levenberg_marquardt;
+  fresh.condense(c.u);
+  ASSERT_EQ(fresh.rows_used(), c.structured.rows_used());
+  EXPECT_EQ(fresh.C, c.structured.C);
+  EXPECT_EQ(fresh.E, c.structured.E);
+  EXPECT_EQ(fresh.cl0, c.structured.cl0);
+  EXPECT_EQ(fresh.cu0, c.structured.cu0);
+  EXPECT_EQ(fresh.H, c.structured.H);
+  EXPECT_EQ(fresh.g0, c.structured.g0);
+}
+
+TEST(Condenser, DoesNotAllocate) {
+  std::mt19937 rng(8);
+  CondenserCase<9, 4, 3> c(10);
+  c.fill(rng, 10, true, true);
+  c.structured.condense(c.u);
+  sightline_test::AllocationCounter counter;
+  c.structured.condense(c.u);
+  counter.stop();
+  EXPECT_EQ(counter.eigen() + counter.news(), 0);
+}
+
+// Rk4 propagates only the columns of A after a model's ignored_leading_states. Two small
+// models, each with and without the declaration: one where x0 indeed does not enter f (the
+// results must agree with the full propagation), one that declares it wrongly (the stage check
+// must fall back to the full propagation, so the results agree as well).
+template <bool kDeclares, bool kDependsOnX0>
+struct OscillatorModel {
+  static constexpr int nx = 3;
+  static constexpr int nu = 1;
+  using State = Vector<nx>;
+  using Input = Vector<nu>;
+  using StateJacobian = Matrix<nx, nx>;
+  using InputJacobian = Matrix<nx, nu>;
+  void dynamics(const State& x, const Input& u, State& xdot) const {
+    xdot[0] = x[1];
+    xdot[1] = std::sin(x[2]) * u[0] - (kDependsOnX0 ? 0.3 * x[0] : 0.0);
+    xdot[2] = u[0] - x[2] * x[1];
+  }
+  void dynamics(const State& x, const Input& u, State& xdot, StateJacobian& A, InputJacobian& B) const {
+    dynamics(x, u, xdot);
+    A << 0.0, 1.0, 0.0,                                    //
+        kDependsOnX0 ? -0.3 : 0.0, 0.0, std::cos(x[2]) * u[0],  //
+        0.0, -x[2], -x[1];
+    B << 0.0, std::sin(x[2]), 1.0;
+  }
+};
+template <bool kDependsOnX0>
+struct DeclaringOscillator : OscillatorModel<true, kDependsOnX0> {
+  static constexpr int ignored_leading_states = 1;
+};
+
+template <class Declared, class Plain>
+void expect_same_sensitivities(double tolerance) {
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> ud(-1.0, 1.0);
+  for (int substeps : {1, 3}) {
+    const Rk4<Declared> rd(Rk4Settings{substeps});
+    const Rk4<Plain> rp(Rk4Settings{substeps});
+    for (int trial = 0; trial < 20; ++trial) {
+      const Vector<3> x(ud(rng), ud(rng), ud(rng));
+      const Vector<1> u(ud(rng));
+      Vector<3> xd, xp;
+      Matrix<3, 3> Ad, Ap;
+      Matrix<3, 1> Bd, Bp;
+      rd.integrate(Declared{}, x, u, 0.2, xd, Ad, Bd);
+      rp.integrate(Plain{}, x, u, 0.2, xp, Ap, Bp);
+      EXPECT_EQ(xd, xp);
+      EXPECT_LE((Ad - Ap).cwiseAbs().maxCoeff(), tolerance) << substeps;
+      EXPECT_LE((Bd - Bp).cwiseAbs().maxCoeff(), tolerance) << substeps;
+      EXPECT_EQ(Ad.col(0), Ap.col(0));
+    }
+  }
+}
+
+TEST(Rk4, IgnoredLeadingStatesGiveTheFullSensitivities) {
+  expect_same_sensitivities<DeclaringOscillator<false>, OscillatorModel<false, false>>(1e-15);
+  // Declared wrongly: the stage check takes the full propagation, the very same numbers.
+  expect_same_sensitivities<DeclaringOscillator<true>, OscillatorModel<false, true>>(0.0);
 }
 
 TEST(QuadrotorParams, RejectsBadValuesNamingTheField) {

@@ -8,8 +8,22 @@
 // state is done in condense(); the x0-dependent parts are kept as matrices F (gradient) and
 // E (row bounds), so that feedback costs two matrix-vector products. Fixed-size block products
 // use lazyProduct (coefficient-based), not Eigen's GEMM path, which is slow at 9x9x4.
+//
+// Structure (exploit_structure, on by default), detected at run time from exact zeros and ones
+// only, so any model gets the right answer and a model without it the dense path:
+//  - a state Jacobian of "double-integrator" form in its first six states (positions p, then
+//    velocities v, then the others o; the quadrotor's RK4 map has it exactly):
+//        A = [I diag(a) X; 0 I Y; 0 0 Z],
+//    which products with A, A' and Phi_k (a product of such matrices has the same form) use:
+//    about a third of the multiplications of a dense 9x9 product;
+//  - the symmetry of P_k, of which only the upper blocks are formed;
+//  - path rows whose Jacobian ends early (an obstacle's distance row depends on p, or on p
+//    and v when swept): their products with G_kj and Phi_k use only those leading columns.
+// The results agree with the dense path to rounding (the sums are formed in another order);
+// tests/models/test_quadrotor_model.cpp compares the two.
 
 #include <array>
+#include <cmath>
 #include <vector>
 
 #include <Eigen/Core>
@@ -44,6 +58,8 @@ class Condenser {
     G_.resize(static_cast<std::size_t>(N) * N);
     lam_.resize(N + 1);
     M_.resize(N);
+    kin_.assign(N, 0);
+    phi_kin_.assign(N + 1, 0);
     H.setZero(n_, n_);
     g0.setZero(n_);
     F.setZero(n_, NX);
@@ -51,6 +67,7 @@ class Condenser {
     cl0.setZero(m_);
     cu0.setZero(m_);
     E.setZero(m_, NX);
+    dirty_rows_ = m_;  // cl0, cu0 start at zero: the first condense() sets them to -inf, inf
     row_node_.setZero(m_);
     row_index_.setZero(m_);
   }
@@ -77,6 +94,9 @@ class Condenser {
   Vector<NS> slack0 = Vector<NS>::Zero();  ///< current slack values (rows are written in absolute slack)
   Vector<NU> du_max = Vector<NU>::Constant(kInf);
   double levenberg_marquardt = 0.0;
+  /// Use the structure of A_k, P_k and the path rows where it is present (see the top of the
+  /// file); false: dense products throughout (the reference the tests compare with).
+  bool exploit_structure = true;
 
   // ---- outputs: the dense QP  min 1/2 z'Hz + g'z, cl <= C z <= cu, with
   //      g = g0 + F dx0, cl = cl0 - E dx0, cu = cu0 - E dx0, on the leading
@@ -92,25 +112,47 @@ class Condenser {
   void condense(const InputSeq& u) {
     const int N = N_;
     // Forward: Phi_k, abar_k (defect propagation) and the sensitivity blocks G_kj.
+    for (int k = 0; k < N; ++k) kin_[k] = exploit_structure && is_kinematic(A[k]);
     Phi_[0].setIdentity();
+    phi_kin_[0] = exploit_structure && kMaybeKinematic;
     abar_[0].setZero();
     for (int k = 0; k < N; ++k) {
-      Phi_[k + 1].noalias() = A[k].lazyProduct(Phi_[k]);
+      mul_a(A[k], kin_[k], Phi_[k], Phi_[k + 1]);
+      phi_kin_[k + 1] = exploit_structure && is_kinematic(Phi_[k + 1]);
       abar_[k + 1].noalias() = A[k] * abar_[k];
       abar_[k + 1] += d[k];
-      G(k + 1, k) = B[k];
-      for (int j = 0; j < k; ++j) G(k + 1, j).noalias() = A[k].lazyProduct(G(k, j));
+      Gt(k + 1, k) = B[k].transpose();
+      for (int j = 0; j < k; ++j) times_at(Gt(k, j), A[k], kin_[k], Gt(k + 1, j));
     }
     // Cost-to-go recursion: M_k, the diagonal blocks, then H_kj = M_k G_kj below them.
     P_ = quad[N].Q;
     for (int k = N - 1; k >= 0; --k) {
-      PA_.noalias() = P_.lazyProduct(A[k]);
+      if constexpr (kMaybeKinematic) {
+        if (kin_[k]) {
+          // P is symmetric here: B' P as a 4 x 9 product (its columns vectorise, those of the
+          // 9 x 4 P B do not), H_kk = R_k + (B'P) B_k, M_k = S_k + (B'P) A_k, and
+          // P_k = Q_k + A_k' (P A_k) on its upper blocks.
+          Bt_ = B[k].transpose();
+          BtP_.noalias() = Bt_.lazyProduct(P_);
+          Hb_ = quad[k].R;
+          Hb_.noalias() += BtP_.lazyProduct(B[k]);
+          H.block<NU, NU>(NU * k, NU * k) = 0.5 * (Hb_ + Hb_.transpose());
+          times_a(BtP_, A[k], M_[k]);
+          M_[k] += quad[k].S;
+          if (k > 0) {
+            times_a(P_, A[k], PA_);
+            cost_to_go_kinematic(A[k], quad[k].Q);
+          }
+          continue;
+        }
+      }
       PB_.noalias() = P_.lazyProduct(B[k]);
-      M_[k] = quad[k].S;
-      M_[k].noalias() += B[k].transpose().lazyProduct(PA_);
       Hb_ = quad[k].R;
       Hb_.noalias() += B[k].transpose().lazyProduct(PB_);
       H.block<NU, NU>(NU * k, NU * k) = 0.5 * (Hb_ + Hb_.transpose());
+      PA_.noalias() = P_.lazyProduct(A[k]);
+      M_[k] = quad[k].S;
+      M_[k].noalias() += B[k].transpose().lazyProduct(PA_);
       if (k > 0) {
         P_ = quad[k].Q;
         P_.noalias() += A[k].transpose().lazyProduct(PA_);
@@ -118,7 +160,7 @@ class Condenser {
     }
     for (int k = 1; k < N; ++k) {
       for (int j = 0; j < k; ++j) {
-        Hb_.noalias() = M_[k].lazyProduct(G(k, j));
+        Hb_.noalias() = M_[k].lazyProduct(Gt(k, j).transpose());
         H.block<NU, NU>(NU * k, NU * j) = Hb_;
         H.block<NU, NU>(NU * j, NU * k) = Hb_.transpose();
       }
@@ -132,7 +174,12 @@ class Condenser {
       gk = quad[k].r;
       gk.noalias() += quad[k].S * abar_[k];
       gk.noalias() += B[k].transpose() * lam_[k + 1];
-      F.block<NU, NX>(NU * k, 0).noalias() = M_[k].lazyProduct(Phi_[k]);
+      if (phi_kin_[k]) {
+        times_a(M_[k], Phi_[k], Mphi_);
+        F.block<NU, NX>(NU * k, 0) = Mphi_;
+      } else {
+        F.block<NU, NX>(NU * k, 0).noalias() = M_[k].lazyProduct(Phi_[k]);
+      }
       if (k > 0) {
         lam_[k].noalias() = quad[k].Q * abar_[k];
         lam_[k] += quad[k].q;
@@ -154,7 +201,8 @@ class Condenser {
     for (int c = n_active_; c < n_; ++c) H(c, c) = 1.0;
     F.bottomRows<NS>().setZero();
     // Path rows: lower - g - J abar_k <= J G_k U (+- s) <= upper - g - J abar_k, E = J Phi_k.
-    C.topRows(m_used_).setZero();
+    // Every row written below is written in full; rows [m_used_, dirty_rows_) of the last
+    // call are cleared at the end, those beyond are clear already (no full-matrix clearing).
     m_used_ = 0;
     for (int k = 1; k <= N; ++k) {
       const Rows& R = rows[k];
@@ -162,11 +210,16 @@ class Condenser {
         const bool two_sided = R.lower[r] > -kInf && R.upper[r] < kInf;
         const int s = R.slack[r] >= 0 ? slack_col_[R.slack[r]] : -1;
         const int copies = (s >= 0 && two_sided) ? 2 : 1;
+        const int extent = exploit_structure ? leading_extent(R.J, r) : NX;
         for (int c = 0; c < copies; ++c) {
           const int row = m_used_++;
-          auto Crow = C.row(row);
-          for (int j = 0; j < k; ++j) Crow.segment<NU>(NU * j).noalias() = R.J.row(r) * G(k, j);
-          E.row(row).noalias() = R.J.row(r).lazyProduct(Phi_[k]);
+          if (c == 0) {
+            path_row_products(R.J, r, extent, k, row);
+          } else {  // the second copy of a two-sided row: the same coefficients
+            C.row(row).head(NU * k) = C.row(row - 1).head(NU * k);
+            E.row(row) = E.row(row - 1);
+          }
+          C.row(row).tail(n_ - NU * k).setZero();  // later inputs and the slacks
           const double base = R.g[r] + R.J.row(r).dot(abar_[k]);
           double lo = R.lower[r] > -kInf ? R.lower[r] - base : -kInf;
           double hi = R.upper[r] < kInf ? R.upper[r] - base : kInf;
@@ -189,6 +242,7 @@ class Condenser {
       for (int i = 0; i < NU; ++i) {
         if (du_max[i] >= kInf) continue;
         const int row = m_used_++;
+        C.row(row).setZero();
         C(row, NU * k + i) = 1.0;
         C(row, NU * (k - 1) + i) = -1.0;
         E.row(row).setZero();
@@ -199,11 +253,13 @@ class Condenser {
         row_index_[row] = i;
       }
     }
-    for (int row = m_used_; row < m_; ++row) {
+    for (int row = m_used_; row < dirty_rows_; ++row) {
+      C.row(row).setZero();
       E.row(row).setZero();
       cl0[row] = -kInf;
       cu0[row] = kInf;
     }
+    dirty_rows_ = m_used_;
   }
 
   /// g = g0 + F dx0 and the row bounds for this dx0 (into preallocated vectors).
@@ -235,18 +291,160 @@ class Condenser {
   [[nodiscard]] int row_index(int row) const { return row_index_[row]; }
 
  private:
-  InputMat& G(int k, int j) { return G_[static_cast<std::size_t>(k - 1) * N_ + j]; }
-  const InputMat& G(int k, int j) const { return G_[static_cast<std::size_t>(k - 1) * N_ + j]; }
+  // G_kj is kept transposed (NU x NX): its columns are NU-vectors, which vectorise in every
+  // product below (the NX = 9 rows of G_kj do not, two doubles at a time).
+  Matrix<NU, NX>& Gt(int k, int j) { return G_[static_cast<std::size_t>(k - 1) * N_ + j]; }
+  const Matrix<NU, NX>& Gt(int k, int j) const { return G_[static_cast<std::size_t>(k - 1) * N_ + j]; }
+
+  /// out = Y A' (out must not be Y): G'_{k+1,j} = G'_kj A_k'. For a kinematic A, with
+  /// A' = [I 0 0; diag(a) I 0; X' Y' Z']: out_pv = Y_pv + Y_o [X; Y]' (+ Y_v diag(a) on p),
+  /// out_o = Y_o Z'.
+  static void times_at(const Matrix<NU, NX>& Y, const StateMat& Ak, bool kinematic, Matrix<NU, NX>& out) {
+    if constexpr (kMaybeKinematic) {
+      if (kinematic) {
+        const auto Yo = Y.template rightCols<kO>();
+        out.template leftCols<6>() = Y.template leftCols<6>();
+        out.template leftCols<3>() += Y.template middleCols<3>(3) * Ak.template block<3, 3>(0, 3).diagonal().asDiagonal();
+        out.template leftCols<6>().noalias() += Yo.lazyProduct(Ak.template block<6, kO>(0, 6).transpose());
+        out.template rightCols<kO>().noalias() = Yo.lazyProduct(Ak.template block<kO, kO>(6, 6).transpose());
+        return;
+      }
+    }
+    out.noalias() = Y.lazyProduct(Ak.transpose());
+  }
+
+  // ---- the double-integrator structure  A = [I diag(a) X; 0 I Y; 0 0 Z]  (blocks 3, 3, NX - 6)
+  static constexpr bool kMaybeKinematic = NX > 6;
+  static constexpr int kO = kMaybeKinematic ? NX - 6 : 1;  // the other states (1: unused)
+
+  /// A has the form exactly: unit and zero entries in the position and velocity columns, and
+  /// finite a (an infinite a would make the dense product's 0 * a a NaN).
+  static bool is_kinematic(const StateMat& Ak) {
+    if constexpr (!kMaybeKinematic) {
+      (void)Ak;
+      return false;
+    } else {
+      for (int c = 0; c < 6; ++c) {
+        for (int r = 0; r < NX; ++r) {
+          if (c >= 3 && r == c - 3) {
+            if (!std::isfinite(Ak(r, c))) return false;
+          } else if (Ak(r, c) != (r == c ? 1.0 : 0.0)) {
+            return false;
+          }
+        }
+      }
+      return true;
+    }
+  }
+
+  /// out = A X (out must not be X).
+  template <int C>
+  static void mul_a(const StateMat& Ak, bool kinematic, const Matrix<NX, C>& X, Matrix<NX, C>& out) {
+    if constexpr (kMaybeKinematic) {
+      if (kinematic) {
+        // Rows p and v together (six rows vectorise better than two blocks of three).
+        const auto Xo = X.template bottomRows<kO>();
+        out.template topRows<6>() = X.template topRows<6>();
+        out.template topRows<3>() += Ak.template block<3, 3>(0, 3).diagonal().asDiagonal() * X.template middleRows<3>(3);
+        out.template topRows<6>().noalias() += Ak.template block<6, kO>(0, 6).lazyProduct(Xo);
+        out.template bottomRows<kO>().noalias() = Ak.template block<kO, kO>(6, 6).lazyProduct(Xo);
+        return;
+      }
+    }
+    out.noalias() = Ak.lazyProduct(X);
+  }
+
+  /// out = Y A for a kinematic A (out must not be Y).
+  template <int R>
+  static void times_a(const Matrix<R, NX>& Y, const StateMat& Ak, Matrix<R, NX>& out) {
+    if constexpr (kMaybeKinematic) {
+      const auto Yp = Y.template leftCols<3>();
+      const auto Yv = Y.template middleCols<3>(3);
+      out.template leftCols<3>() = Yp;
+      out.template middleCols<3>(3) = Yv;
+      out.template middleCols<3>(3) += Yp * Ak.template block<3, 3>(0, 3).diagonal().asDiagonal();
+      out.template rightCols<kO>().noalias() = Y.template leftCols<6>().lazyProduct(Ak.template block<6, kO>(0, 6));
+      out.template rightCols<kO>().noalias() += Y.template rightCols<kO>().lazyProduct(Ak.template block<kO, kO>(6, 6));
+    } else {
+      out.noalias() = Y.lazyProduct(Ak);
+    }
+  }
+
+  /// P_ = Q + A' PA_ for a kinematic Ak, on the upper blocks of the 3 x 3 block partition; the
+  /// lower ones are their transposes (P is symmetric).
+  void cost_to_go_kinematic(const StateMat& Ak, const StateMat& Q) {
+    if constexpr (kMaybeKinematic) {
+      const auto a = Ak.template block<3, 3>(0, 3).diagonal().asDiagonal();
+      const StateMat& T = PA_;  // rows p of A' T are those of T
+      P_.template topRows<3>() = Q.template topRows<3>() + T.template topRows<3>();
+      // rows v: diag(a) T_p + T_v, on the blocks vv and vo
+      P_.template block<3, NX - 3>(3, 3) = Q.template block<3, NX - 3>(3, 3) + T.template block<3, NX - 3>(3, 3);
+      P_.template block<3, NX - 3>(3, 3) += a * T.template block<3, NX - 3>(0, 3);
+      // block oo: X' T_po + Y' T_vo + Z' T_oo
+      auto Poo = P_.template block<kO, kO>(6, 6);
+      Poo = Q.template block<kO, kO>(6, 6);
+      Poo.noalias() += Ak.template block<6, kO>(0, 6).transpose().lazyProduct(T.template block<6, kO>(0, 6));
+      Poo.noalias() += Ak.template block<kO, kO>(6, 6).transpose().lazyProduct(T.template block<kO, kO>(6, 6));
+      P_.template block<3, 3>(3, 0) = P_.template block<3, 3>(0, 3).transpose();
+      P_.template block<kO, 6>(6, 0) = P_.template block<6, kO>(0, 6).transpose();
+    } else {
+      (void)Ak;
+      (void)Q;
+    }
+  }
+
+  /// 1 + the index of the last non-zero entry of row r of J (0 for a zero row), rounded up
+  /// to 3, 6 or NX: the products below use only those leading columns.
+  static int leading_extent(const Matrix<Rows::capacity, NX>& J, int r) {
+    int e = NX;
+    while (e > 0 && J(r, e - 1) == 0.0) --e;
+    return e <= 3 ? 3 : (e <= 6 && NX > 6) ? 6 : NX;
+  }
+
+  /// Row `row` of C (input columns of nodes before k) and of E for path row r of node k.
+  void path_row_products(const Matrix<Rows::capacity, NX>& J, int r, int extent, int k, int row) {
+    auto Crow = C.row(row);
+    if constexpr (NX > 6) {
+      if (extent == 3) {
+        const Matrix<1, 3> jr = J.template block<1, 3>(r, 0);
+        for (int j = 0; j < k; ++j) {
+          const Vector<NU> v = Gt(k, j).template leftCols<3>().lazyProduct(jr.transpose());
+          Crow.template segment<NU>(NU * j) = v.transpose();
+        }
+        E.row(row).noalias() = jr.lazyProduct(Phi_[k].template topRows<3>());
+        return;
+      }
+      if (extent == 6) {
+        const Matrix<1, 6> jr = J.template block<1, 6>(r, 0);
+        for (int j = 0; j < k; ++j) {
+          const Vector<NU> v = Gt(k, j).template leftCols<6>().lazyProduct(jr.transpose());
+          Crow.template segment<NU>(NU * j) = v.transpose();
+        }
+        E.row(row).noalias() = jr.lazyProduct(Phi_[k].template topRows<6>());
+        return;
+      }
+    }
+    (void)extent;
+    const Matrix<1, NX> jr = J.row(r);
+    for (int j = 0; j < k; ++j) {
+      const Vector<NU> v = Gt(k, j).lazyProduct(jr.transpose());
+      Crow.template segment<NU>(NU * j) = v.transpose();
+    }
+    E.row(row).noalias() = jr.lazyProduct(Phi_[k]);
+  }
 
   int N_, nU_, n_, m_, m_used_ = 0, n_active_ = 0;
+  int dirty_rows_ = 0;  // rows of C, E, cl0, cu0 from dirty_rows_ on are zero, zero, -inf, inf
   std::array<int, NS> slack_col_{};
   std::vector<StateMat> Phi_;
   std::vector<Vector<NX>> abar_, lam_;
-  std::vector<InputMat> G_;
+  std::vector<Matrix<NU, NX>> G_;  // G_kj', see Gt()
   std::vector<Matrix<NU, NX>> M_;
   Matrix<NU, NU> Hb_;
   StateMat P_, PA_;
   InputMat PB_;
+  Matrix<NU, NX> Bt_, BtP_, Mphi_;
+  std::vector<char> kin_, phi_kin_;  // A_k, Phi_k have the double-integrator form
   Eigen::VectorXi row_node_, row_index_;
 };
 
