@@ -5,15 +5,15 @@
 
 #include <gtest/gtest.h>
 
-#include "sightline/ocp/paper_problem.hpp"
-#include "sightline/sim/flight.hpp"
 #include "sightline/sim/soak.hpp"
-#include "sightline/solvers/rti_solver.hpp"
 
 namespace {
 
 using namespace sightline;
 using M = QuadrotorModel;
+
+// The solver-level regression cases the soak found (SoakRegression.*) are in
+// tests/solvers/test_rti_solver.cpp, next to the other RtiSolver tests.
 
 TEST(Soak, ShortSoakHasNoViolationsAndBoundedRecovery) {
   SoakSettings s;
@@ -63,147 +63,5 @@ TEST(Soak, RejectsBadSettings) {
   s.scenario.controller.iterations_per_step = 3;
   EXPECT_THROW(Soak{s}, InvalidArgument);
 }
-
-// ---- Regression cases found by the soak ----
-
-RtiSolver<PaperOcp> make_solver(const RtiSettings& rs = {}) {
-  return RtiSolver<PaperOcp>(make_scenario_ocp(default_scenario()), rs);
-}
-
-bool normal(const RtiSummary<4>& s) { return s.status == SolverStatus::solved && s.source == CommandSource::optimal; }
-
-// A finite but absurd estimate (1e20) moved the trajectory there; every later QP had
-// non-finite data and the solver stayed on qp_failed for good.
-TEST(SoakRegression, AbsurdStateIsInvalidInput) {
-  auto solver = make_solver();
-  const M::State x = hover_state(Vector3(0.0, 0.0, 1.0));
-  for (int i = 0; i < 5; ++i) {
-    solver.prepare();
-    ASSERT_TRUE(normal(solver.feedback(x)));
-  }
-  M::State bad = x;
-  bad[M::kVx] = 1e20;
-  solver.prepare();
-  const auto& s = solver.feedback(bad);
-  EXPECT_EQ(s.status, SolverStatus::invalid_input);
-  EXPECT_EQ(s.source, CommandSource::previous_plan);
-  solver.prepare();
-  EXPECT_TRUE(normal(solver.feedback(x)));
-}
-
-// With the limit lifted, an absurd roll (1e200) reached the QP; its data at the trajectory it
-// left behind was non-finite and, the trajectory being finite, the solver kept it: ~100 steps
-// of qp_failed. A QP failing on its data now restarts from hover at x0.
-TEST(SoakRegression, RecoversWhenAnAbsurdStateGetsThroughTheLimit) {
-  RtiSettings rs;
-  rs.state_limit = 1e308;  // let the garbage in: recovery must still happen
-  rs.ipopt_fallback = false;
-  auto solver = make_solver(rs);
-  for (const BoxObstacle& b : default_scenario().obstacles) {
-    Obstacle o;
-    o.position = b.center;
-    o.size = b.size;
-    solver.ocp().add_obstacle(o);
-  }
-  const M::State x = hover_state(Vector3(0.0, 0.0, 1.0));
-  for (int i = 0; i < 5; ++i) {
-    solver.prepare();
-    ASSERT_TRUE(normal(solver.feedback(x)));
-  }
-  M::State bad = x;
-  bad[M::kRoll] = 1e200;
-  solver.prepare();
-  EXPECT_TRUE(solver.feedback(bad).command.allFinite());
-  int steps = 0;
-  for (; steps < 3; ++steps) {
-    solver.prepare();
-    const auto& t = solver.feedback(x);
-    ASSERT_TRUE(t.command.allFinite());
-    if (normal(t)) break;
-  }
-  EXPECT_LT(steps, 3) << "still " << to_string(solver.summary().status) << " after 3 steps";
-}
-
-TEST(SoakRegression, TargetExactlyAtTheCameraCentre) {
-  auto solver = make_solver();
-  const M::State x = hover_state(Vector3::Zero());  // R_WB = I exactly: p_CL = 0 exactly
-  solver.ocp().clear_obstacles();
-  solver.ocp().set_target(solver.ocp().term<PerceptionCost>().params().camera.p_BC);
-  solver.reset(x);
-  solver.prepare();
-  const auto& s = solver.feedback(x);
-  EXPECT_TRUE(s.command.allFinite());
-  // The projection's singular point gave a NaN cost and qp_failed on every step; now the
-  // perception residual is zero there and the QP solves.
-  EXPECT_TRUE(normal(s)) << to_string(s.status) << ", QP " << to_string(s.qp_status);
-  solver.ocp().set_target(Vector3(10.0, 0.0, 1.0));
-  int steps = 0;
-  for (; steps < 5 && !normal(solver.summary()); ++steps) {
-    solver.prepare();
-    ASSERT_TRUE(solver.feedback(x).command.allFinite());
-  }
-  EXPECT_TRUE(normal(solver.summary()));
-}
-
-TEST(SoakRegression, InjectedFailuresTakeTheFallbackChain) {
-  RtiSettings rs;
-  rs.ipopt_fallback = false;
-  auto solver = make_solver(rs);
-  const M::State x = hover_state(Vector3(0.0, 0.0, 1.0));
-  solver.prepare();
-  ASSERT_TRUE(normal(solver.feedback(x)));
-  solver.inject_failures(2);
-  for (int i = 0; i < 2; ++i) {
-    solver.prepare();
-    const auto& s = solver.feedback(x);
-    EXPECT_EQ(s.status, SolverStatus::qp_failed);
-    EXPECT_EQ(s.qp_status, QpStatus::max_iterations);
-    EXPECT_EQ(s.source, CommandSource::previous_plan);
-  }
-  solver.prepare();
-  EXPECT_TRUE(normal(solver.feedback(x)));
-  EXPECT_THROW(solver.set_time_budget_us(-1.0), InvalidArgument);
-  EXPECT_THROW(solver.set_time_budget_us(std::numeric_limits<double>::quiet_NaN()), InvalidArgument);
-  rs.state_limit = 0.0;
-  EXPECT_THROW(make_solver(rs), InvalidArgument);
-}
-
-#if SIGHTLINE_HAS_IPOPT
-TEST(SoakRegression, FallbackSkippedWhenTheBudgetCannotHoldIt) {
-  RtiSettings rs;
-  rs.ipopt_fallback = true;
-  auto solver = make_solver(rs);
-  // Construction timed two short fallback solves: the budget check has figures from the start.
-  EXPECT_GT(solver.fallback_need_us(), 0.0);
-  const M::State x = hover_state(Vector3(0.0, 0.0, 1.0));
-  solver.prepare();
-  ASSERT_TRUE(normal(solver.feedback(x)));
-  solver.set_time_budget_us(1.0);  // far below what the fallback needs
-  solver.inject_failures(1);
-  solver.prepare();
-  EXPECT_EQ(solver.feedback(x).source, CommandSource::previous_plan);
-  EXPECT_EQ(solver.fallback_solves(), 0);
-  solver.inject_failures(1, 1);  // no budget, but the fallback is forced to fail
-  solver.set_time_budget_us(0.0);
-  solver.prepare();
-  EXPECT_EQ(solver.feedback(x).source, CommandSource::previous_plan);
-  EXPECT_EQ(solver.fallback_solves(), 0);
-  // A budget that holds it: Ipopt runs (whether it converges within its CPU-time limit
-  // depends on the machine, so only the attempt and a sane command are checked).
-  solver.set_time_budget_us(1e9);
-  solver.inject_failures(1);
-  solver.prepare();
-  const auto& sum = solver.feedback(x);
-  EXPECT_EQ(solver.fallback_solves(), 1);
-  EXPECT_TRUE(sum.source == CommandSource::fallback_solver || sum.source == CommandSource::previous_plan);
-  EXPECT_TRUE(sum.command.allFinite());
-}
-
-TEST(SoakRegression, NoFallbackNothingToTime) {
-  RtiSettings rs;
-  rs.ipopt_fallback = false;
-  EXPECT_EQ(make_solver(rs).fallback_need_us(), 0.0);
-}
-#endif
 
 }  // namespace

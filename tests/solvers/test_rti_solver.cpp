@@ -6,6 +6,9 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
+#include <cstring>
+#include <limits>
 #include <optional>
 #include <random>
 #include <thread>
@@ -15,6 +18,7 @@
 #include "sightline/costs/autodiff_cost.hpp"
 #include "sightline/ocp/paper_problem.hpp"
 #include "sightline/solvers/ocp_nlp.hpp"
+#include "sightline/sim/flight.hpp"
 #include "sightline/solvers/rti_solver.hpp"
 #if SIGHTLINE_HAS_IPOPT
 #include "sightline/solvers/ipopt_solver.hpp"
@@ -404,6 +408,203 @@ TEST(RtiSolver, TwoInstancesOnTwoThreadsMatchSequentialRuns) {
   EXPECT_EQ(ta, ref_a);
   EXPECT_EQ(tb, ref_b);
 }
+
+// ---- Determinism (docs/reliability.md; the soak-level cases are in tests/sim/test_determinism.cpp) ----
+
+// One controller fed a fixed, seeded sequence: noisy states along a slow drift, obstacle
+// detections that move and change in number, a goal switch. Returns every command and status.
+std::vector<double> drive(int steps) {
+  const Scenario sc = default_scenario();
+  RtiSettings rs;
+  rs.ipopt_fallback = false;
+  RtiSolver<PaperOcp> solver(make_scenario_ocp(sc), rs);
+  PaperOcp& ocp = solver.ocp();
+  Rng rng(42);
+  std::vector<double> out;
+  out.reserve(static_cast<std::size_t>(steps) * 6);
+  M::State x = hover_state(Vector3(0.0, 0.0, 1.5));
+  ocp.term<NavigationCost>().set_reference(hover_state(Vector3(3.0, 1.0, 2.0), 0.3));
+  for (int k = 0; k < steps; ++k) {
+    ocp.clear_obstacles();
+    const int n = 1 + k / 50 % kMaxObstacles;
+    for (int i = 0; i < n; ++i) {
+      Obstacle o;
+      o.position = Vector3(1.0 + i, 0.5 * i, 1.5) + 0.02 * Vector3(rng.normal(), rng.normal(), rng.normal());
+      o.uncertainty = 0.02;
+      ocp.add_obstacle(o);
+    }
+    if (k == steps / 2) ocp.term<NavigationCost>().set_reference(hover_state(Vector3(-2.0, 0.0, 1.0), -0.5));
+    x[M::kPx] += 0.002;
+    M::State xm = x;
+    for (int i = 0; i < 9; ++i) xm[i] += 0.01 * rng.normal();
+    if (k % 97 == 5) xm[M::kVz] = std::numeric_limits<double>::quiet_NaN();  // a failure path too
+    solver.prepare();
+    const auto& s = solver.feedback(xm);
+    for (int i = 0; i < 4; ++i) out.push_back(s.command[i]);
+    out.push_back(static_cast<double>(s.status));
+    out.push_back(static_cast<double>(s.source));
+  }
+  return out;
+}
+
+bool bitwise_equal(const std::vector<double>& a, const std::vector<double>& b) {
+  return a.size() == b.size() && std::memcmp(a.data(), b.data(), a.size() * sizeof(double)) == 0;
+}
+
+TEST(Determinism, TwoSolversOnTwoThreadsGiveBitwiseIdenticalCommands) {
+  const int steps = 600;
+  const std::vector<double> here = drive(steps);
+  std::vector<double> a, b;
+  std::thread ta([&] { a = drive(steps); });
+  std::thread tb([&] { b = drive(steps); });
+  ta.join();
+  tb.join();
+  ASSERT_EQ(here.size(), static_cast<std::size_t>(steps) * 6);
+  EXPECT_TRUE(bitwise_equal(here, a));
+  EXPECT_TRUE(bitwise_equal(a, b));
+}
+
+// ---- Regression cases found by the soak ----
+
+RtiSolver<PaperOcp> make_solver(const RtiSettings& rs = {}) {
+  return RtiSolver<PaperOcp>(make_scenario_ocp(default_scenario()), rs);
+}
+
+bool normal(const RtiSummary<4>& s) { return s.status == SolverStatus::solved && s.source == CommandSource::optimal; }
+
+// A finite but absurd estimate (1e20) moved the trajectory there; every later QP had
+// non-finite data and the solver stayed on qp_failed for good.
+TEST(SoakRegression, AbsurdStateIsInvalidInput) {
+  auto solver = make_solver();
+  const M::State x = hover_state(Vector3(0.0, 0.0, 1.0));
+  for (int i = 0; i < 5; ++i) {
+    solver.prepare();
+    ASSERT_TRUE(normal(solver.feedback(x)));
+  }
+  M::State bad = x;
+  bad[M::kVx] = 1e20;
+  solver.prepare();
+  const auto& s = solver.feedback(bad);
+  EXPECT_EQ(s.status, SolverStatus::invalid_input);
+  EXPECT_EQ(s.source, CommandSource::previous_plan);
+  solver.prepare();
+  EXPECT_TRUE(normal(solver.feedback(x)));
+}
+
+// With the limit lifted, an absurd roll (1e200) reached the QP; its data at the trajectory it
+// left behind was non-finite and, the trajectory being finite, the solver kept it: ~100 steps
+// of qp_failed. A QP failing on its data now restarts from hover at x0.
+TEST(SoakRegression, RecoversWhenAnAbsurdStateGetsThroughTheLimit) {
+  RtiSettings rs;
+  rs.state_limit = 1e308;  // let the garbage in: recovery must still happen
+  rs.ipopt_fallback = false;
+  auto solver = make_solver(rs);
+  for (const BoxObstacle& b : default_scenario().obstacles) {
+    Obstacle o;
+    o.position = b.center;
+    o.size = b.size;
+    solver.ocp().add_obstacle(o);
+  }
+  const M::State x = hover_state(Vector3(0.0, 0.0, 1.0));
+  for (int i = 0; i < 5; ++i) {
+    solver.prepare();
+    ASSERT_TRUE(normal(solver.feedback(x)));
+  }
+  M::State bad = x;
+  bad[M::kRoll] = 1e200;
+  solver.prepare();
+  EXPECT_TRUE(solver.feedback(bad).command.allFinite());
+  int steps = 0;
+  for (; steps < 3; ++steps) {
+    solver.prepare();
+    const auto& t = solver.feedback(x);
+    ASSERT_TRUE(t.command.allFinite());
+    if (normal(t)) break;
+  }
+  EXPECT_LT(steps, 3) << "still " << to_string(solver.summary().status) << " after 3 steps";
+}
+
+TEST(SoakRegression, TargetExactlyAtTheCameraCentre) {
+  auto solver = make_solver();
+  const M::State x = hover_state(Vector3::Zero());  // R_WB = I exactly: p_CL = 0 exactly
+  solver.ocp().clear_obstacles();
+  solver.ocp().set_target(solver.ocp().term<PerceptionCost>().params().camera.p_BC);
+  solver.reset(x);
+  solver.prepare();
+  const auto& s = solver.feedback(x);
+  EXPECT_TRUE(s.command.allFinite());
+  // The projection's singular point gave a NaN cost and qp_failed on every step; now the
+  // perception residual is zero there and the QP solves.
+  EXPECT_TRUE(normal(s)) << to_string(s.status) << ", QP " << to_string(s.qp_status);
+  solver.ocp().set_target(Vector3(10.0, 0.0, 1.0));
+  int steps = 0;
+  for (; steps < 5 && !normal(solver.summary()); ++steps) {
+    solver.prepare();
+    ASSERT_TRUE(solver.feedback(x).command.allFinite());
+  }
+  EXPECT_TRUE(normal(solver.summary()));
+}
+
+TEST(SoakRegression, InjectedFailuresTakeTheFallbackChain) {
+  RtiSettings rs;
+  rs.ipopt_fallback = false;
+  auto solver = make_solver(rs);
+  const M::State x = hover_state(Vector3(0.0, 0.0, 1.0));
+  solver.prepare();
+  ASSERT_TRUE(normal(solver.feedback(x)));
+  solver.inject_failures(2);
+  for (int i = 0; i < 2; ++i) {
+    solver.prepare();
+    const auto& s = solver.feedback(x);
+    EXPECT_EQ(s.status, SolverStatus::qp_failed);
+    EXPECT_EQ(s.qp_status, QpStatus::max_iterations);
+    EXPECT_EQ(s.source, CommandSource::previous_plan);
+  }
+  solver.prepare();
+  EXPECT_TRUE(normal(solver.feedback(x)));
+  EXPECT_THROW(solver.set_time_budget_us(-1.0), InvalidArgument);
+  EXPECT_THROW(solver.set_time_budget_us(std::numeric_limits<double>::quiet_NaN()), InvalidArgument);
+  rs.state_limit = 0.0;
+  EXPECT_THROW(make_solver(rs), InvalidArgument);
+}
+
+#if SIGHTLINE_HAS_IPOPT
+TEST(SoakRegression, FallbackSkippedWhenTheBudgetCannotHoldIt) {
+  RtiSettings rs;
+  rs.ipopt_fallback = true;
+  auto solver = make_solver(rs);
+  // Construction timed two short fallback solves: the budget check has figures from the start.
+  EXPECT_GT(solver.fallback_need_us(), 0.0);
+  const M::State x = hover_state(Vector3(0.0, 0.0, 1.0));
+  solver.prepare();
+  ASSERT_TRUE(normal(solver.feedback(x)));
+  solver.set_time_budget_us(1.0);  // far below what the fallback needs
+  solver.inject_failures(1);
+  solver.prepare();
+  EXPECT_EQ(solver.feedback(x).source, CommandSource::previous_plan);
+  EXPECT_EQ(solver.fallback_solves(), 0);
+  solver.inject_failures(1, 1);  // no budget, but the fallback is forced to fail
+  solver.set_time_budget_us(0.0);
+  solver.prepare();
+  EXPECT_EQ(solver.feedback(x).source, CommandSource::previous_plan);
+  EXPECT_EQ(solver.fallback_solves(), 0);
+  // A budget that holds it: Ipopt runs (whether it converges within its CPU-time limit
+  // depends on the machine, so only the attempt and a sane command are checked).
+  solver.set_time_budget_us(1e9);
+  solver.inject_failures(1);
+  solver.prepare();
+  const auto& sum = solver.feedback(x);
+  EXPECT_EQ(solver.fallback_solves(), 1);
+  EXPECT_TRUE(sum.source == CommandSource::fallback_solver || sum.source == CommandSource::previous_plan);
+  EXPECT_TRUE(sum.command.allFinite());
+}
+
+TEST(SoakRegression, NoFallbackNothingToTime) {
+  RtiSettings rs;
+  rs.ipopt_fallback = false;
+  EXPECT_EQ(make_solver(rs).fallback_need_us(), 0.0);
+}
+#endif
 
 }  // namespace
 }  // namespace sightline

@@ -25,6 +25,7 @@
 #include "sightline/config.hpp"
 #include "sightline/core/error.hpp"
 #include "sightline/sim/scenario.hpp"
+#include "sightline/solvers/solver_status.hpp"  // SoakReport counts per SolverStatus and CommandSource
 
 namespace sightline {
 
