@@ -1,4 +1,5 @@
-# libsightline: the header library plus the few compiled parts (Ipopt adapter, file I/O).
+# libsightline: the header library plus the few compiled parts (Ipopt adapter, file I/O, the
+# paper's solver instantiated once: solvers/paper_rti_solver.hpp, closed-loop simulation).
 set(SIGHTLINE_GENERATED_CONFIG_HEADER ${PROJECT_BINARY_DIR}/include/sightline/config.hpp)
 set(SIGHTLINE_GENERATED_CONFIG_HEADER ${SIGHTLINE_GENERATED_CONFIG_HEADER} PARENT_SCOPE)
 set(SIGHTLINE_HAS_IPOPT ${SIGHTLINE_WITH_IPOPT})
@@ -6,6 +7,7 @@ configure_file(${PROJECT_SOURCE_DIR}/cmake/config.hpp.in ${SIGHTLINE_GENERATED_C
 
 add_library(sightline
   version.cpp
+  paper_rti_solver.cpp
 )
 if(SIGHTLINE_WITH_IPOPT)
   target_link_libraries(sightline PRIVATE PkgConfig::IPOPT)

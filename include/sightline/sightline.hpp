@@ -30,6 +30,7 @@
 #include "sightline/solvers/dense_qp.hpp"
 #include "sightline/solvers/nlp_problem.hpp"
 #include "sightline/solvers/ocp_nlp.hpp"
+#include "sightline/solvers/paper_rti_solver.hpp"
 #include "sightline/solvers/rti_solver.hpp"
 #include "sightline/solvers/solver_status.hpp"
 #if SIGHTLINE_HAS_IPOPT

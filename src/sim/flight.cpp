@@ -17,7 +17,7 @@
 #include "sightline/models/rk4.hpp"
 #include "sightline/sim/attitude_controller.hpp"
 #include "sightline/sim/multirotor_plant.hpp"
-#include "sightline/solvers/rti_solver.hpp"
+#include "sightline/solvers/paper_rti_solver.hpp"
 
 namespace sightline {
 

@@ -1,5 +1,6 @@
 // Uses an installed Sightline through its umbrella header: one RK4 step of the quadrotor model
-// with sensitivities and one perception-cost evaluation. Prints "consumer ok" when the results
+// with sensitivities, one perception-cost evaluation, and one real-time iteration of the paper's
+// solver (compiled into the installed library: solvers/paper_rti_solver.hpp). Prints "consumer ok" when the results
 // are sane; ctest matches that line.
 #include <sightline/sightline.hpp>
 
@@ -42,7 +43,13 @@ int main() {
   perception.evaluate({1, 0.2, false}, env, x_next, u, r, &Jx, &Ju);
   fmt::print("perception residual r = ({:.4f}, {:.4f}), c_p = {:.4f}\n", r[0], r[1], r.squaredNorm());
 
-  const bool ok = x_next.allFinite() && A.allFinite() && B.allFinite() && rk_check.ok(1e-6) &&
+  sightline::RtiSolver<sightline::PaperOcp> solver(sightline::make_paper_ocp());
+  const auto& step = solver.feedback(sightline::hover_state({0.0, 0.0, 1.0}));
+  const bool rti_ok = step.status == sightline::SolverStatus::solved && step.command.allFinite();
+  fmt::print("RTI step from hover: {}, thrust {:.4f}\n", sightline::to_string(step.status),
+             step.command[QuadrotorModel::kThrust]);
+
+  const bool ok = rti_ok && x_next.allFinite() && A.allFinite() && B.allFinite() && rk_check.ok(1e-6) &&
                   x_next[QuadrotorModel::kPitch] > 0.0 && r.allFinite() && Jx.allFinite() && r.squaredNorm() > 0.0;
   if (!ok) {
     fmt::print("error: unexpected results\n");

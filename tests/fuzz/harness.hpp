@@ -18,7 +18,7 @@
 
 #include "sightline/ocp/paper_problem.hpp"
 #include "sightline/sim/scenario.hpp"
-#include "sightline/solvers/rti_solver.hpp"
+#include "sightline/solvers/paper_rti_solver.hpp"
 
 namespace sightline_fuzz {
 

@@ -19,7 +19,7 @@
 #include "sightline/ocp/paper_problem.hpp"
 #include "sightline/solvers/ocp_nlp.hpp"
 #include "sightline/sim/flight.hpp"
-#include "sightline/solvers/rti_solver.hpp"
+#include "sightline/solvers/paper_rti_solver.hpp"
 #if SIGHTLINE_HAS_IPOPT
 #include "sightline/solvers/ipopt_solver.hpp"
 #endif

@@ -12,7 +12,7 @@
 #include "sightline/config.hpp"
 #include "sightline/ocp/paper_problem.hpp"
 #include "sightline/solvers/ocp_nlp.hpp"
-#include "sightline/solvers/rti_solver.hpp"
+#include "sightline/solvers/paper_rti_solver.hpp"
 #if SIGHTLINE_HAS_IPOPT
 #include "sightline/solvers/ipopt_solver.hpp"
 #endif

@@ -3,6 +3,16 @@
 
 #include <Eigen/Core>
 
+/// Inline every call in the marked function, recursively (GCC, Clang). For the few small hot
+/// kernels whose fixed-size Eigen products must be inlined whatever the translation unit's
+/// inlining budget: without it GCC 12 called Eigen's per-coefficient assignment 81 times per
+/// 9x9 product in the unit that compiles the paper's solver (about 5 % more instructions per step).
+#if defined(__GNUC__)
+#define SIGHTLINE_FLATTEN [[gnu::flatten]]
+#else
+#define SIGHTLINE_FLATTEN
+#endif
+
 namespace sightline {
 
 using Scalar = double;

@@ -15,6 +15,7 @@
 #include "sightline/constraints/obstacle_constraint.hpp"
 #include "sightline/core/camera.hpp"
 #include "sightline/core/environment.hpp"
+#include "sightline/core/types.hpp"
 #include "sightline/costs/cost_term.hpp"
 #include "sightline/costs/perception_cost.hpp"
 #include "sightline/models/rk4.hpp"
@@ -379,7 +380,8 @@ class Ocp {
   }
 
   template <class T>
-  void accumulate(const T& t, const NodeContext& c, const State& x, const Input& u, Quadratic& out) const {
+  SIGHTLINE_FLATTEN void accumulate(const T& t, const NodeContext& c, const State& x, const Input& u,
+                                    Quadratic& out) const {
     if (!t.enabled() || !t.active_at(c)) return;
     typename T::Residual r;
     typename T::JacobianX Jx;

@@ -106,36 +106,7 @@ class RtiSolver {
   using Slacks = typename OcpT::Slacks;
   using Summary = RtiSummary<nu>;
 
-  explicit RtiSolver(OcpT ocp, const RtiSettings& settings = {})
-      : ocp_(std::move(ocp)), s_(validated(settings)), N_(ocp_.horizon()), cond_(N_),
-        qp_(cond_.num_variables(), cond_.num_rows(), s_.qp) {
-    x_.assign(N_ + 1, State::Zero());
-    u_.assign(N_, ocp_.hover());
-    dx_.assign(N_ + 1, State::Zero());
-    xt_ = x_;
-    ut_ = u_;
-    plan_ = u_;
-    const int n = cond_.num_variables(), m = cond_.num_rows();
-    g_.setZero(n);
-    lb_.setZero(n);
-    ub_.setZero(n);
-    cl_.setZero(m);
-    cu_.setZero(m);
-    z_.setZero(n);
-    yb_.setZero(n);
-    resid_.setZero(n);
-    sl_.setZero();
-#if SIGHTLINE_HAS_IPOPT
-    if (s_.ipopt_fallback) {
-      IpoptSettings is;
-      is.tolerance = 1e-6;
-      is.acceptable_tolerance = 1e-4;
-      is.max_cpu_time_s = s_.ipopt_fallback_budget_s;
-      ipopt_ = std::make_unique<IpoptSolver>(is);
-      calibrate_fallback();
-    }
-#endif
-  }
+  explicit RtiSolver(OcpT ocp, const RtiSettings& settings = {});
 
   [[nodiscard]] OcpT& ocp() noexcept { return ocp_; }
   [[nodiscard]] const OcpT& ocp() const noexcept { return ocp_; }
@@ -148,157 +119,24 @@ class RtiSolver {
   [[nodiscard]] bool initialized() const noexcept { return initialized_; }
 
   /// Forgets the trajectory and the QP's active set: hover at x0 on every node.
-  void reset(const State& x0) {
-    check::finite("RtiSolver.reset.x0", x0);
-    for (auto& x : x_) x = x0;
-    for (auto& u : u_) u = clamp_input(0, ocp_.hover());
-    sl_.setZero();
-    plan_ = u_;
-    plan_valid_ = false;
-    qp_.reset();
-    initialized_ = true;
-    prepared_ = false;
-    step_pending_ = false;
-  }
+  void reset(const State& x0);
 
   /// Preparation phase: applies the last feedback's step, shifts by the control period,
   /// linearises and condenses. Does nothing before the first reset()/feedback().
   /// Changes to the problem (obstacles, target, references, weights, bounds) take effect at
   /// the next prepare(); calling it again before feedback() re-linearises with them, without
   /// shifting the trajectory a second time.
-  void prepare() {
-    const auto t0 = Clock::now();
-    if (!initialized_) return;
-    SolverTimings& tm = sum_.timing;
-    tm = SolverTimings{};
-    if (step_pending_) {
-      const auto te = Clock::now();
-      apply_step(1.0);
-      step_pending_ = false;
-      tm.expand_us = us_since(te);
-    }
-    if (!prepared_) shift(s_.control_period / ocp_.dt());
-    linearize_and_condense(tm);
-    kkt_at_linearization(prep_kkt_);
-    prepared_ = true;
-    tm.total_us = us_since(t0);
-  }
+  void prepare();
 
   /// Feedback phase: the QP for the measured state x0, and u_0. Never throws on bad data:
   /// a non-finite x0 gives invalid_input and a fallback command.
-  const Summary& feedback(const State& x0) {
-    const auto t0 = Clock::now();
-    SolverTimings prep = sum_.timing;
-    reset_summary();
-    plan_age_ += s_.control_period;
-    if (!valid_state(x0)) {
-      sum_.status = SolverStatus::invalid_input;
-      fall_back();
-      sum_.timing.total_us = us_since(t0);
-      return sum_;
-    }
-    if (!initialized_) reset(x0);
-    if (!prepared_) {
-      prepare();
-      prep = SolverTimings{};  // counted in this call's total
-    }
-    const State dx0 = x0 - x_[0];
-    const auto tq = Clock::now();
-    const QpStatus qs = solve_qp(dx0);
-    sum_.timing.qp_us = us_since(tq);
-    sum_.timing.linearize_us = prep.linearize_us;
-    sum_.timing.condense_us = prep.condense_us;
-    sum_.timing.expand_us = prep.expand_us;
-    sum_.objective = prep_kkt_.objective;
-    sum_.stationarity = prep_kkt_.stationarity;
-    sum_.defect = prep_kkt_.defect;
-    sum_.constraint_violation = prep_kkt_.constraint_violation;
-    prepared_ = false;
-    if (qs == QpStatus::solved) {
-      dx0_ = dx0;
-      step_pending_ = true;
-      Input u0 = u_[0] + z_.template head<nu>();
-      sum_.command = clamp_input(0, u0);
-      sum_.source = CommandSource::optimal;
-      sum_.status = SolverStatus::solved;
-      sum_.max_slack = max_slack(z_.template tail<ns>());
-      record_plan();
-      ocp_.set_last_input(sum_.command);
-    } else {
-      sum_.status = qs == QpStatus::primal_infeasible ? SolverStatus::infeasible : SolverStatus::qp_failed;
-      recover_after_failure(x0);
-      if (!fallback_solve(x0, t0, prep.total_us)) fall_back();
-    }
-    sum_.timing.total_us = us_since(t0);
-    return sum_;
-  }
+  const Summary& feedback(const State& x0);
 
   /// Full SQP from the current trajectory (or hover at x0 if none) to convergence.
-  const Summary& solve(const State& x0) {
-    const auto t0 = Clock::now();
-    reset_summary();
-    sum_.timing = SolverTimings{};
-    if (!valid_state(x0)) {
-      sum_.status = SolverStatus::invalid_input;
-      fall_back();
-      return sum_;
-    }
-    if (!initialized_) reset(x0);
-    if (step_pending_) {
-      apply_step(1.0);
-      step_pending_ = false;
-    }
-    x_[0] = x0;
-    double nu_merit = 1.0;
-    sum_.status = SolverStatus::max_iterations;
-    const State zero = State::Zero();
-    bool have_multipliers = false;
-    for (int it = 0;; ++it) {
-      linearize_and_condense(sum_.timing);
-      // Converged when the new point is feasible and stationary with the last multipliers.
-      if (have_multipliers && current_infeasibility() <= s_.tolerance && stationarity() <= s_.tolerance) {
-        sum_.status = SolverStatus::solved;
-        break;
-      }
-      if (it == s_.max_iterations) break;
-      if (s_.time_budget_us > 0.0 && us_since(t0) > s_.time_budget_us) {
-        sum_.status = SolverStatus::time_budget;
-        break;
-      }
-      const auto tq = Clock::now();
-      const QpStatus qs = solve_qp(zero);
-      sum_.timing.qp_us += us_since(tq);
-      if (qs != QpStatus::solved) {
-        sum_.status = qs == QpStatus::primal_infeasible ? SolverStatus::infeasible : SolverStatus::qp_failed;
-        break;
-      }
-      have_multipliers = true;
-      const auto te = Clock::now();
-      dx0_ = zero;
-      cond_.expand(dx0_, z_, dx_);
-      sum_.step_norm = step_norm();
-      const double alpha = s_.line_search ? line_search(nu_merit) : 1.0;
-      apply_step(alpha);
-      sum_.timing.expand_us += us_since(te);
-    }
-    prepared_ = false;
-    finish_solve();
-    if (sum_.status == SolverStatus::solved || sum_.status == SolverStatus::max_iterations ||
-        sum_.status == SolverStatus::time_budget) {
-      sum_.command = clamp_input(0, u_[0]);
-      sum_.source = CommandSource::optimal;
-      record_plan();
-      ocp_.set_last_input(sum_.command);
-    } else {
-      recover_after_failure(x0);
-      if (!fallback_solve(x0, t0)) fall_back();
-    }
-    sum_.timing.total_us = us_since(t0);
-    return sum_;
-  }
+  const Summary& solve(const State& x0);
 
   /// NLP objective of the current trajectory (costs plus slack penalties).
-  [[nodiscard]] double objective() const { return objective_of(x_, u_, sl_); }
+  [[nodiscard]] double objective() const;
 
   /// [us] what the Ipopt fallback needs of the time budget to run: its longest set-up (the NLP
   /// and Ipopt up to iteration 0) plus two of its longest iterations measured so far (timed at
@@ -731,5 +569,189 @@ class RtiSolver {
   std::unique_ptr<IpoptSolver> ipopt_;
 #endif
 };
+
+// Out of class, so that `extern template class RtiSolver<...>` (solvers/paper_rti_solver.hpp)
+// keeps the translation units that include it from instantiating the solver again.
+template <class OcpT>
+RtiSolver<OcpT>::RtiSolver(OcpT ocp, const RtiSettings& settings)
+    : ocp_(std::move(ocp)), s_(validated(settings)), N_(ocp_.horizon()), cond_(N_),
+      qp_(cond_.num_variables(), cond_.num_rows(), s_.qp) {
+  x_.assign(N_ + 1, State::Zero());
+  u_.assign(N_, ocp_.hover());
+  dx_.assign(N_ + 1, State::Zero());
+  xt_ = x_;
+  ut_ = u_;
+  plan_ = u_;
+  const int n = cond_.num_variables(), m = cond_.num_rows();
+  g_.setZero(n);
+  lb_.setZero(n);
+  ub_.setZero(n);
+  cl_.setZero(m);
+  cu_.setZero(m);
+  z_.setZero(n);
+  yb_.setZero(n);
+  resid_.setZero(n);
+  sl_.setZero();
+#if SIGHTLINE_HAS_IPOPT
+  if (s_.ipopt_fallback) {
+    IpoptSettings is;
+    is.tolerance = 1e-6;
+    is.acceptable_tolerance = 1e-4;
+    is.max_cpu_time_s = s_.ipopt_fallback_budget_s;
+    ipopt_ = std::make_unique<IpoptSolver>(is);
+    calibrate_fallback();
+  }
+#endif
+}
+
+template <class OcpT>
+void RtiSolver<OcpT>::reset(const State& x0) {
+  check::finite("RtiSolver.reset.x0", x0);
+  for (auto& x : x_) x = x0;
+  for (auto& u : u_) u = clamp_input(0, ocp_.hover());
+  sl_.setZero();
+  plan_ = u_;
+  plan_valid_ = false;
+  qp_.reset();
+  initialized_ = true;
+  prepared_ = false;
+  step_pending_ = false;
+}
+
+template <class OcpT>
+void RtiSolver<OcpT>::prepare() {
+  const auto t0 = Clock::now();
+  if (!initialized_) return;
+  SolverTimings& tm = sum_.timing;
+  tm = SolverTimings{};
+  if (step_pending_) {
+    const auto te = Clock::now();
+    apply_step(1.0);
+    step_pending_ = false;
+    tm.expand_us = us_since(te);
+  }
+  if (!prepared_) shift(s_.control_period / ocp_.dt());
+  linearize_and_condense(tm);
+  kkt_at_linearization(prep_kkt_);
+  prepared_ = true;
+  tm.total_us = us_since(t0);
+}
+
+template <class OcpT>
+auto RtiSolver<OcpT>::feedback(const State& x0) -> const Summary& {
+  const auto t0 = Clock::now();
+  SolverTimings prep = sum_.timing;
+  reset_summary();
+  plan_age_ += s_.control_period;
+  if (!valid_state(x0)) {
+    sum_.status = SolverStatus::invalid_input;
+    fall_back();
+    sum_.timing.total_us = us_since(t0);
+    return sum_;
+  }
+  if (!initialized_) reset(x0);
+  if (!prepared_) {
+    prepare();
+    prep = SolverTimings{};  // counted in this call's total
+  }
+  const State dx0 = x0 - x_[0];
+  const auto tq = Clock::now();
+  const QpStatus qs = solve_qp(dx0);
+  sum_.timing.qp_us = us_since(tq);
+  sum_.timing.linearize_us = prep.linearize_us;
+  sum_.timing.condense_us = prep.condense_us;
+  sum_.timing.expand_us = prep.expand_us;
+  sum_.objective = prep_kkt_.objective;
+  sum_.stationarity = prep_kkt_.stationarity;
+  sum_.defect = prep_kkt_.defect;
+  sum_.constraint_violation = prep_kkt_.constraint_violation;
+  prepared_ = false;
+  if (qs == QpStatus::solved) {
+    dx0_ = dx0;
+    step_pending_ = true;
+    Input u0 = u_[0] + z_.template head<nu>();
+    sum_.command = clamp_input(0, u0);
+    sum_.source = CommandSource::optimal;
+    sum_.status = SolverStatus::solved;
+    sum_.max_slack = max_slack(z_.template tail<ns>());
+    record_plan();
+    ocp_.set_last_input(sum_.command);
+  } else {
+    sum_.status = qs == QpStatus::primal_infeasible ? SolverStatus::infeasible : SolverStatus::qp_failed;
+    recover_after_failure(x0);
+    if (!fallback_solve(x0, t0, prep.total_us)) fall_back();
+  }
+  sum_.timing.total_us = us_since(t0);
+  return sum_;
+}
+
+template <class OcpT>
+auto RtiSolver<OcpT>::solve(const State& x0) -> const Summary& {
+  const auto t0 = Clock::now();
+  reset_summary();
+  sum_.timing = SolverTimings{};
+  if (!valid_state(x0)) {
+    sum_.status = SolverStatus::invalid_input;
+    fall_back();
+    return sum_;
+  }
+  if (!initialized_) reset(x0);
+  if (step_pending_) {
+    apply_step(1.0);
+    step_pending_ = false;
+  }
+  x_[0] = x0;
+  double nu_merit = 1.0;
+  sum_.status = SolverStatus::max_iterations;
+  const State zero = State::Zero();
+  bool have_multipliers = false;
+  for (int it = 0;; ++it) {
+    linearize_and_condense(sum_.timing);
+    // Converged when the new point is feasible and stationary with the last multipliers.
+    if (have_multipliers && current_infeasibility() <= s_.tolerance && stationarity() <= s_.tolerance) {
+      sum_.status = SolverStatus::solved;
+      break;
+    }
+    if (it == s_.max_iterations) break;
+    if (s_.time_budget_us > 0.0 && us_since(t0) > s_.time_budget_us) {
+      sum_.status = SolverStatus::time_budget;
+      break;
+    }
+    const auto tq = Clock::now();
+    const QpStatus qs = solve_qp(zero);
+    sum_.timing.qp_us += us_since(tq);
+    if (qs != QpStatus::solved) {
+      sum_.status = qs == QpStatus::primal_infeasible ? SolverStatus::infeasible : SolverStatus::qp_failed;
+      break;
+    }
+    have_multipliers = true;
+    const auto te = Clock::now();
+    dx0_ = zero;
+    cond_.expand(dx0_, z_, dx_);
+    sum_.step_norm = step_norm();
+    const double alpha = s_.line_search ? line_search(nu_merit) : 1.0;
+    apply_step(alpha);
+    sum_.timing.expand_us += us_since(te);
+  }
+  prepared_ = false;
+  finish_solve();
+  if (sum_.status == SolverStatus::solved || sum_.status == SolverStatus::max_iterations ||
+      sum_.status == SolverStatus::time_budget) {
+    sum_.command = clamp_input(0, u_[0]);
+    sum_.source = CommandSource::optimal;
+    record_plan();
+    ocp_.set_last_input(sum_.command);
+  } else {
+    recover_after_failure(x0);
+    if (!fallback_solve(x0, t0)) fall_back();
+  }
+  sum_.timing.total_us = us_since(t0);
+  return sum_;
+}
+
+template <class OcpT>
+double RtiSolver<OcpT>::objective() const {
+  return objective_of(x_, u_, sl_);
+}
 
 }  // namespace sightline
