@@ -1,5 +1,5 @@
-// The fault-injection soak, short: zero violations and bounded recovery over 20k control steps,
-// and the regression cases it found (docs/reliability.md).
+// The fault-injection soak, short: zero violations and bounded recovery over 20k control steps
+// (6k in sanitizer builds), and the regression cases it found (docs/reliability.md).
 #include <cmath>
 #include <limits>
 
@@ -12,17 +12,26 @@ namespace {
 using namespace sightline;
 using M = QuadrotorModel;
 
+#if defined(SIGHTLINE_SANITIZE_ADDRESS) || defined(SIGHTLINE_SANITIZE_THREAD)
+// Sanitizer builds run about 10x slower (73 s for the 20k steps): fewer steps, the same checks.
+constexpr int kShortSoakSteps = 6000;
+constexpr int kRepeatSteps = 1000;
+#else
+constexpr int kShortSoakSteps = 20000;
+constexpr int kRepeatSteps = 3000;
+#endif
+
 // The solver-level regression cases the soak found (SoakRegression.*) are in
 // tests/solvers/test_rti_solver.cpp, next to the other RtiSolver tests.
 
 TEST(Soak, ShortSoakHasNoViolationsAndBoundedRecovery) {
   SoakSettings s;
-  s.steps = 20000;
+  s.steps = kShortSoakSteps;
   s.seed = 7;
   const SoakReport r = Soak(s).run();
   for (const auto& v : r.first_violations) ADD_FAILURE() << v;
   EXPECT_EQ(r.total_violations(), 0);
-  EXPECT_EQ(r.steps, 20000);
+  EXPECT_EQ(r.steps, kShortSoakSteps);
   for (int k = 0; k < kSoakFaultKinds; ++k)
     EXPECT_GT(r.faults[static_cast<std::size_t>(k)], 0) << to_string(static_cast<SoakFault>(k));
   EXPECT_LE(r.recovery_worst(), s.recovery_bound);
@@ -38,7 +47,7 @@ TEST(Soak, ShortSoakHasNoViolationsAndBoundedRecovery) {
 
 TEST(Soak, SameSeedSameReport) {
   SoakSettings s;
-  s.steps = 3000;
+  s.steps = kRepeatSteps;
   s.seed = 3;
   s.ipopt_fallback = false;  // its CPU-time limit makes it depend on the machine's load
   const SoakReport a = Soak(s).run(), b = Soak(s).run();

@@ -62,9 +62,18 @@ TEST(SweptRows, ConvergedSolutionMatchesIpopt) {
   // Gauss-Newton SQP converges linearly when a non-convex distance row is active; on some
   // instances of this family both it and Ipopt (given the same Gauss-Newton Hessian) stall
   // near 1e-4 stationarity (docs/solver.md). Where Ipopt converges, the SQP must agree.
+#if defined(SIGHTLINE_SANITIZE_ADDRESS) || defined(SIGHTLINE_SANITIZE_THREAD)
+  // Sanitizer builds run about 10x slower (94 s here for all eight): the first seed of each
+  // obstacle count, both of which converge. The normal build checks all eight.
+  constexpr unsigned kSeeds = 1;
+  constexpr int kMustMatch = 2;
+#else
+  constexpr unsigned kSeeds = 4;
+  constexpr int kMustMatch = 6;
+#endif
   int matched = 0;
   for (int obstacles : {1, 3}) {
-    for (unsigned seed = 1; seed <= 4; ++seed) {
+    for (unsigned seed = 1; seed <= kSeeds; ++seed) {
       const Instance in = instance(100 * obstacles + seed, obstacles, true);
       RtiSettings rs;
       rs.tolerance = 1e-7;
@@ -88,7 +97,7 @@ TEST(SweptRows, ConvergedSolutionMatchesIpopt) {
       ++matched;
     }
   }
-  EXPECT_GE(matched, 6) << "most instances converge";
+  EXPECT_GE(matched, kMustMatch) << "most instances converge";
 #endif
 }
 
