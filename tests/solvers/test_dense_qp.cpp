@@ -62,6 +62,7 @@ using Eigen::VectorXi;
 using sightline::DenseQp;
 using sightline::DenseQpResults;
 using sightline::DenseQpSettings;
+using sightline::HessianTriangle;
 using sightline::kInf;
 using sightline::QpStatus;
 using sightline::WarmStart;
@@ -1020,6 +1021,42 @@ TEST_F(DenseQpTest, SettingsValidationNamesTheField) {
   EXPECT_THROW(DenseQp(3, 1, s), sightline::InvalidArgument);
   EXPECT_THROW(DenseQp(0, 1), sightline::InvalidArgument);
   EXPECT_THROW(DenseQp(3, -1), sightline::InvalidArgument);
+}
+
+TEST_F(DenseQpTest, LowerTriangleModeReadsOnlyTheLowerTriangle) {
+  for (unsigned seed = 1; seed <= 20; ++seed) {
+    Qp p = random_qp(8, 6, 300 + seed);
+    p.H = (0.5 * (p.H + p.H.transpose())).eval();  // exactly symmetric: both modes store the same H
+    DenseQp full(8, 6), lower(8, 6);
+    const QpStatus expected = prepare_and_solve(full, p);
+    MatrixXd upper_garbage = p.H;  // never read in lower mode: NaN and a wildly asymmetric entry
+    upper_garbage.triangularView<Eigen::StrictlyUpper>().setConstant(std::nan(""));
+    upper_garbage(0, 7) = 1e9;
+    ASSERT_EQ(lower.set_matrices(upper_garbage, p.C, HessianTriangle::lower), QpStatus::solved) << seed;
+    ASSERT_EQ(solve(lower, p), expected) << seed;
+    EXPECT_TRUE(lower.results().z == full.results().z) << seed;  // bitwise
+    EXPECT_EQ(lower.results().objective, full.results().objective) << seed;
+    EXPECT_TRUE(lower.results().active_set == full.results().active_set) << seed;
+    EXPECT_TRUE(lower.results().y_row == full.results().y_row) << seed;
+  }
+}
+
+TEST_F(DenseQpTest, LowerTriangleModeStillRejectsBadInput) {
+  const Qp p = random_qp(6, 4, 17);
+  DenseQp qp(6, 4);
+  MatrixXd bad = p.H;
+  bad(2, 1) = std::nan("");
+  EXPECT_EQ(qp.set_matrices(bad, p.C, HessianTriangle::lower), QpStatus::invalid_input);
+  bad = p.H;
+  bad(5, 5) = std::numeric_limits<double>::infinity();
+  EXPECT_EQ(qp.set_matrices(bad, p.C, HessianTriangle::lower), QpStatus::invalid_input);
+  MatrixXd badc = p.C;
+  badc(1, 1) = std::nan("");
+  EXPECT_EQ(qp.set_matrices(p.H, badc, HessianTriangle::lower), QpStatus::invalid_input);
+  EXPECT_EQ(qp.set_matrices(MatrixXd::Identity(5, 5), p.C, HessianTriangle::lower), QpStatus::invalid_input);
+  EXPECT_EQ(solve(qp, p), QpStatus::invalid_input);  // the failed matrices are not used
+  EXPECT_EQ(qp.set_matrices(-MatrixXd::Identity(6, 6), p.C, HessianTriangle::lower), QpStatus::not_convex);
+  EXPECT_EQ(qp.set_matrices(p.H, p.C, HessianTriangle::lower), QpStatus::solved);
 }
 
 TEST_F(DenseQpTest, InvalidInputIsAStatusNotACrash) {

@@ -59,6 +59,12 @@ enum class WarmStart {
   return "unknown";
 }
 
+/// Which part of H set_matrices() reads.
+enum class HessianTriangle {
+  full,   ///< all of H; it must be symmetric to DenseQpSettings::symmetry_tolerance (checked)
+  lower,  ///< the lower triangle and the diagonal only, mirrored; the upper triangle is never read
+};
+
 struct DenseQpSettings {
   int max_iterations = 0;               // dual steps per solve [-]; 0 = automatic, 10 (n + m) + 10
   double primal_tolerance = 1e-9;       // largest accepted bound or row violation [units of z, C z]
@@ -182,12 +188,14 @@ class DenseQp {
   /// Preparation: stores and factorises H = L L' and C, then refactorises the working set the
   /// next solve will start from. solved on success; not_convex when the Cholesky fails;
   /// invalid_input on wrong dimensions (H n x n, C m x n in the active dimensions), non-finite
-  /// entries or asymmetric H.
+  /// entries or asymmetric H. With HessianTriangle::lower only H's lower triangle is read (and
+  /// checked), as LAPACK's uplo = 'L': for a caller that builds H symmetric, it saves the
+  /// symmetry check's strided pass over the upper triangle; the results are bitwise the same.
   /// Pass column-major storage (MatrixXd, fixed-size matrices, blocks): anything else makes
   /// Eigen::Ref build a temporary, which allocates.
-  QpStatus set_matrices(const MatRef& H, const MatRef& C) {
+  QpStatus set_matrices(const MatRef& H, const MatRef& C, HessianTriangle part = HessianTriangle::full) {
     const auto t0 = std::chrono::steady_clock::now();
-    const QpStatus status = load_matrices(H, C);
+    const QpStatus status = load_matrices(H, C, part);
     matrix_status_ = status;
     if (status == QpStatus::solved) {
       switch (settings_.warm_start) {
@@ -294,12 +302,24 @@ class DenseQp {
   }
 
   // ---- model ----
-  QpStatus load_matrices(const MatRef& H, const MatRef& C) {
+  QpStatus load_matrices(const MatRef& H, const MatRef& C, HessianTriangle part) {
     if (H.rows() != n_ || H.cols() != n_ || C.rows() != m_ || C.cols() != n_)
       return QpStatus::invalid_input;
     // Finiteness by x * 0 (NaN exactly for inf and NaN), summed.
     if (C.rows() > 0 && std::isnan((C.array() * 0.0).sum())) return QpStatus::invalid_input;
     auto Hs = Hm();
+    if (part == HessianTriangle::lower) {
+      // Columns of the lower triangle (contiguous), checked as copied, then mirrored.
+      double poison = 0.0;
+      for (int j = 0; j < n_; ++j) {
+        Hs.col(j).tail(n_ - j) = H.col(j).tail(n_ - j);
+        poison += (Hs.col(j).tail(n_ - j).array() * 0.0).sum();
+      }
+      if (std::isnan(poison)) return QpStatus::invalid_input;
+      for (int j = 1; j < n_; ++j)
+        for (int i = 0; i < j; ++i) Hs(i, j) = Hs(j, i);
+      return load_constraints_and_factor(C);
+    }
     Hs = H;
     // One pass over the pairs (i, j), (j, i) of the copy: finiteness, largest entry, asymmetry.
     double hmax = 0.0;
@@ -319,6 +339,11 @@ class DenseQp {
     }
     if (std::isnan(poison)) return QpStatus::invalid_input;
     if (asym > settings_.symmetry_tolerance * hmax) return QpStatus::invalid_input;
+    return load_constraints_and_factor(C);
+  }
+
+  // After H_ holds the checked, symmetric H: C (checked finite by the caller), row scales, L.
+  QpStatus load_constraints_and_factor(const MatRef& C) {
     Ctm() = C.transpose();
     for (int i = 0; i < m_; ++i) {
       const double norm = Ctm().col(i).norm();

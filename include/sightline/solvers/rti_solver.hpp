@@ -223,8 +223,10 @@ class RtiSolver {
     // The QP gets only the slacks and rows in use (the condenser compacts them to the front).
     const int na = cond_.num_active_variables(), mu = cond_.rows_used();
     matrix_status_ = qp_.set_dimensions(na, mu);
+    // The condenser writes H symmetric: only its lower triangle needs reading.
     if (matrix_status_ == QpStatus::solved)
-      matrix_status_ = qp_.set_matrices(cond_.H.topLeftCorner(na, na), cond_.C.topLeftCorner(mu, na));
+      matrix_status_ = qp_.set_matrices(cond_.H.topLeftCorner(na, na), cond_.C.topLeftCorner(mu, na),
+                                        HessianTriangle::lower);
     tm.condense_us += us_since(t1);
   }
 
