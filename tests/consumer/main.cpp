@@ -1,7 +1,7 @@
 // Uses an installed Sightline through its umbrella header: one RK4 step of the quadrotor model
 // with sensitivities, one perception-cost evaluation, and one real-time iteration of the paper's
-// solver (compiled into the installed library: solvers/paper_rti_solver.hpp). Prints "consumer ok" when the results
-// are sane; ctest matches that line.
+// solver (compiled into the installed library: solvers/paper_rti_solver.hpp). Prints
+// "consumer ok" when the results are sane; ctest matches that line.
 #include <sightline/sightline.hpp>
 
 #include <string>

@@ -1,5 +1,6 @@
 // The fault-injection soak, short: zero violations and bounded recovery over 20k control steps
-// (6k in sanitizer builds), and the regression cases it found (docs/reliability.md).
+// (6k in sanitizer builds), the same report for the same seed, and its settings' validation
+// (docs/reliability.md).
 #include <cmath>
 #include <limits>
 
