@@ -403,34 +403,24 @@ class Condenser {
 
   /// Row `row` of C (input columns of nodes before k) and of E for path row r of node k.
   void path_row_products(const Matrix<Rows::capacity, NX>& J, int r, int extent, int k, int row) {
-    auto Crow = C.row(row);
     if constexpr (NX > 6) {
-      if (extent == 3) {
-        const Matrix<1, 3> jr = J.template block<1, 3>(r, 0);
-        for (int j = 0; j < k; ++j) {
-          const Vector<NU> v = Gt(k, j).template leftCols<3>().lazyProduct(jr.transpose());
-          Crow.template segment<NU>(NU * j) = v.transpose();
-        }
-        E.row(row).noalias() = jr.lazyProduct(Phi_[k].template topRows<3>());
-        return;
-      }
-      if (extent == 6) {
-        const Matrix<1, 6> jr = J.template block<1, 6>(r, 0);
-        for (int j = 0; j < k; ++j) {
-          const Vector<NU> v = Gt(k, j).template leftCols<6>().lazyProduct(jr.transpose());
-          Crow.template segment<NU>(NU * j) = v.transpose();
-        }
-        E.row(row).noalias() = jr.lazyProduct(Phi_[k].template topRows<6>());
-        return;
-      }
+      if (extent == 3) return leading_path_row_products<3>(J, r, k, row);
+      if (extent == 6) return leading_path_row_products<6>(J, r, k, row);
     }
     (void)extent;
-    const Matrix<1, NX> jr = J.row(r);
+    leading_path_row_products<NX>(J, r, k, row);
+  }
+
+  /// The same on J's leading W columns only (the row is zero beyond them).
+  template <int W>
+  void leading_path_row_products(const Matrix<Rows::capacity, NX>& J, int r, int k, int row) {
+    const Matrix<1, W> jr = J.template block<1, W>(r, 0);
+    auto Crow = C.row(row);
     for (int j = 0; j < k; ++j) {
-      const Vector<NU> v = Gt(k, j).lazyProduct(jr.transpose());
+      const Vector<NU> v = Gt(k, j).template leftCols<W>().lazyProduct(jr.transpose());
       Crow.template segment<NU>(NU * j) = v.transpose();
     }
-    E.row(row).noalias() = jr.lazyProduct(Phi_[k]);
+    E.row(row).noalias() = jr.lazyProduct(Phi_[k].template topRows<W>());
   }
 
   int N_, nU_, n_, m_, m_used_ = 0, n_active_ = 0;
