@@ -5,7 +5,8 @@
 # cmake/quickstart.sh sets ASAN_OPTIONS/UBSAN_OPTIONS/TSAN_OPTIONS with halt_on_error=1.
 # Optimisation is lowered to -O1 with line tables (-g1): quicker to build than -O3, readable
 # stack traces, still fast enough to run the suite; NDEBUG stays as the build type sets it.
-# Code can ask which sanitizer is on through SIGHTLINE_SANITIZE_ADDRESS / _THREAD (= 1).
+# Code can ask which sanitizer is on through SIGHTLINE_SANITIZE_ADDRESS / _THREAD (= 1), and
+# whether any is through SIGHTLINE_SANITIZED (= 1: tests shrink their instance sets with it).
 # SIGHTLINE_BUILD_FUZZERS: the libFuzzer targets of tests/fuzz/ (clang only; docs/fuzzing.md).
 set(SIGHTLINE_SANITIZE "" CACHE STRING "Sanitizers: empty, address,undefined or thread")
 option(SIGHTLINE_BUILD_FUZZERS "Build the libFuzzer targets in tests/fuzz (needs clang)" OFF)
@@ -26,6 +27,7 @@ if(SIGHTLINE_SANITIZE)
   endif()
   add_compile_options(${sightline_san_flags} -O1 -g1)
   add_link_options(${sightline_san_flags})
+  add_compile_definitions(SIGHTLINE_SANITIZED=1)
   if("address" IN_LIST sightline_sanitizers)
     add_compile_definitions(SIGHTLINE_SANITIZE_ADDRESS=1)
   endif()

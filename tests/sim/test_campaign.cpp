@@ -14,7 +14,7 @@ using namespace sightline;
 std::vector<CampaignRow> small_rows() {
   Scenario s = default_scenario();
   s.goals.start_at_random_goal = true;
-#if defined(SIGHTLINE_SANITIZE_ADDRESS) || defined(SIGHTLINE_SANITIZE_THREAD)
+#if defined(SIGHTLINE_SANITIZED)
   s.goals.period = 0.6;  // sanitizer builds run ~10x slower: shorter flights, the same checks
 #else
   s.goals.period = 2.5;  // short flights: a goal timeout is a valid outcome here

@@ -13,7 +13,7 @@ namespace {
 using namespace sightline;
 using M = QuadrotorModel;
 
-#if defined(SIGHTLINE_SANITIZE_ADDRESS) || defined(SIGHTLINE_SANITIZE_THREAD)
+#if defined(SIGHTLINE_SANITIZED)
 // Sanitizer builds run about 10x slower (73 s for the 20k steps): fewer steps, the same checks.
 constexpr int kShortSoakSteps = 6000;
 constexpr int kRepeatSteps = 1000;

@@ -62,7 +62,7 @@ TEST(SweptRows, ConvergedSolutionMatchesIpopt) {
   // Gauss-Newton SQP converges linearly when a non-convex distance row is active; on some
   // instances of this family both it and Ipopt (given the same Gauss-Newton Hessian) stall
   // near 1e-4 stationarity (docs/solver.md). Where Ipopt converges, the SQP must agree.
-#if defined(SIGHTLINE_SANITIZE_ADDRESS) || defined(SIGHTLINE_SANITIZE_THREAD)
+#if defined(SIGHTLINE_SANITIZED)
   // Sanitizer builds run about 10x slower (94 s here for all eight): the first seed of each
   // obstacle count, both of which converge. The normal build checks all eight.
   constexpr unsigned kSeeds = 1;
