@@ -1059,6 +1059,144 @@ TEST_F(DenseQpTest, LowerTriangleModeStillRejectsBadInput) {
   EXPECT_EQ(qp.set_matrices(p.H, p.C, HessianTriangle::lower), QpStatus::solved);
 }
 
+// ---- set_factored_hessian: H given as U U', U upper triangular.
+
+// The Cholesky factorisation of H in reverse variable order, H = U U' (what a backward Riccati
+// recursion gives for a condensed optimal-control Hessian).
+MatrixXd reverse_cholesky_factor(const MatrixXd& H) {
+  const Eigen::Index n = H.rows();
+  const MatrixXd J = MatrixXd::Identity(n, n).rowwise().reverse();
+  const MatrixXd L = (J * H * J).llt().matrixL();
+  return J * L * J;
+}
+
+// U with NaN below the diagonal, which set_factored_hessian must never read.
+MatrixXd with_lower_garbage(MatrixXd U) {
+  U.triangularView<Eigen::StrictlyLower>().setConstant(std::nan(""));
+  return U;
+}
+
+TEST_F(DenseQpTest, FactoredHessianSolvesTheSameQpsAsTheMatrix) {
+  for (unsigned seed = 1; seed <= 30; ++seed) {
+    const int n = 12, m = 9;
+    Qp p = random_qp(n, m, 500 + seed);
+    // The last two variables coupled to nothing in H (as the RTI's slacks): U^-1 e_k's shortcut.
+    p.H.bottomLeftCorner(2, n - 2).setZero();
+    p.H.topRightCorner(n - 2, 2).setZero();
+    p.H(n - 1, n - 2) = p.H(n - 2, n - 1) = 0.0;
+    const MatrixXd U = reverse_cholesky_factor(p.H);
+    ASSERT_LE((U * U.transpose() - p.H).cwiseAbs().maxCoeff(), 1e-12) << seed;
+    for (WarmStart mode : {WarmStart::cold, WarmStart::previous, WarmStart::given}) {
+      DenseQpSettings st;
+      st.warm_start = mode;
+      DenseQp dense(n, m, st), factored(n, m, st);
+      Rng rng(900 + seed);
+      for (int step = 0; step < 4; ++step) {  // a drifting g: the warm starts have work to do
+        const std::string what = fmt::format("seed {} mode {} step {}", seed, to_string(mode), step);
+        if (mode == WarmStart::given && step == 1) {
+          ASSERT_EQ(dense.set_warm_start(dense.results().active_set), QpStatus::solved);
+          ASSERT_EQ(factored.set_warm_start(dense.results().active_set), QpStatus::solved);
+        }
+        ASSERT_EQ(dense.set_matrices(p.H, p.C), QpStatus::solved) << what;
+        ASSERT_EQ(factored.set_factored_hessian(with_lower_garbage(U), p.C), QpStatus::solved) << what;
+        const QpStatus expected = solve(dense, p);
+        ASSERT_EQ(solve(factored, p), expected) << what;
+        const DenseQpResults& a = dense.results();
+        const DenseQpResults& b = factored.results();
+        if (expected != QpStatus::solved) continue;
+        expect_kkt(p, b, what);
+        const double zs = std::max(1.0, a.z.lpNorm<Eigen::Infinity>());
+        EXPECT_LE((a.z - b.z).lpNorm<Eigen::Infinity>(), 1e-8 * zs) << what;
+        EXPECT_TRUE(a.active_set == b.active_set) << what;
+        EXPECT_NEAR(a.objective, b.objective, 1e-9 * (1.0 + std::abs(a.objective))) << what;
+        EXPECT_LE(b.dual_residual, 1e-8 * std::max(1.0, p.g.lpNorm<Eigen::Infinity>())) << what;
+        p.g += 0.3 * rng.normal_vec(n);
+      }
+    }
+  }
+}
+
+// The dual steps need J = U^-T Q from scratch (ensure_factor, invert_factor's upper branch):
+// a cold solve with many constraints to add, compared with the dense path.
+TEST_F(DenseQpTest, FactoredHessianColdSolvesNeedingManySteps) {
+  for (unsigned seed = 1; seed <= 12; ++seed) {
+    const int n = seed <= 10 ? 30 : 200, m = seed <= 10 ? 40 : 150;
+    const Qp p = random_qp(n, m, 700 + seed, 0.1, 0.05);
+    DenseQpSettings st;
+    st.warm_start = WarmStart::cold;
+    DenseQp dense(n, m, st), factored(n, m, st);
+    const QpStatus expected = prepare_and_solve(dense, p);
+    ASSERT_EQ(factored.set_factored_hessian(reverse_cholesky_factor(p.H), p.C), QpStatus::solved);
+    ASSERT_EQ(solve(factored, p), expected) << seed;
+    if (expected != QpStatus::solved) continue;
+    EXPECT_GT(factored.results().iterations, 3) << seed;
+    expect_kkt(p, factored.results(), fmt::format("seed {}", seed));
+    EXPECT_LE((dense.results().z - factored.results().z).lpNorm<Eigen::Infinity>(),
+              1e-8 * std::max(1.0, dense.results().z.lpNorm<Eigen::Infinity>()))
+        << seed;
+  }
+}
+
+// U = I + 1e-3 (superdiagonal): U^-1 holds (-1e-3)^(j-i), far below 1e-154 away from the
+// diagonal, so the Givens rotations that add bounds meet pairs whose squares underflow (they
+// made the RTI's z NaN at N = 40 before givens() fell back to hypot).
+TEST_F(DenseQpTest, FactoredHessianWithUnderflowingInverseEntries) {
+  const int n = 80;
+  MatrixXd U = MatrixXd::Identity(n, n);
+  for (int i = 0; i + 1 < n; ++i) U(i, i + 1) = 1e-3;
+  Qp p;
+  p.H = U * U.transpose();
+  p.C = MatrixXd::Zero(0, n);
+  p.cl = p.cu = VectorXd::Zero(0);
+  p.g = VectorXd::Constant(n, -3.0);
+  p.lb = VectorXd::Constant(n, -kInf);
+  p.ub = VectorXd::Constant(n, kInf);
+  for (int j = 0; j < n; j += 3) p.ub[j] = 1.0;  // active: the minimiser is near 3
+  DenseQpSettings st;
+  st.warm_start = WarmStart::cold;
+  DenseQp dense(n, 0, st), factored(n, 0, st);
+  ASSERT_EQ(prepare_and_solve(dense, p), QpStatus::solved);
+  ASSERT_EQ(factored.set_factored_hessian(U, p.C), QpStatus::solved);
+  ASSERT_EQ(solve(factored, p), QpStatus::solved);
+  ASSERT_TRUE(factored.results().z.allFinite());
+  EXPECT_GT(factored.results().active_set.cwiseAbs().sum(), 20);
+  EXPECT_LE((factored.results().z - dense.results().z).lpNorm<Eigen::Infinity>(), 1e-9);
+  expect_kkt(p, factored.results(), "underflowing U^-1");
+  expect_kkt(p, dense.results(), "underflowing U^-1, dense");
+}
+
+TEST_F(DenseQpTest, FactoredHessianRejectsBadInput) {
+  const Qp p = random_qp(6, 4, 19);
+  const MatrixXd U = reverse_cholesky_factor(p.H);
+  DenseQp qp(6, 4);
+  EXPECT_EQ(qp.set_factored_hessian(MatrixXd::Identity(5, 5), p.C), QpStatus::invalid_input);
+  EXPECT_EQ(qp.set_factored_hessian(U, MatrixXd::Zero(4, 5)), QpStatus::invalid_input);
+  MatrixXd bad = U;
+  bad(1, 4) = std::nan("");
+  EXPECT_EQ(qp.set_factored_hessian(bad, p.C), QpStatus::invalid_input);
+  bad = U;
+  bad(3, 3) = std::numeric_limits<double>::infinity();
+  EXPECT_EQ(qp.set_factored_hessian(bad, p.C), QpStatus::invalid_input);
+  MatrixXd badc = p.C;
+  badc(2, 0) = std::nan("");
+  EXPECT_EQ(qp.set_factored_hessian(U, badc), QpStatus::invalid_input);
+  EXPECT_EQ(solve(qp, p), QpStatus::invalid_input);  // the failed matrices are not used
+  bad = U;
+  bad(2, 2) = 0.0;  // singular
+  EXPECT_EQ(qp.set_factored_hessian(bad, p.C), QpStatus::not_convex);
+  EXPECT_EQ(solve(qp, p), QpStatus::not_convex);
+  bad(2, 2) = -U(2, 2);  // U U' is still H, but the factor is not the one with a positive diagonal
+  EXPECT_EQ(qp.set_factored_hessian(bad, p.C), QpStatus::not_convex);
+  bad(2, 2) = 1e-7 * U(2, 2);  // pivot 1e-14 of H's scale: below pivot_tolerance
+  EXPECT_EQ(qp.set_factored_hessian(bad, p.C), QpStatus::not_convex);
+  EXPECT_EQ(qp.set_factored_hessian(MatrixXd::Zero(6, 6), p.C), QpStatus::not_convex);
+  EXPECT_EQ(qp.set_factored_hessian(U, p.C), QpStatus::solved);
+  EXPECT_EQ(solve(qp, p), QpStatus::solved);
+  // set_matrices after the factored path uses H again.
+  EXPECT_EQ(qp.set_matrices(p.H, p.C), QpStatus::solved);
+  expect_kkt(p, qp.results(), "set_matrices after set_factored_hessian");
+}
+
 TEST_F(DenseQpTest, InvalidInputIsAStatusNotACrash) {
   const Qp p = random_qp(6, 4, 17);
   DenseQp qp(6, 4);
@@ -1161,8 +1299,9 @@ TEST_F(DenseQpTest, NoHeapAllocationInSetMatricesAndSolve) {
     const MatrixXd not_convex = -p.H;
     VectorXi given = VectorXi::Zero(n + m);
     given[0] = 1;
+    const MatrixXd U = reverse_cholesky_factor(p.H);
     DenseQp qp(n, m);  // allocates here, and only here
-    std::vector<QpStatus> st(14, QpStatus::invalid_input);
+    std::vector<QpStatus> st(17, QpStatus::invalid_input);
     {
       AllocationGuard guard;
       st[0] = qp.set_matrices(p.H, p.C);
@@ -1182,6 +1321,11 @@ TEST_F(DenseQpTest, NoHeapAllocationInSetMatricesAndSolve) {
       st[11] = solve(qp, infeasible);
       st[12] = qp.set_matrices(not_convex, p.C);
       st[13] = solve(qp, p);
+      st[14] = qp.set_factored_hessian(U, p.C);
+      st[15] = solve(qp, p);
+      qp.set_warm_start(WarmStart::cold);
+      st[16] = solve(qp, p);  // J = U^-T from scratch
+      qp.set_warm_start(WarmStart::previous);
       guard.release();
       EXPECT_EQ(guard.eigen_allocations(), 0) << "n=" << n << " m=" << m;
       EXPECT_EQ(dense_qp_test::new_calls.load(), 0) << "n=" << n << " m=" << m;
@@ -1193,6 +1337,7 @@ TEST_F(DenseQpTest, NoHeapAllocationInSetMatricesAndSolve) {
     EXPECT_EQ(st[11], m >= 2 ? QpStatus::primal_infeasible : QpStatus::solved);
     EXPECT_EQ(st[12], QpStatus::not_convex);
     EXPECT_EQ(st[13], QpStatus::not_convex);
+    for (std::size_t k = 14; k <= 16; ++k) EXPECT_EQ(st[k], QpStatus::solved) << "call " << k;
   }
 }
 

@@ -6,8 +6,9 @@
 //   min 1/2 z'Hz + g'z   s.t.   lb <= z <= ub,   cl <= C z <= cu
 //
 // Settings / model / workspace / results as in ProxSuite's dense solver: everything is sized in
-// the constructor; set_matrices() (the RTI "preparation") and solve() (the "feedback") then run
-// without touching the heap. The constructor's n and m are a capacity: set_dimensions() lets the
+// the constructor; set_matrices() (the RTI "preparation"; or set_factored_hessian() with a
+// factor U U' = H instead of H, as a Riccati recursion gives it) and solve() (the "feedback")
+// then run without touching the heap. The constructor's n and m are a capacity: set_dimensions() lets the
 // following problems use only the leading n' <= n variables and m' <= m rows, at the cost of
 // that smaller problem (the RTI passes the slacks and rows in use).
 
@@ -211,6 +212,30 @@ class DenseQp {
     return status;
   }
 
+  /// Preparation with H given by a factor instead of as a matrix: H = U U' with U upper
+  /// triangular (only U's upper triangle and diagonal are read). That is the factor a backward
+  /// Riccati recursion gives a condensed optimal-control Hessian (Condenser::form_factor) in
+  /// O(N^2) instead of the O(N^3) Cholesky of set_matrices(); the solve is otherwise the same
+  /// method (docs/qp.md). U is checked finite, and for U(j,j) > 0 with U(j,j)^2 above
+  /// pivot_tolerance x max diag(H) (not_convex otherwise: the pivot test of set_matrices()'s
+  /// Cholesky, in the reverse order); that U is a factor of the H meant is the caller's part.
+  /// Same storage rule as set_matrices().
+  QpStatus set_factored_hessian(const MatRef& U, const MatRef& C) {
+    const auto t0 = std::chrono::steady_clock::now();
+    const QpStatus status = load_factor(U, C);
+    matrix_status_ = status;
+    if (status == QpStatus::solved) {
+      switch (settings_.warm_start) {
+        case WarmStart::cold: clear_active(); break;
+        case WarmStart::previous: refactor_current(); break;
+        case WarmStart::given: factor_given(); break;
+      }
+      if (!factored_) prepare_listed_normals();
+    }
+    results_.setup_time_us = elapsed_us(t0);
+    return status;
+  }
+
   /// Feedback: solves with the stored matrices (vectors of the active dimensions). Bounds with |value| >= kInf are absent; a
   /// present lb > ub or cl > cu gives primal_infeasible, a NaN anywhere or an infinite g
   /// invalid_input. The outcome is in results().
@@ -303,6 +328,7 @@ class DenseQp {
 
   // ---- model ----
   QpStatus load_matrices(const MatRef& H, const MatRef& C, HessianTriangle part) {
+    upper_factor_ = false;
     if (H.rows() != n_ || H.cols() != n_ || C.rows() != m_ || C.cols() != n_)
       return QpStatus::invalid_input;
     // Finiteness by x * 0 (NaN exactly for inf and NaN), summed.
@@ -344,6 +370,12 @@ class DenseQp {
 
   // After H_ holds the checked, symmetric H: C (checked finite by the caller), row scales, L.
   QpStatus load_constraints_and_factor(const MatRef& C) {
+    load_constraints(C);
+    if (!cholesky()) return QpStatus::not_convex;
+    return QpStatus::solved;
+  }
+
+  void load_constraints(const MatRef& C) {
     Ctm() = C.transpose();
     for (int i = 0; i < m_; ++i) {
       const double norm = Ctm().col(i).norm();
@@ -352,7 +384,32 @@ class DenseQp {
     j0_valid_ = false;  // built on demand (ensure_factor): most warm-started solves never need it
     factored_ = false;
     listed_ready_ = false;
-    if (!cholesky()) return QpStatus::not_convex;
+  }
+
+  // set_factored_hessian(): U's upper triangle into L_'s (checked as copied), C, the pivot test.
+  QpStatus load_factor(const MatRef& U, const MatRef& C) {
+    upper_factor_ = true;
+    if (U.rows() != n_ || U.cols() != n_ || C.rows() != m_ || C.cols() != n_)
+      return QpStatus::invalid_input;
+    if (C.rows() > 0 && std::isnan((C.array() * 0.0).sum())) return QpStatus::invalid_input;
+    auto F = Lm();
+    // Copied and checked by columns (contiguous); diag(H)_i = |row i of U|^2 summed alike.
+    auto diag = hz_.head(n_);
+    diag.setZero();
+    double poison = 0.0;
+    for (int j = 0; j < n_; ++j) {
+      auto col = F.col(j).head(j + 1);
+      col = U.col(j).head(j + 1);
+      poison += (col.array() * 0.0).sum();
+      diag.head(j + 1) += col.cwiseAbs2();
+    }
+    if (std::isnan(poison)) return QpStatus::invalid_input;
+    load_constraints(C);
+    const double dmax = diag.maxCoeff();
+    if (!(dmax > 0.0)) return QpStatus::not_convex;
+    const double tol = settings_.pivot_tolerance * dmax;
+    for (int j = 0; j < n_; ++j)
+      if (!(F(j, j) > 0.0 && F(j, j) * F(j, j) > tol)) return QpStatus::not_convex;
     return QpStatus::solved;
   }
 
@@ -360,9 +417,25 @@ class DenseQp {
   // afterwards) one column at a time from the last: with L = [l 0; c L2],
   // X(k+1:, k) = -L2^-1 c / l, and L2^-1 is the trailing block already built (one
   // triangular matrix-vector product per column instead of n triangular solves).
+  // With an upper factor U (set_factored_hessian), X = U^-1 (upper) from the first column:
+  // with U = [U1 c; 0 u], X(:k, k) = -U1^-1 c / u.
   void invert_factor() {
     auto X = Jm();
     auto L = Lm();
+    if (upper_factor_) {
+      for (int k = 0; k < n_; ++k) {
+        const double inv = 1.0 / L(k, k);
+        X.col(k).tail(n_ - k - 1).setZero();
+        X(k, k) = inv;
+        if (k > 0) {
+          auto col = X.col(k).head(k);
+          col.noalias() = X.topLeftCorner(k, k).template triangularView<Eigen::Upper>() * L.col(k).head(k);
+          col *= -inv;
+        }
+      }
+      J0m() = X.transpose();
+      return;
+    }
     for (int k = n_ - 1; k >= 0; --k) {
       const double inv = 1.0 / L(k, k);
       const int t = n_ - k - 1;
@@ -393,6 +466,22 @@ class DenseQp {
       col.tail(n_ - j - 1) /= col[0];
     }
     return true;
+  }
+
+  // v <- F^-1 v and v <- F^-T v for the factor F of H = F F' (L, or U after set_factored_hessian).
+  template <class V>
+  void solve_factor(V&& v) {
+    if (upper_factor_)
+      Lm().template triangularView<Eigen::Upper>().solveInPlace(v);
+    else
+      Lm().template triangularView<Eigen::Lower>().solveInPlace(v);
+  }
+  template <class V>
+  void solve_factor_transposed(V&& v) {
+    if (upper_factor_)
+      Lm().transpose().template triangularView<Eigen::Lower>().solveInPlace(v);
+    else
+      Lm().transpose().template triangularView<Eigen::Upper>().solveInPlace(v);
   }
 
   QpStatus load_vectors(const VecRef& g, const VecRef& lb, const VecRef& ub, const VecRef& cl,
@@ -445,8 +534,19 @@ class DenseQp {
     return free_sq > tol * tol * d_.head(n_).squaredNorm();
   }
 
+  // (b != 0.) Where a^2 + b^2 is subnormal or overflows, i.e. a and b both below about
+  // 1e-145 or one above 1e145 (the inverse of a well-conditioned banded factor has entries
+  // decaying far below that: J = L^-T Q for H tridiagonal, say), it is scaled first: otherwise
+  // h loses digits (or is 0: c and s NaN) and the rotation is not orthogonal.
   static void givens(double a, double b, double& c, double& s, double& h) {
-    h = std::sqrt(a * a + b * b);
+    const double h2 = a * a + b * b;
+    if (h2 > 1e-290 && h2 < 1e290) {
+      h = std::sqrt(h2);
+    } else {
+      const double m = std::max(std::abs(a), std::abs(b));
+      const double ar = a / m, br = b / m;
+      h = m * std::sqrt(ar * ar + br * br);
+    }
     c = a / h;
     s = b / h;
   }
@@ -575,10 +675,9 @@ class DenseQp {
     if (!listed_ready_) prepare_listed_normals();
     if (!listed_independent_) return false;
     const int q = q_;
-    const auto L = Lm();
     auto y = w_.head(n_);
     y = g_.head(n_);
-    L.template triangularView<Eigen::Lower>().solveInPlace(y);
+    solve_factor(y);
     const auto V = J_.topLeftCorner(n_, q);
     const auto W = R_.topLeftCorner(q, q);
     for (int j = 0; j < q; ++j) u_[j] = rhs(act_idx_[j], act_side_[j]) + V.col(j).dot(y);
@@ -596,7 +695,7 @@ class DenseQp {
     } else {
       z = -y;
     }
-    L.transpose().template triangularView<Eigen::Upper>().solveInPlace(z);
+    solve_factor_transposed(z);
     clamp_multipliers();
     int p = -1;
     int side = 0;
@@ -618,14 +717,21 @@ class DenseQp {
       const int k = act_idx_[j];
       const double sign = act_side_[j] < 0 ? 1.0 : -1.0;  // n_k = -side a_k
       if (k < n_) {
-        // L^-1 e_k is zero above k: solve with the trailing block only (the RTI's bounds are
-        // mostly the slacks, the last variables).
         v.setZero();
         v[k] = sign;
-        L.bottomRightCorner(n_ - k, n_ - k).template triangularView<Eigen::Lower>().solveInPlace(v.tail(n_ - k));
+        if (!upper_factor_) {
+          // L^-1 e_k is zero above k: solve with the trailing block only (the RTI's bounds are
+          // mostly the slacks, the last variables).
+          L.bottomRightCorner(n_ - k, n_ - k).template triangularView<Eigen::Lower>().solveInPlace(v.tail(n_ - k));
+        } else if (L.col(k).head(k).isZero(0.0)) {
+          v[k] /= L(k, k);  // U^-1 e_k = e_k / U(k,k) (a slack: nothing couples it to earlier variables)
+        } else {
+          // U^-1 e_k is zero below k.
+          L.topLeftCorner(k + 1, k + 1).template triangularView<Eigen::Upper>().solveInPlace(v.head(k + 1));
+        }
       } else {
         v = sign * Ctm().col(k - n_);
-        L.template triangularView<Eigen::Lower>().solveInPlace(v);
+        solve_factor(v);
       }
     }
     auto W = R_.topLeftCorner(q, q);
@@ -833,7 +939,13 @@ class DenseQp {
     res.y_bound.setZero();
     res.y_row.setZero();
     res.active_set.setZero();
-    hz.noalias() = Hm() * z;
+    if (upper_factor_) {  // H z = U (U' z)
+      auto t = v_.head(n_);
+      t.noalias() = Lm().transpose().template triangularView<Eigen::Lower>() * z;
+      hz.noalias() = Lm().template triangularView<Eigen::Upper>() * t;
+    } else {
+      hz.noalias() = Hm() * z;
+    }
     res.objective = 0.5 * z.dot(hz) + g_.head(n_).dot(z);
     hz += g_.head(n_);  // from here on: the stationarity residual
     for (int j = 0; j < q_; ++j) {
@@ -869,6 +981,7 @@ class DenseQp {
   QpStatus matrix_status_ = QpStatus::invalid_input;  // of the last set_matrices()
   bool factor_is_given_ = true;  // the working set is exactly the factorised given set
   bool j0_valid_ = false;        // J0 = L^-T is built for the current matrices
+  bool upper_factor_ = false;    // L_ holds U with H = U U' (set_factored_hessian), not L; H_ unused
   bool factored_ = false;        // J and R are those of the listed working set
   bool listed_ready_ = false;    // V and chol(V'V) of the listed set are in J_ and R_
   bool listed_independent_ = false;  // ... and the listed normals passed the independence test
@@ -883,8 +996,8 @@ class DenseQp {
   Eigen::VectorXd hi_;  // ub then cu, absent sides +inf
 
   // workspace
-  Eigen::MatrixXd L_;   // Cholesky factor of H (lower)
-  Eigen::MatrixXd J0_;  // L^-T
+  Eigen::MatrixXd L_;   // factor of H: Cholesky L (lower, H = L L'), or U (upper, H = U U')
+  Eigen::MatrixXd J0_;  // L^-T (U^-T)
   Eigen::MatrixXd J_;   // L^-T Q; its first q columns span the active normals
   Eigen::MatrixXd R_;   // J1' N = R, upper triangular q x q
   Eigen::VectorXd z_, u_, d_, r_, w_, v_, step_, hz_, cz_;
