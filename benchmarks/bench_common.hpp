@@ -40,6 +40,7 @@ inline void eigen_heap_allocation() { ++g_eigen_heap; }
 #include <optional>
 #include <stdexcept>
 #include <string>
+#include <tuple>
 #include <utility>
 #include <vector>
 
@@ -205,9 +206,10 @@ inline PaperOcp make_problem(int N, int obstacles) {
   return ocp;
 }
 
-inline RtiSettings rti_settings() {
+inline RtiSettings rti_settings(QpFactorization factorization = QpFactorization::riccati) {
   RtiSettings rs;
   rs.control_period = 0.01;  // 100 Hz, one RTI per step, as in the quick start
+  rs.qp_factorization = factorization;
   return rs;
 }
 
@@ -224,18 +226,20 @@ struct Flight {
   std::vector<Eigen::VectorXi> active_sets;  ///< the QP's active set after each feedback
   int non_solved = 0;
   double miss = 0.0;  ///< final distance to the goal [m]
+  QpFactorization factorization = QpFactorization::riccati;  ///< of the solver that flew it
 
   /// A new solver as the flight started it: reset at the start and prepared, so that every
   /// step is one feedback + one prepare. (RtiSolver is not copyable; this allocates.)
   void prime(std::optional<Solver>& s) const {
-    s.emplace(ocp, rti_settings());
+    s.emplace(ocp, rti_settings(factorization));
     s->reset(start_state());
     s->prepare();
   }
 };
 
-inline Flight record_flight(int N, int obstacles, int steps = kFlightSteps) {
-  Flight f{make_problem(N, obstacles), {}, {}, {}, {}, 0, 0.0};
+inline Flight record_flight(int N, int obstacles, int steps = kFlightSteps,
+                            QpFactorization factorization = QpFactorization::riccati) {
+  Flight f{make_problem(N, obstacles), {}, {}, {}, {}, 0, 0.0, factorization};
   std::optional<Solver> s;
   f.prime(s);
   M::State x = start_state();
@@ -256,11 +260,13 @@ inline Flight record_flight(int N, int obstacles, int steps = kFlightSteps) {
   return f;
 }
 
-/// Flights are recorded once per (N, obstacles) and kept for the process.
-inline const Flight& flight(int N, int obstacles) {
-  static std::map<std::pair<int, int>, Flight> cache;
-  auto it = cache.find({N, obstacles});
-  if (it == cache.end()) it = cache.emplace(std::pair{N, obstacles}, record_flight(N, obstacles)).first;
+/// Flights are recorded once per (N, obstacles, factorisation) and kept for the process (the
+/// replay checks every command bitwise, so each factorisation flies its own).
+inline const Flight& flight(int N, int obstacles, QpFactorization factorization = QpFactorization::riccati) {
+  static std::map<std::tuple<int, int, QpFactorization>, Flight> cache;
+  const std::tuple key{N, obstacles, factorization};
+  auto it = cache.find(key);
+  if (it == cache.end()) it = cache.emplace(key, record_flight(N, obstacles, kFlightSteps, factorization)).first;
   return it->second;
 }
 

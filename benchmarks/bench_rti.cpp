@@ -14,11 +14,11 @@ using namespace sightline_bench;
 /// (kStep) or the feedback call alone (kFeedback); the other phases are counters.
 enum class Timed { step, feedback };
 
-template <Timed kTimed>
+template <Timed kTimed, QpFactorization kFactorization = QpFactorization::riccati>
 void BM_Rti(benchmark::State& st) {
   const int N = static_cast<int>(st.range(0));
   const int obstacles = static_cast<int>(st.range(1));
-  const Flight& f = flight(N, obstacles);
+  const Flight& f = flight(N, obstacles, kFactorization);
   std::optional<Solver> solver;
   f.prime(solver);
   Samples step(st), fb(st), prep(st), lin(st), cond(st), qp(st), expand(st);
@@ -92,6 +92,13 @@ void register_rti() {
       }
       b->Iterations(passes(N) * kFlightSteps)->UseManualTime()->Unit(benchmark::kMicrosecond);
     }
+  }
+  // The same steps with the condensed H formed and factorised densely (RtiSettings::
+  // qp_factorization = dense, the only path before the Riccati factorisation), to compare.
+  for (int N : {10, 80}) {
+    auto* b = benchmark::RegisterBenchmark("RtiStepDenseCholesky", BM_Rti<Timed::step, QpFactorization::dense>);
+    b->ArgNames({"N", "obstacles"})->Args({N, 3});
+    b->Iterations(passes(N) * kFlightSteps)->UseManualTime()->Unit(benchmark::kMicrosecond);
   }
 }
 

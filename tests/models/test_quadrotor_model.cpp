@@ -385,6 +385,78 @@ TEST(Condenser, CondensedQpMatchesItsDefinition) {
   }
 }
 
+// The Riccati factor (form_factor) against the H that condense() forms: U U' = H with U upper
+// triangular, on the structured and the dense path, with a slack in use, one not in use and the
+// Levenberg-Marquardt term; forming only the factor gives the same U and leaves H alone.
+template <int NX, int NU, int NS>
+void expect_factor_of_hessian(Condenser<NX, NU, NS>& c, const std::vector<Vector<NU>>& u, const std::string& what) {
+  c.form_hessian = true;
+  c.form_factor = true;
+  c.condense(u);
+  ASSERT_TRUE(c.factor_ok()) << what;
+  const Eigen::MatrixXd U = c.U;
+  EXPECT_TRUE(U.template triangularView<Eigen::StrictlyLower>().toDenseMatrix().isZero(0.0)) << what;
+  const double scale = std::max(1.0, c.H.cwiseAbs().maxCoeff());
+  EXPECT_LE((U * U.transpose() - c.H).cwiseAbs().maxCoeff(), 1e-12 * scale) << what;
+  EXPECT_GT(U.diagonal().minCoeff(), 0.0) << what;
+  const Eigen::MatrixXd H = c.H;
+  c.H.setConstant(3.0);
+  c.form_hessian = false;
+  c.condense(u);
+  EXPECT_EQ(c.U, U) << what << ": factor only";
+  EXPECT_TRUE((c.H.array() == 3.0).all()) << what << ": H formed although form_hessian is off";
+  c.H = H;
+  c.form_hessian = true;
+  c.form_factor = false;
+}
+
+TEST(Condenser, RiccatiFactorTimesItsTransposeIsTheHessian) {
+  std::mt19937 rng(11);
+  for (int N : {1, 2, 5, 10, 40}) {
+    for (int kind = 0; kind < 3; ++kind) {
+      CondenserCase<9, 4, 3> c(N);
+      c.fill(rng, N, kind != 2, kind == 0);
+      for (auto* cd : {&c.structured, &c.dense}) {
+        cd->slack_used[1] = false;
+        cd->slack_l2[2] = 0.7;
+      }
+      const std::string what = fmt::format("N={} kind={}", N, kind);
+      expect_factor_of_hessian(c.structured, c.u, what + " structured");
+      expect_factor_of_hessian(c.dense, c.u, what + " dense");
+      const double scale = std::max(1.0, c.dense.U.cwiseAbs().maxCoeff());
+      EXPECT_LE((c.structured.U - c.dense.U).cwiseAbs().maxCoeff(), 1e-12 * scale) << what;
+    }
+    CondenserCase<5, 2, 1> small(N);
+    small.fill(rng, N, false, false);
+    expect_factor_of_hessian(small.structured, small.u, fmt::format("NX=5, N={}", N));
+  }
+}
+
+// A stage whose reduced Hessian R + B' Pr B is not positive definite: factor_ok() is false and
+// the diagonal shows it (0, so that DenseQp says not_convex; NaN for NaN data: invalid_input).
+TEST(Condenser, RiccatiFactorFlagsANonConvexOrNonFiniteStage) {
+  std::mt19937 rng(12);
+  const int N = 5;
+  for (bool nan : {false, true}) {
+    CondenserCase<9, 4, 3> c(N);
+    c.fill(rng, N, true, true);
+    c.structured.form_factor = true;
+    c.structured.condense(c.u);
+    ASSERT_TRUE(c.structured.factor_ok());
+    if (nan)
+      c.structured.quad[2].R(1, 1) = std::numeric_limits<double>::quiet_NaN();
+    else
+      c.structured.quad[2].R -= 1e6 * Matrix<4, 4>::Identity();
+    c.structured.condense(c.u);
+    EXPECT_FALSE(c.structured.factor_ok()) << nan;
+    const Eigen::VectorXd d = c.structured.U.diagonal().segment(8, 4);
+    if (nan)
+      EXPECT_TRUE(d.array().isNaN().any()) << d.transpose();
+    else
+      EXPECT_TRUE((d.array() == 0.0).any()) << d.transpose();
+  }
+}
+
 // A condenser reused with fewer path rows (and no rate rows) clears what the last call left:
 // the same output as a fresh one, bit for bit.
 TEST(Condenser, ReuseWithFewerRowsEqualsAFreshCondenser) {

@@ -337,6 +337,47 @@ std::vector<Input> fly(Solver& rti, M::State x, int steps, long* allocations = n
   return commands;
 }
 
+// The default Riccati factorisation of the condensed Hessian and its dense Cholesky are the same
+// method to rounding: the same commands along a closed-loop flight past obstacles (on the
+// first solver's states, so that rounding cannot make the flights drift apart), the same QP
+// work, and the same full solves.
+TEST(RtiSolver, RiccatiAndDenseFactorisationsGiveTheSameSteps) {
+  EXPECT_EQ(RtiSettings{}.qp_factorization, QpFactorization::riccati);
+  EXPECT_EQ(to_string(QpFactorization::dense), "dense");
+  for (unsigned seed : {3u, 11u}) {
+    const Instance in = random_instance(seed, 3);
+    RtiSettings dense_settings;
+    dense_settings.qp_factorization = QpFactorization::dense;
+    Solver riccati(in.ocp), dense(in.ocp, dense_settings);
+    M::State x = in.x0;
+    const Rk4<M> plant;
+    int qp_iterations = 0;
+    for (int i = 0; i < 300; ++i) {
+      const auto& a = riccati.feedback(x);
+      const auto& b = dense.feedback(x);
+      ASSERT_EQ(a.status, b.status) << seed << " step " << i;
+      EXPECT_LE((a.command - b.command).cwiseAbs().maxCoeff(), 1e-8) << seed << " step " << i;
+      EXPECT_EQ(a.qp_iterations, b.qp_iterations) << seed << " step " << i;
+      qp_iterations += a.qp_iterations;
+      riccati.prepare();
+      dense.prepare();
+      plant.integrate(M(), x, a.command, 0.01, x);
+    }
+    EXPECT_GT(qp_iterations, 0) << seed << ": no active-set change: the comparison is weak";
+    RtiSettings tight;
+    tight.tolerance = 1e-8;
+    Solver full_riccati(in.ocp, tight);
+    tight.qp_factorization = QpFactorization::dense;
+    Solver full_dense(in.ocp, tight);
+    const auto& a = full_riccati.solve(in.x0);
+    const auto& b = full_dense.solve(in.x0);
+    ASSERT_EQ(a.status, SolverStatus::solved) << seed;
+    ASSERT_EQ(b.status, SolverStatus::solved) << seed;
+    EXPECT_NEAR(a.sqp_iterations, b.sqp_iterations, 1) << seed;
+    EXPECT_NEAR(a.objective, b.objective, 1e-10 * std::abs(b.objective)) << seed;
+  }
+}
+
 TEST(RtiSolver, ClosedLoopReachesTheGoalAroundObstacles) {
   Instance in = random_instance(11, 1);
   Solver rti(in.ocp);

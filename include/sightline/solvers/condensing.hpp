@@ -21,6 +21,15 @@
 //    and v when swept): their products with G_kj and Phi_k use only those leading columns.
 // The results agree with the dense path to rounding (the sums are formed in another order);
 // tests/models/test_quadrotor_model.cpp compares the two.
+//
+// Factor (form_factor): H = U U' with U upper triangular, without forming H, by the backward
+// Riccati recursion (the Cholesky factorisation of H in reverse variable order: eliminating
+// the last inputs first is minimising over them, docs/qp.md):
+//   Pr_N = Q_N,  R_k + B_k' Pr_{k+1} B_k = Ur_k Ur_k' (Ur_k upper),  L_k = S_k + B_k' Pr_{k+1} A_k,
+//   W_k = Ur_k^-1 L_k,  Pr_k = Q_k + A_k' Pr_{k+1} A_k - W_k' W_k,
+//   U_kk = Ur_k,  U_jk = G_kj' W_k' (j < k),
+// O(N) recursion plus one 4x9x4 product per block, where the dense Cholesky of H is O(N^3)
+// (323 x 323 at N = 80: docs/performance.md). DenseQp::set_factored_hessian takes U.
 
 #include <array>
 #include <cmath>
@@ -61,6 +70,8 @@ class Condenser {
     kin_.assign(N, 0);
     phi_kin_.assign(N + 1, 0);
     H.setZero(n_, n_);
+    U.setZero(n_, n_);
+    Wr_.resize(N);
     g0.setZero(n_);
     F.setZero(n_, NX);
     C.setZero(m_, n_);
@@ -97,6 +108,10 @@ class Condenser {
   /// Use the structure of A_k, P_k and the path rows where it is present (see the top of the
   /// file); false: dense products throughout (the reference the tests compare with).
   bool exploit_structure = true;
+  /// What condense() builds of the Hessian: H itself (form_hessian) and/or its factor U
+  /// (form_factor; see the top of the file). What is not formed keeps its last contents.
+  bool form_hessian = true;
+  bool form_factor = false;
 
   // ---- outputs: the dense QP  min 1/2 z'Hz + g'z, cl <= C z <= cu, with
   //      g = g0 + F dx0, cl = cl0 - E dx0, cu = cu0 - E dx0, on the leading
@@ -105,6 +120,12 @@ class Condenser {
   //      F and C zero, of the row bounds -inf/inf.
   Eigen::MatrixXd H, F, C, E;
   Eigen::VectorXd g0, cl0, cu0;
+  /// form_factor: H = U U', U upper triangular (zero below the diagonal). Where R_k + B_k'
+  /// Pr_{k+1} B_k is not positive definite U's diagonal there is 0 (NaN for non-finite data)
+  /// and the recursion stops: factor_ok() is false and DenseQp reports not_convex
+  /// (invalid_input) as for H.
+  Eigen::MatrixXd U;
+  [[nodiscard]] bool factor_ok() const noexcept { return factor_ok_; }
 
   /// Builds H, g0, F, C, cl0, cu0, E from the inputs above; `u` are the current inputs (for
   /// the rate rows). Allocation-free.
@@ -134,22 +155,26 @@ class Condenser {
           // P_k = Q_k + A_k' (P A_k) on its upper blocks.
           Bt_ = B[k].transpose();
           BtP_.noalias() = Bt_.lazyProduct(P_);
-          Hb_ = quad[k].R;
-          Hb_.noalias() += BtP_.lazyProduct(B[k]);
-          H.block<NU, NU>(NU * k, NU * k) = 0.5 * (Hb_ + Hb_.transpose());
+          if (form_hessian) {
+            Hb_ = quad[k].R;
+            Hb_.noalias() += BtP_.lazyProduct(B[k]);
+            H.block<NU, NU>(NU * k, NU * k) = 0.5 * (Hb_ + Hb_.transpose());
+          }
           times_a(BtP_, A[k], M_[k]);
           M_[k] += quad[k].S;
           if (k > 0) {
             times_a(P_, A[k], PA_);
-            cost_to_go_kinematic(A[k], quad[k].Q);
+            cost_to_go_kinematic(A[k], quad[k].Q, PA_, P_);
           }
           continue;
         }
       }
-      PB_.noalias() = P_.lazyProduct(B[k]);
-      Hb_ = quad[k].R;
-      Hb_.noalias() += B[k].transpose().lazyProduct(PB_);
-      H.block<NU, NU>(NU * k, NU * k) = 0.5 * (Hb_ + Hb_.transpose());
+      if (form_hessian) {
+        PB_.noalias() = P_.lazyProduct(B[k]);
+        Hb_ = quad[k].R;
+        Hb_.noalias() += B[k].transpose().lazyProduct(PB_);
+        H.block<NU, NU>(NU * k, NU * k) = 0.5 * (Hb_ + Hb_.transpose());
+      }
       PA_.noalias() = P_.lazyProduct(A[k]);
       M_[k] = quad[k].S;
       M_[k].noalias() += B[k].transpose().lazyProduct(PA_);
@@ -158,14 +183,17 @@ class Condenser {
         P_.noalias() += A[k].transpose().lazyProduct(PA_);
       }
     }
-    for (int k = 1; k < N; ++k) {
-      for (int j = 0; j < k; ++j) {
-        Hb_.noalias() = M_[k].lazyProduct(Gt(k, j).transpose());
-        H.block<NU, NU>(NU * k, NU * j) = Hb_;
-        H.block<NU, NU>(NU * j, NU * k) = Hb_.transpose();
+    if (form_hessian) {
+      for (int k = 1; k < N; ++k) {
+        for (int j = 0; j < k; ++j) {
+          Hb_.noalias() = M_[k].lazyProduct(Gt(k, j).transpose());
+          H.block<NU, NU>(NU * k, NU * j) = Hb_;
+          H.block<NU, NU>(NU * j, NU * k) = Hb_.transpose();
+        }
       }
+      for (int i = 0; i < nU_; ++i) H(i, i) += levenberg_marquardt;
     }
-    for (int i = 0; i < nU_; ++i) H(i, i) += levenberg_marquardt;
+    if (form_factor) factor_hessian();
     // Gradient and its x0 part: nu_k = Q_k c_k + q_k + A_k' nu_{k+1} with c_k = abar_k (+ Phi_k dx0).
     lam_[N].noalias() = quad[N].Q * abar_[N];
     lam_[N] += quad[N].q;
@@ -189,16 +217,24 @@ class Condenser {
     // Slacks in use, compacted after the inputs: 1/2 (2 rho2) s^2 + rho1 s.
     n_active_ = nU_;
     for (int s = 0; s < NS; ++s) slack_col_[s] = slack_used[s] ? n_active_++ - nU_ : -1;
-    H.bottomRows<NS>().setZero();
-    H.rightCols<NS>().setZero();
+    if (form_hessian) {
+      H.bottomRows<NS>().setZero();
+      H.rightCols<NS>().setZero();
+    }
     g0.tail<NS>().setZero();
+    // U's slack block is diagonal (its other entries stay zero from the constructor on).
+    if (form_factor)
+      for (int c = nU_; c < n_; ++c) U(c, c) = 1.0;
     for (int s = 0; s < NS; ++s) {
       if (slack_col_[s] < 0) continue;
       const int c = nU_ + slack_col_[s];
-      H(c, c) = 2.0 * slack_l2[s];
+      const double h = 2.0 * slack_l2[s];
+      if (form_hessian) H(c, c) = h;
+      if (form_factor) U(c, c) = h > 0.0 ? std::sqrt(h) : (std::isnan(h) ? h : 0.0);
       g0[c] = slack_l1[s];
     }
-    for (int c = n_active_; c < n_; ++c) H(c, c) = 1.0;
+    if (form_hessian)
+      for (int c = n_active_; c < n_; ++c) H(c, c) = 1.0;
     F.bottomRows<NS>().setZero();
     // Path rows: lower - g - J abar_k <= J G_k U (+- s) <= upper - g - J abar_k, E = J Phi_k.
     // Every row written below is written in full; rows [m_used_, dirty_rows_) of the last
@@ -370,27 +406,107 @@ class Condenser {
     }
   }
 
-  /// P_ = Q + A' PA_ for a kinematic Ak, on the upper blocks of the 3 x 3 block partition; the
-  /// lower ones are their transposes (P is symmetric).
-  void cost_to_go_kinematic(const StateMat& Ak, const StateMat& Q) {
+  /// out = Q + A' T with T = P A for a kinematic Ak and a symmetric P, on the upper blocks of
+  /// the 3 x 3 block partition; the lower ones are their transposes (out is symmetric).
+  static void cost_to_go_kinematic(const StateMat& Ak, const StateMat& Q, const StateMat& T, StateMat& out) {
     if constexpr (kMaybeKinematic) {
       const auto a = Ak.template block<3, 3>(0, 3).diagonal().asDiagonal();
-      const StateMat& T = PA_;  // rows p of A' T are those of T
-      P_.template topRows<3>() = Q.template topRows<3>() + T.template topRows<3>();
+      // rows p of A' T are those of T
+      out.template topRows<3>() = Q.template topRows<3>() + T.template topRows<3>();
       // rows v: diag(a) T_p + T_v, on the blocks vv and vo
-      P_.template block<3, NX - 3>(3, 3) = Q.template block<3, NX - 3>(3, 3) + T.template block<3, NX - 3>(3, 3);
-      P_.template block<3, NX - 3>(3, 3) += a * T.template block<3, NX - 3>(0, 3);
+      out.template block<3, NX - 3>(3, 3) = Q.template block<3, NX - 3>(3, 3) + T.template block<3, NX - 3>(3, 3);
+      out.template block<3, NX - 3>(3, 3) += a * T.template block<3, NX - 3>(0, 3);
       // block oo: X' T_po + Y' T_vo + Z' T_oo
-      auto Poo = P_.template block<kO, kO>(6, 6);
+      auto Poo = out.template block<kO, kO>(6, 6);
       Poo = Q.template block<kO, kO>(6, 6);
       Poo.noalias() += Ak.template block<6, kO>(0, 6).transpose().lazyProduct(T.template block<6, kO>(0, 6));
       Poo.noalias() += Ak.template block<kO, kO>(6, 6).transpose().lazyProduct(T.template block<kO, kO>(6, 6));
-      P_.template block<3, 3>(3, 0) = P_.template block<3, 3>(0, 3).transpose();
-      P_.template block<kO, 6>(6, 0) = P_.template block<6, kO>(0, 6).transpose();
+      out.template block<3, 3>(3, 0) = out.template block<3, 3>(0, 3).transpose();
+      out.template block<kO, 6>(6, 0) = out.template block<6, kO>(0, 6).transpose();
     } else {
       (void)Ak;
       (void)Q;
+      (void)T;
+      (void)out;
     }
+  }
+
+  /// Re = Ur Ur' with Ur upper triangular (the Cholesky factorisation from the last pivot);
+  /// false, with the pivot as Ur's diagonal entry (0, or NaN), where Re is not positive definite.
+  static bool reverse_cholesky(const Matrix<NU, NU>& Re, Matrix<NU, NU>& Ur) {
+    Ur.setZero();
+    for (int j = NU - 1; j >= 0; --j) {
+      const double piv = Re(j, j) - Ur.row(j).tail(NU - 1 - j).squaredNorm();
+      if (!(piv > 0.0)) {
+        Ur(j, j) = std::isnan(piv) ? piv : 0.0;
+        return false;
+      }
+      const double ujj = std::sqrt(piv);
+      Ur(j, j) = ujj;
+      for (int i = 0; i < j; ++i)
+        Ur(i, j) = (Re(i, j) - Ur.row(i).tail(NU - 1 - j).dot(Ur.row(j).tail(NU - 1 - j))) / ujj;
+    }
+    return true;
+  }
+
+  /// X = U^-1 for an upper triangular U with a non-zero diagonal (X upper triangular).
+  static void invert_upper(const Matrix<NU, NU>& U, Matrix<NU, NU>& X) {
+    X.setZero();
+    for (int j = 0; j < NU; ++j) {
+      X(j, j) = 1.0 / U(j, j);
+      for (int i = j - 1; i >= 0; --i) {
+        double sum = 0.0;
+        for (int l = i + 1; l <= j; ++l) sum += U(i, l) * X(l, j);
+        X(i, j) = -sum / U(i, i);
+      }
+    }
+  }
+
+  /// U from the Riccati recursion (top of the file); uses Gt and the scratch of condense().
+  void factor_hessian() {
+    const int N = N_;
+    factor_ok_ = true;
+    Pr_ = quad[N].Q;
+    for (int k = N - 1; k >= 0; --k) {
+      bool kin = false;
+      if constexpr (kMaybeKinematic) kin = kin_[k] != 0;
+      if (kin) {  // as in condense(): B'Pr, then times_a for L_k and for Pr A
+        Bt_ = B[k].transpose();
+        BtP_.noalias() = Bt_.lazyProduct(Pr_);
+        Hb_ = quad[k].R;
+        Hb_.noalias() += BtP_.lazyProduct(B[k]);
+        times_a(BtP_, A[k], Lt_);
+      } else {
+        PB_.noalias() = Pr_.lazyProduct(B[k]);
+        Hb_ = quad[k].R;
+        Hb_.noalias() += B[k].transpose().lazyProduct(PB_);
+        PA_.noalias() = Pr_.lazyProduct(A[k]);
+        Lt_.noalias() = B[k].transpose().lazyProduct(PA_);
+      }
+      Lt_ += quad[k].S;
+      Re_ = 0.5 * (Hb_ + Hb_.transpose());
+      Re_.diagonal().array() += levenberg_marquardt;
+      const bool ok = reverse_cholesky(Re_, Ur_);
+      U.block<NU, NU>(NU * k, NU * k) = Ur_;
+      if (!ok) {
+        factor_ok_ = false;
+        return;
+      }
+      invert_upper(Ur_, Uinv_);
+      Wr_[k].noalias() = Uinv_.lazyProduct(Lt_);  // W_k = Ur^-1 L_k
+      if (k > 0) {
+        if (kin) {
+          times_a(Pr_, A[k], PA_);
+          cost_to_go_kinematic(A[k], quad[k].Q, PA_, Pr_);
+        } else {
+          Pr_ = quad[k].Q;
+          Pr_.noalias() += A[k].transpose().lazyProduct(PA_);
+        }
+        Pr_.noalias() -= Wr_[k].transpose().lazyProduct(Wr_[k]);
+      }
+    }
+    for (int k = 1; k < N; ++k)
+      for (int j = 0; j < k; ++j) U.block<NU, NU>(NU * j, NU * k).noalias() = Gt(k, j).lazyProduct(Wr_[k].transpose());
   }
 
   /// 1 + the index of the last non-zero entry of row r of J (0 for a zero row), rounded up
@@ -430,8 +546,11 @@ class Condenser {
   std::vector<Vector<NX>> abar_, lam_;
   std::vector<Matrix<NU, NX>> G_;  // G_kj', see Gt()
   std::vector<Matrix<NU, NX>> M_;
-  Matrix<NU, NU> Hb_;
-  StateMat P_, PA_;
+  std::vector<Matrix<NU, NX>> Wr_;  // W_k of the Riccati recursion (form_factor)
+  Matrix<NU, NU> Hb_, Re_, Ur_, Uinv_;
+  Matrix<NU, NX> Lt_;
+  StateMat P_, PA_, Pr_;
+  bool factor_ok_ = false;
   InputMat PB_;
   Matrix<NU, NX> Bt_, BtP_, Mphi_;
   std::vector<char> kin_, phi_kin_;  // A_k, Phi_k have the double-integrator form

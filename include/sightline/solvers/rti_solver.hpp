@@ -17,6 +17,7 @@
 #include <cmath>
 #include <cstdint>
 #include <memory>
+#include <string_view>
 #include <vector>
 
 #include "sightline/config.hpp"
@@ -31,6 +32,20 @@
 
 namespace sightline {
 
+/// How the condensed QP's Hessian is factorised (docs/qp.md).
+enum class QpFactorization {
+  riccati,  ///< backward Riccati recursion over the stages: O(N) + O(N^2) small blocks (default)
+  dense,    ///< the condensed H formed, then its dense Cholesky factorisation: O(N^3)
+};
+
+[[nodiscard]] constexpr std::string_view to_string(QpFactorization f) noexcept {
+  switch (f) {
+    case QpFactorization::riccati: return "riccati";
+    case QpFactorization::dense: return "dense";
+  }
+  return "unknown";
+}
+
 struct RtiSettings {
   double control_period = 0.01;      ///< time between feedback calls [s]; the warm start shifts by it
   double tolerance = 1e-6;           ///< solve(): bound on infeasibility and on the reduced gradient
@@ -44,6 +59,8 @@ struct RtiSettings {
   double backtrack = 0.5;            ///< step reduction per backtrack [-]
   int max_backtracks = 30;           ///< backtracks before the step is taken anyway [-]
   double levenberg_marquardt = 1e-8; ///< added to the condensed Hessian's input diagonal [-]
+  /// The same H either way, to rounding; riccati is the faster, increasingly so with N.
+  QpFactorization qp_factorization = QpFactorization::riccati;
   DenseQpSettings qp{};              ///< the dense QP's settings
   /// Failure policy: try Ipopt on the full NLP when the QP fails (needs a build with Ipopt;
   /// off by default because it allocates and takes milliseconds; the nominal path does not).
@@ -65,6 +82,9 @@ struct RtiSettings {
     if (max_backtracks < 0)
       throw InvalidArgument("RtiSettings.max_backtracks", fmt::format("{}", max_backtracks), "must be >= 0");
     check::non_negative("RtiSettings.levenberg_marquardt", levenberg_marquardt);
+    if (qp_factorization != QpFactorization::riccati && qp_factorization != QpFactorization::dense)
+      throw InvalidArgument("RtiSettings.qp_factorization", fmt::format("{}", static_cast<int>(qp_factorization)),
+                            "must be riccati or dense");
     check::positive("RtiSettings.ipopt_fallback_budget_s", ipopt_fallback_budget_s);
     check::positive("RtiSettings.state_limit", state_limit);
     if (ipopt_fallback && !SIGHTLINE_HAS_IPOPT)
@@ -224,9 +244,13 @@ class RtiSolver {
     const int na = cond_.num_active_variables(), mu = cond_.rows_used();
     matrix_status_ = qp_.set_dimensions(na, mu);
     // The condenser writes H symmetric: only its lower triangle needs reading.
-    if (matrix_status_ == QpStatus::solved)
-      matrix_status_ = qp_.set_matrices(cond_.H.topLeftCorner(na, na), cond_.C.topLeftCorner(mu, na),
-                                        HessianTriangle::lower);
+    if (matrix_status_ == QpStatus::solved) {
+      if (s_.qp_factorization == QpFactorization::riccati)
+        matrix_status_ = qp_.set_factored_hessian(cond_.U.topLeftCorner(na, na), cond_.C.topLeftCorner(mu, na));
+      else
+        matrix_status_ = qp_.set_matrices(cond_.H.topLeftCorner(na, na), cond_.C.topLeftCorner(mu, na),
+                                          HessianTriangle::lower);
+    }
     tm.condense_us += us_since(t1);
   }
 
@@ -584,6 +608,8 @@ RtiSolver<OcpT>::RtiSolver(OcpT ocp, const RtiSettings& settings)
   xt_ = x_;
   ut_ = u_;
   plan_ = u_;
+  cond_.form_hessian = s_.qp_factorization == QpFactorization::dense;
+  cond_.form_factor = s_.qp_factorization == QpFactorization::riccati;
   const int n = cond_.num_variables(), m = cond_.num_rows();
   g_.setZero(n);
   lb_.setZero(n);
