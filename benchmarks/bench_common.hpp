@@ -17,6 +17,7 @@
 namespace sightline_bench {
 inline std::atomic<long> g_eigen_heap{0};  ///< Eigen allocations seen while forbidden
 inline std::atomic<long> g_news{0};        ///< operator new calls seen while counting
+inline std::atomic<long> g_mallocs{0};     ///< malloc/calloc/realloc calls seen while counting
 inline std::atomic<bool> g_count_news{false};
 /// True only for the assertion in Eigen's check_that_malloc_is_allowed().
 constexpr bool is_heap_check(std::string_view expr) { return expr.find("heap allocation is forbidden") != expr.npos; }
@@ -63,6 +64,35 @@ void operator delete(void* p) noexcept { std::free(p); }
 void operator delete(void* p, std::size_t) noexcept { std::free(p); }
 #pragma GCC diagnostic pop
 
+// The solver's code compiled into libsightline (RtiSolver<PaperOcp>) cannot see the eigen_assert
+// above, and Eigen allocates with malloc: malloc, calloc and realloc are wrapped too (counting
+// forwarders to glibc's own; not under a sanitizer, which replaces them itself), as in
+// tests/support/allocation_counter.hpp.
+#if defined(__GLIBC__) && !defined(SIGHTLINE_SANITIZED)
+extern "C" {
+void* __libc_malloc(std::size_t);
+void* __libc_calloc(std::size_t, std::size_t);
+void* __libc_realloc(void*, std::size_t);
+void __libc_free(void*);
+void* malloc(std::size_t n) noexcept {
+  if (sightline_bench::g_count_news.load(std::memory_order_relaxed))
+    sightline_bench::g_mallocs.fetch_add(1, std::memory_order_relaxed);
+  return __libc_malloc(n);
+}
+void* calloc(std::size_t count, std::size_t size) noexcept {
+  if (sightline_bench::g_count_news.load(std::memory_order_relaxed))
+    sightline_bench::g_mallocs.fetch_add(1, std::memory_order_relaxed);
+  return __libc_calloc(count, size);
+}
+void* realloc(void* p, std::size_t n) noexcept {
+  if (sightline_bench::g_count_news.load(std::memory_order_relaxed))
+    sightline_bench::g_mallocs.fetch_add(1, std::memory_order_relaxed);
+  return __libc_realloc(p, n);
+}
+void free(void* p) noexcept { __libc_free(p); }
+}
+#endif
+
 namespace sightline_bench {
 
 using namespace sightline;
@@ -101,6 +131,7 @@ class AllocationCounter {
   void start() {
     eigen0_ = g_eigen_heap.load(std::memory_order_relaxed);
     new0_ = g_news.load(std::memory_order_relaxed);
+    malloc0_ = g_mallocs.load(std::memory_order_relaxed);
     Eigen::internal::set_is_malloc_allowed(false);
     g_count_news.store(true, std::memory_order_relaxed);
   }
@@ -108,11 +139,12 @@ class AllocationCounter {
   long stop() {
     g_count_news.store(false, std::memory_order_relaxed);
     Eigen::internal::set_is_malloc_allowed(true);
-    return (g_eigen_heap.load(std::memory_order_relaxed) - eigen0_) + (g_news.load(std::memory_order_relaxed) - new0_);
+    return (g_eigen_heap.load(std::memory_order_relaxed) - eigen0_) + (g_news.load(std::memory_order_relaxed) - new0_) +
+           (g_mallocs.load(std::memory_order_relaxed) - malloc0_);
   }
 
  private:
-  long eigen0_ = 0, new0_ = 0;
+  long eigen0_ = 0, new0_ = 0, malloc0_ = 0;
 };
 
 /// The guard works: an Eigen and an operator new allocation are both seen (run once per binary).

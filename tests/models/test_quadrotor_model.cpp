@@ -147,7 +147,7 @@ TEST(Rk4, DoesNotAllocate) {
   rk.integrate(m, x, m.hover_input(), 0.2, xn, A, B);
   rk.integrate(m, x, m.hover_input(), 0.2, xn);
   counter.stop();
-  EXPECT_EQ(counter.eigen() + counter.news(), 0);
+  EXPECT_EQ(counter.all(), 0);
   EXPECT_TRUE(xn.allFinite());
 }
 
@@ -495,7 +495,7 @@ TEST(Condenser, DoesNotAllocate) {
   sightline_test::AllocationCounter counter;
   c.structured.condense(c.u);
   counter.stop();
-  EXPECT_EQ(counter.eigen() + counter.news(), 0);
+  EXPECT_EQ(counter.all(), 0);
 }
 
 // Rk4 propagates only the columns of A after a model's ignored_leading_states. Two small

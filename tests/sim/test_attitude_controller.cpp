@@ -339,6 +339,7 @@ TEST(AttitudeController, ComputeAndClosedLoopStepDoNotAllocate) {
   guard.stop();
   EXPECT_EQ(guard.eigen(), 0);
   EXPECT_EQ(guard.news(), 0);
+  EXPECT_EQ(guard.mallocs(), 0);
   EXPECT_TRUE(std::isfinite(sink));
 }
 

@@ -360,6 +360,7 @@ TEST(MultirotorPlant, StepDoesNotAllocate) {
   guard.stop();
   EXPECT_EQ(guard.eigen(), 0);
   EXPECT_EQ(guard.news(), 0);
+  EXPECT_EQ(guard.mallocs(), 0);
   EXPECT_TRUE(sink.allFinite());
 }
 

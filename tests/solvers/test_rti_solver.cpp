@@ -329,7 +329,7 @@ std::vector<Input> fly(Solver& rti, M::State x, int steps, long* allocations = n
     rti.prepare();
     if (counter) {
       counter->stop();
-      *allocations += counter->eigen() + counter->news();
+      *allocations += counter->all();
     }
     commands.push_back(u);
     plant.integrate(model, x, u, 0.01, x);
@@ -426,6 +426,16 @@ TEST(RtiSolver, PrepareAndFeedbackDoNotAllocate) {
   counter.stop();
   EXPECT_EQ(counter.eigen(), 1);
   EXPECT_GE(counter.news(), 1);
+  // Eigen's and new's allocations, seen at malloc: what the library's own code would do.
+  if (sightline_test::kCountsMalloc) {
+    EXPECT_GE(counter.mallocs(), 2);
+    // ... and so are those of Eigen inside libsightline's compiled code (RtiSolver<PaperOcp>'s
+    // constructor is there), which eigen() cannot see: more mallocs than operator news.
+    sightline_test::AllocationCounter in_library;
+    const Solver other(ocp);
+    in_library.stop();
+    EXPECT_GT(in_library.mallocs(), in_library.news());
+  }
   EXPECT_EQ(v.size() + static_cast<Eigen::Index>(w->size()), 110);
   delete w;
 }

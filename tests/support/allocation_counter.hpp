@@ -13,6 +13,7 @@ void eigen_assert_failed(const char* expr, const char* file, int line);
   } while (false)
 
 #include <atomic>
+#include <cstddef>
 #include <cstdio>
 #include <cstdlib>
 #include <new>
@@ -22,7 +23,20 @@ void eigen_assert_failed(const char* expr, const char* file, int line);
 namespace sightline_test {
 inline std::atomic<long> g_eigen_assert_failures{0};
 inline std::atomic<long> g_news{0};
-inline std::atomic<bool> g_count_news{false};
+inline std::atomic<long> g_mallocs{0};
+inline std::atomic<bool> g_count_news{false};  // counting operator new and malloc
+
+// Eigen code compiled into libsightline (RtiSolver<PaperOcp>: solvers/paper_rti_solver.hpp) is
+// built without the eigen_assert routing above, so eigen() cannot see its heap use, and Eigen
+// allocates with malloc, which operator new does not see either. Where glibc's allocator can be
+// wrapped (not under a sanitizer, which replaces malloc itself), malloc, calloc and realloc are
+// replaced below by counting forwarders to glibc's own: mallocs() sees every heap allocation in
+// the process, the library's included.
+#if defined(__GLIBC__) && !defined(SIGHTLINE_SANITIZED)
+inline constexpr bool kCountsMalloc = true;
+#else
+inline constexpr bool kCountsMalloc = false;
+#endif
 
 inline void eigen_assert_failed(const char* expr, const char* file, int line) {
   ++g_eigen_assert_failures;
@@ -45,11 +59,37 @@ class AllocationCounter {
   }
   [[nodiscard]] long eigen() const { return g_eigen_assert_failures.load() - eigen0_; }
   [[nodiscard]] long news() const { return g_news.load() - new0_; }
+  /// malloc/calloc/realloc calls (0 where they cannot be counted: kCountsMalloc).
+  [[nodiscard]] long mallocs() const { return g_mallocs.load() - malloc0_; }
+  /// Everything seen: the three counts (an operator new is also a malloc: counted twice).
+  [[nodiscard]] long all() const { return eigen() + news() + mallocs(); }
 
  private:
-  long eigen0_, new0_;
+  long eigen0_, new0_, malloc0_ = g_mallocs.load();
 };
 }  // namespace sightline_test
+
+#if defined(__GLIBC__) && !defined(SIGHTLINE_SANITIZED)
+extern "C" {
+void* __libc_malloc(std::size_t);
+void* __libc_calloc(std::size_t, std::size_t);
+void* __libc_realloc(void*, std::size_t);
+void __libc_free(void*);
+void* malloc(std::size_t n) noexcept {
+  if (sightline_test::g_count_news.load(std::memory_order_relaxed)) ++sightline_test::g_mallocs;
+  return __libc_malloc(n);
+}
+void* calloc(std::size_t count, std::size_t size) noexcept {
+  if (sightline_test::g_count_news.load(std::memory_order_relaxed)) ++sightline_test::g_mallocs;
+  return __libc_calloc(count, size);
+}
+void* realloc(void* p, std::size_t n) noexcept {
+  if (sightline_test::g_count_news.load(std::memory_order_relaxed)) ++sightline_test::g_mallocs;
+  return __libc_realloc(p, n);
+}
+void free(void* p) noexcept { __libc_free(p); }
+}
+#endif
 
 // GCC pairs the inlined malloc/free of this replacement with new/delete and warns falsely.
 #pragma GCC diagnostic push
