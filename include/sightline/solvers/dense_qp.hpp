@@ -216,7 +216,8 @@ class DenseQp {
   /// triangular (only U's upper triangle and diagonal are read). That is the factor a backward
   /// Riccati recursion gives a condensed optimal-control Hessian (Condenser::form_factor) in
   /// O(N^2) instead of the O(N^3) Cholesky of set_matrices(); the solve is otherwise the same
-  /// method (docs/qp.md). U is checked finite, and for U(j,j) > 0 with U(j,j)^2 above
+  /// method (docs/qp.md). U is checked finite (an entry whose square overflows counts as
+  /// not finite: H would not be representable), and for U(j,j) > 0 with U(j,j)^2 above
   /// pivot_tolerance x max diag(H) (not_convex otherwise: the pivot test of set_matrices()'s
   /// Cholesky, in the reverse order); that U is a factor of the H meant is the caller's part.
   /// Same storage rule as set_matrices().
@@ -393,19 +394,22 @@ class DenseQp {
       return QpStatus::invalid_input;
     if (C.rows() > 0 && std::isnan((C.array() * 0.0).sum())) return QpStatus::invalid_input;
     auto F = Lm();
-    // Copied and checked by columns (contiguous); diag(H)_i = |row i of U|^2 summed alike.
-    auto diag = hz_.head(n_);
-    diag.setZero();
-    double poison = 0.0;
+    // One pass by columns (contiguous, vectorised): the copy and diag(H)_i = |row i of U|^2,
+    // which is finite exactly when row i is finite (and H representable: |U_ij| < 1e154).
+    double* diag = hz_.data();
+    std::fill(diag, diag + n_, 0.0);
     for (int j = 0; j < n_; ++j) {
-      auto col = F.col(j).head(j + 1);
-      col = U.col(j).head(j + 1);
-      poison += (col.array() * 0.0).sum();
-      diag.head(j + 1) += col.cwiseAbs2();
+      const double* src = U.col(j).data();
+      double* dst = F.col(j).data();
+      for (int i = 0; i <= j; ++i) {
+        const double v = src[i];
+        dst[i] = v;
+        diag[i] += v * v;
+      }
     }
-    if (std::isnan(poison)) return QpStatus::invalid_input;
+    if (!hz_.head(n_).allFinite()) return QpStatus::invalid_input;
     load_constraints(C);
-    const double dmax = diag.maxCoeff();
+    const double dmax = hz_.head(n_).maxCoeff();
     if (!(dmax > 0.0)) return QpStatus::not_convex;
     const double tol = settings_.pivot_tolerance * dmax;
     for (int j = 0; j < n_; ++j)
