@@ -334,6 +334,12 @@ class Ocp {
   [[nodiscard]] double path_violation(int k, const State& x, const Slacks& sl) const {
     Rows rows;
     path_rows(k, x, rows, false);
+    return row_violation(rows, sl);
+  }
+
+  /// path_violation() from rows already evaluated (path_rows with or without the Jacobian
+  /// gives the same g): 0 if every row holds.
+  [[nodiscard]] static double row_violation(const Rows& rows, const Slacks& sl) {
     double v = 0.0;
     for (int r = 0; r < rows.count; ++r) {
       const double s = rows.slack[r] >= 0 ? sl[rows.slack[r]] : 0.0;
