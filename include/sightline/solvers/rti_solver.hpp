@@ -199,6 +199,13 @@ class RtiSolver {
   }
 
   void linearize_and_condense(SolverTimings& tm) {
+    linearize(tm);
+    condense(tm);
+  }
+
+  /// Integration with sensitivities, node models and path rows at the current point: also the
+  /// merit function's data (defects, costs, rows), see line_search().
+  void linearize(SolverTimings& tm) {
     const auto t0 = Clock::now();
     for (int k = 0; k < N_; ++k) {
       State xn;
@@ -217,8 +224,12 @@ class RtiSolver {
     }
     cond_.du_max = ocp_.settings().du_max;
     cond_.levenberg_marquardt = s_.levenberg_marquardt;
+    tm.linearize_us += us_since(t0);
+  }
+
+  /// Condenses the last linearize() and gives the QP its matrices.
+  void condense(SolverTimings& tm) {
     const auto t1 = Clock::now();
-    tm.linearize_us += std::chrono::duration<double, std::micro>(t1 - t0).count();
     cond_.condense(u_);
     // The QP gets only the slacks and rows in use (the condenser compacts them to the front).
     const int na = cond_.num_active_variables(), mu = cond_.rows_used();
