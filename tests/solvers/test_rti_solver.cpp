@@ -11,6 +11,7 @@
 #include <limits>
 #include <optional>
 #include <random>
+#include <string>
 #include <thread>
 #include <vector>
 
@@ -165,6 +166,118 @@ TEST(RtiSolver, WarmStartFromItsOwnSolutionChangesNoActiveConstraint) {
   EXPECT_EQ(again.status, SolverStatus::solved);
   EXPECT_EQ(again.sqp_iterations, 1);
   EXPECT_EQ(again.active_set_changes, 0);
+}
+
+// ------------------------------------------------------------------ the line search's merit
+// solve() takes the merit phi = f + nu |c|_1 at the current point and at the full step from the
+// linearisation there, not from a second evaluation of the model. The iterates stay those of
+// the direct evaluation only if the figures are bitwise the same: node models' costs and node
+// costs, RK4 with and without sensitivities, path rows with and without their Jacobian. Checked
+// at the iterates of solves capped at a few iteration counts, with every row family, and through
+// the summary, which solve() fills from the same linearisation.
+struct MeritCheck {
+  bool same = true;
+  std::string where;
+  void expect(bool ok, const std::string& what) {
+    if (!ok && same) where = what;
+    same = same && ok;
+  }
+};
+
+void check_linearization_is_evaluation(const Solver& sqp, MeritCheck& c) {
+  const PaperOcp& ocp = sqp.ocp();
+  const auto& x = sqp.states();
+  const auto& u = sqp.inputs();
+  const int N = ocp.horizon();
+  double defect = 0.0, violation = 0.0;
+  for (int k = 0; k <= N; ++k) {
+    const M::Input& uk = u[std::min(k, N - 1)];  // node N: u_{N-1}, ignored
+    PaperOcp::Quadratic q;
+    ocp.node_quadratic(k, x[k], uk, q);
+    c.expect(q.cost == ocp.node_cost(k, x[k], uk), fmt::format("node_quadratic cost, node {}", k));
+    if (k < N) {
+      M::State plain, with;
+      M::StateJacobian A;
+      M::InputJacobian B;
+      ocp.integrate(x[k], u[k], plain);
+      ocp.integrate(x[k], u[k], with, A, B);
+      c.expect(std::memcmp(plain.data(), with.data(), sizeof(double) * M::nx) == 0,
+               fmt::format("integrate with sensitivities, node {}", k));
+      defect = std::max(defect, (plain - x[k + 1]).cwiseAbs().maxCoeff());
+    }
+    if (k >= 1) {
+      PaperOcp::Rows with, plain;
+      ocp.path_rows(k, x[k], with, true);
+      ocp.path_rows(k, x[k], plain, false);
+      bool rows_same = with.count == plain.count;
+      for (int r = 0; rows_same && r < with.count; ++r)
+        rows_same = with.g[r] == plain.g[r] && with.lower[r] == plain.lower[r] && with.upper[r] == plain.upper[r] &&
+                    with.slack[r] == plain.slack[r];
+      c.expect(rows_same, fmt::format("path rows with Jacobian, node {}", k));
+      const double v = ocp.path_violation(k, x[k], sqp.slacks());
+      c.expect(v == PaperOcp::row_violation(with, sqp.slacks()), fmt::format("row_violation, node {}", k));
+      violation = std::max(violation, v);
+    }
+  }
+  // The summary at the returned trajectory, from the linearisation there.
+  const auto& s = sqp.summary();
+  c.expect(s.objective == sqp.objective(), fmt::format("objective {} vs {}", s.objective, sqp.objective()));
+  c.expect(s.defect == defect, fmt::format("defect {} vs {}", s.defect, defect));
+  c.expect(s.constraint_violation == violation, fmt::format("violation {} vs {}", s.constraint_violation, violation));
+}
+
+TEST(RtiSolver, MeritFromTheLinearizationIsTheDirectEvaluation) {
+  struct Variant {
+    std::string name;
+    OcpSettings<M> os;
+    double jump = 1.0;  // paper_instance's jump_scale: 2.5 makes the line search backtrack
+  };
+  std::vector<Variant> variants(6);
+  variants[0].name = "soft obstacles";
+  variants[1].name = "hard obstacles";
+  variants[1].os.obstacle_mode = ConstraintMode::hard;
+  variants[2].name = "swept rows";
+  variants[2].os.obstacle_sweep = true;
+  variants[3].name = "soft field of view";
+  variants[3].os.field_of_view.mode = ConstraintMode::soft;
+  variants[3].os.field_of_view.margin = 150.0;  // tight enough to be active
+  variants[4].name = "rate bounds";
+  variants[4].os.du_max = M::Input(0.8, 0.05, 0.05, 0.1);
+  variants[5].name = "far goal";
+  variants[5].os.field_of_view.mode = ConstraintMode::hard;
+  variants[5].os.field_of_view.margin = 100.0;
+  variants[5].jump = 2.5;
+  bool backtracked = false;
+  for (const Variant& v : variants) {
+    const Instance in = sightline_test::paper_instance(11, 3, v.os, v.jump);
+    for (int cap : {1, 2, 3, 5, 8, 13, 21, 34, 200}) {
+      RtiSettings rs;
+      rs.max_iterations = cap;
+      Solver sqp(in.ocp, rs);
+      long allocations = 0;
+      {
+        sightline_test::AllocationCounter counter;  // solve() too works in the constructor's storage
+        sqp.solve(in.x0);
+        counter.stop();
+        allocations = counter.eigen() + counter.news();
+      }
+      const auto& s = sqp.summary();
+      ASSERT_TRUE(s.status == SolverStatus::solved || s.status == SolverStatus::max_iterations)
+          << v.name << " cap " << cap << ": " << to_string(s.status);
+      EXPECT_EQ(allocations, 0) << v.name << " cap " << cap;
+      MeritCheck c;
+      check_linearization_is_evaluation(sqp, c);
+      EXPECT_TRUE(c.same) << v.name << ", " << cap << " iterations: " << c.where;
+      // A full step was rejected somewhere (so the shorter steps' path ran) when the iterates
+      // differ from those of full steps.
+      rs.line_search = false;
+      Solver undamped(in.ocp, rs);
+      undamped.solve(in.x0);
+      backtracked = backtracked || undamped.states().back() != sqp.states().back();
+      if (s.status == SolverStatus::solved) break;
+    }
+  }
+  EXPECT_TRUE(backtracked) << "no instance made the line search shorten a step";
 }
 
 // ------------------------------------------------------------------ failure policy

@@ -292,6 +292,14 @@ class RtiSolver {
     sl_ += alpha * (z_.template tail<ns>() - sl_);
   }
 
+  /// (xo, uo, so) = (x, u, s) + alpha (dx, du, s_qp - s): the same numbers as apply_step().
+  void step_from(double alpha, const std::vector<State>& x, const std::vector<Input>& u, const Slacks& sl,
+                 std::vector<State>& xo, std::vector<Input>& uo, Slacks& so) const {
+    for (int k = 0; k <= N_; ++k) xo[k] = x[k] + alpha * dx_[k];
+    for (int k = 0; k < N_; ++k) uo[k] = u[k] + alpha * z_.template segment<nu>(nu * k);
+    so = sl + alpha * (z_.template tail<ns>() - sl);
+  }
+
   double step_norm() const {
     double n = z_.head(cond_.num_inputs()).cwiseAbs().maxCoeff();
     for (const auto& d : dx_) n = std::max(n, d.cwiseAbs().maxCoeff());
@@ -316,19 +324,43 @@ class RtiSolver {
     return c;
   }
 
-  double current_infeasibility() const {
+  // The same figures at the current point from its linearisation, without evaluating the model
+  // again, and bitwise equal to objective_of() and infeasibility_l1(): node_quadratic()'s cost
+  // sums the same |r|^2 in the same order as node_cost() (a term's residual does not depend on
+  // whether its Jacobians are asked for), Rk4 with sensitivities computes the same Phi(x_k, u_k)
+  // as without, so cond_.d[k] is the defect, and path_rows() gives the same rows with or
+  // without their Jacobian (path_violation() is row_violation() of them). Sums run in the same
+  // order. Test: RtiSolver.MeritFromTheLinearizationIsTheDirectEvaluation.
+  double objective_at_linearization() const {
+    double f = 0.0;
+    for (int k = 0; k < N_; ++k) f += cond_.quad[k].cost;
+    return f + cond_.quad[N_].cost + ocp_.slack_cost(sl_);
+  }
+  double infeasibility_l1_at_linearization() const {
+    double c = 0.0;
+    for (int k = 0; k < N_; ++k) {
+      c += cond_.d[k].template lpNorm<1>();
+      c += std::max(0.0, OcpT::row_violation(cond_.rows[k + 1], sl_));
+    }
+    return c;
+  }
+  /// max_k |d_k|_inf and the worst path-row violation beyond its slack.
+  double infeasibility_at_linearization() const {
     double v = 0.0;
     for (int k = 0; k < N_; ++k) {
-      State xn;
-      ocp_.integrate(x_[k], u_[k], xn);
-      v = std::max(v, (xn - x_[k + 1]).cwiseAbs().maxCoeff());
-      v = std::max(v, ocp_.path_violation(k + 1, x_[k + 1], sl_));
+      v = std::max(v, cond_.d[k].cwiseAbs().maxCoeff());
+      v = std::max(v, OcpT::row_violation(cond_.rows[k + 1], sl_));
     }
     return v;
   }
 
-  /// Armijo backtracking on phi = f + nu |c|_1 along the QP step.
-  double line_search(double& nu_merit) {
+  /// Armijo backtracking on phi = f + nu |c|_1 along the QP step, and the step. phi(0) comes
+  /// from the linearisation at the current point. The full step is evaluated by linearising
+  /// there (phi(1) from that data): when it is accepted, as it is near the solution, that is
+  /// the next iteration's linearisation. Otherwise the current point comes back and the
+  /// shorter steps are evaluated directly (objective_of(), infeasibility_l1(): the same
+  /// numbers, without the sensitivities). Returns true when the new point is linearised.
+  bool line_search(double& nu_merit) {
     const DenseQpResults& r = qp_.results();
     const double ymax = std::max(r.y_row.size() ? r.y_row.cwiseAbs().maxCoeff() : 0.0,
                                  dynamics_multiplier_bound());
@@ -341,21 +373,35 @@ class RtiSolver {
     for (int s = 0; s < ns; ++s)
       if (cond_.slack_used[s])
         df += (cond_.slack_l1[s] + 2.0 * cond_.slack_l2[s] * sl_[s]) * (z_[cond_.num_inputs() + s] - sl_[s]);
-    const double c0 = infeasibility_l1(x_, u_, sl_);
-    const double phi0 = objective_of(x_, u_, sl_) + nu_merit * c0;
+    const double c0 = infeasibility_l1_at_linearization();
+    const double phi0 = objective_at_linearization() + nu_merit * c0;
     const double D = df - nu_merit * c0;
-    double alpha = 1.0;
-    for (int i = 0; i < s_.max_backtracks; ++i) {
-      for (int k = 0; k <= N_; ++k) xt_[k] = x_[k] + alpha * dx_[k];
-      for (int k = 0; k < N_; ++k) ut_[k] = u_[k] + alpha * z_.template segment<nu>(nu * k);
-      const Slacks st = sl_ + alpha * (z_.template tail<ns>() - sl_);
-      const double phi = objective_of(xt_, ut_, st) + nu_merit * infeasibility_l1(xt_, ut_, st);
-      // The slack term keeps round-off in phi from rejecting the tiny steps near convergence.
-      const double noise = 1e-12 * (1.0 + std::abs(phi0));
-      if (std::isfinite(phi) && phi <= phi0 + s_.armijo * alpha * std::min(D, 0.0) + noise) break;
+    // The slack term keeps round-off in phi from rejecting the tiny steps near convergence.
+    const double noise = 1e-12 * (1.0 + std::abs(phi0));
+    const auto accepted = [&](double phi, double alpha) {
+      return std::isfinite(phi) && phi <= phi0 + s_.armijo * alpha * std::min(D, 0.0) + noise;
+    };
+    // alpha = 1: the current point moves to xt_/ut_/s0 and the full step becomes the iterate.
+    std::swap(x_, xt_);
+    std::swap(u_, ut_);
+    const Slacks s0 = sl_;
+    step_from(1.0, xt_, ut_, s0, x_, u_, sl_);
+    linearize(sum_.timing);
+    if (s_.max_backtracks == 0 ||
+        accepted(objective_at_linearization() + nu_merit * infeasibility_l1_at_linearization(), 1.0))
+      return true;
+    std::swap(x_, xt_);
+    std::swap(u_, ut_);
+    sl_ = s0;
+    double alpha = s_.backtrack;
+    for (int i = 1; i < s_.max_backtracks; ++i) {
+      Slacks st;
+      step_from(alpha, x_, u_, sl_, xt_, ut_, st);
+      if (accepted(objective_of(xt_, ut_, st) + nu_merit * infeasibility_l1(xt_, ut_, st), alpha)) break;
       alpha *= s_.backtrack;
     }
-    return alpha;
+    apply_step(alpha);
+    return false;
   }
 
   /// |lambda|_inf of the dynamics multipliers, by the backward recursion of the full QP's
@@ -428,7 +474,7 @@ class RtiSolver {
   void finish_solve() {
     Kkt k;
     kkt_at_linearization(k);
-    sum_.objective = k.objective;
+    sum_.objective = objective_at_linearization();  // summed as objective() is: the same double
     sum_.stationarity = k.stationarity;
     sum_.defect = k.defect;
     sum_.constraint_violation = k.constraint_violation;
@@ -718,10 +764,12 @@ auto RtiSolver<OcpT>::solve(const State& x0) -> const Summary& {
   sum_.status = SolverStatus::max_iterations;
   const State zero = State::Zero();
   bool have_multipliers = false;
+  bool linearized = false;  // by the line search, at its accepted full step
   for (int it = 0;; ++it) {
-    linearize_and_condense(sum_.timing);
+    if (!linearized) linearize(sum_.timing);
+    condense(sum_.timing);
     // Converged when the new point is feasible and stationary with the last multipliers.
-    if (have_multipliers && current_infeasibility() <= s_.tolerance && stationarity() <= s_.tolerance) {
+    if (have_multipliers && infeasibility_at_linearization() <= s_.tolerance && stationarity() <= s_.tolerance) {
       sum_.status = SolverStatus::solved;
       break;
     }
@@ -742,9 +790,15 @@ auto RtiSolver<OcpT>::solve(const State& x0) -> const Summary& {
     dx0_ = zero;
     cond_.expand(dx0_, z_, dx_);
     sum_.step_norm = step_norm();
-    const double alpha = s_.line_search ? line_search(nu_merit) : 1.0;
-    apply_step(alpha);
-    sum_.timing.expand_us += us_since(te);
+    const double linearize_us = sum_.timing.linearize_us;
+    if (s_.line_search) {
+      linearized = line_search(nu_merit);
+    } else {
+      apply_step(1.0);
+      linearized = false;
+    }
+    // The line search's linearisation is the next iteration's: counted in linearize_us only.
+    sum_.timing.expand_us += us_since(te) - (sum_.timing.linearize_us - linearize_us);
   }
   prepared_ = false;
   finish_solve();
