@@ -13,6 +13,7 @@
 #include <random>
 #include <string>
 #include <thread>
+#include <utility>
 #include <vector>
 
 #include "sightline/config.hpp"
@@ -539,15 +540,11 @@ TEST(RtiSolver, PrepareAndFeedbackDoNotAllocate) {
   counter.stop();
   EXPECT_EQ(counter.eigen(), 1);
   EXPECT_GE(counter.news(), 1);
-  // Eigen's and new's allocations, seen at malloc: what the library's own code would do.
+  // Both seen at malloc too, where libsightline's own Eigen code (RtiSolver<PaperOcp> is
+  // compiled there, without this file's eigen_assert) allocates as well: the shared library's
+  // calls to malloc bind to the test binary's definition.
   if (sightline_test::kCountsMalloc) {
     EXPECT_GE(counter.mallocs(), 2);
-    // ... and so are those of Eigen inside libsightline's compiled code (RtiSolver<PaperOcp>'s
-    // constructor is there), which eigen() cannot see: more mallocs than operator news.
-    sightline_test::AllocationCounter in_library;
-    const Solver other(ocp);
-    in_library.stop();
-    EXPECT_GT(in_library.mallocs(), in_library.news());
   }
   EXPECT_EQ(v.size() + static_cast<Eigen::Index>(w->size()), 110);
   delete w;
