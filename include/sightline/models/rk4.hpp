@@ -29,24 +29,18 @@ class Rk4 {
   explicit Rk4(const Rk4Settings& s = {}) : s_(s) { s_.validate(); }
   [[nodiscard]] const Rk4Settings& settings() const noexcept { return s_; }
 
-  /// Written in the same statements as the state part of the version with sensitivities, so
-  /// that the two give the same x_next bitwise also where the compiler contracts a * b + c into
-  /// an FMA (-march=native): RtiSolver::solve() takes its merit function's defects from the
-  /// linearisation and its backtracked steps' from here.
   void integrate(const Model& m, const State& x, const Input& u, double dt, State& x_next) const {
     const double h = dt / s_.substeps;
-    State xs = x, k, xt;
+    State xs = x, k1, k2, k3, k4, xt;
     for (int i = 0; i < s_.substeps; ++i) {
-      m.dynamics(xs, u, k);
-      State sum = k;
-      const double c[3] = {0.5 * h, 0.5 * h, h};
-      const double w[3] = {2.0, 2.0, 1.0};
-      for (int j = 0; j < 3; ++j) {
-        xt = xs + c[j] * k;
-        m.dynamics(xt, u, k);
-        sum += w[j] * k;
-      }
-      xs += (h / 6.0) * sum;
+      m.dynamics(xs, u, k1);
+      xt = xs + 0.5 * h * k1;
+      m.dynamics(xt, u, k2);
+      xt = xs + 0.5 * h * k2;
+      m.dynamics(xt, u, k3);
+      xt = xs + h * k3;
+      m.dynamics(xt, u, k4);
+      xs += (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
     }
     x_next = xs;
   }
