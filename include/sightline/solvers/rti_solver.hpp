@@ -330,7 +330,8 @@ class RtiSolver {
   // whether its Jacobians are asked for), Rk4 with sensitivities computes the same Phi(x_k, u_k)
   // as without, so cond_.d[k] is the defect, and path_rows() gives the same rows with or
   // without their Jacobian (path_violation() is row_violation() of them). Sums run in the same
-  // order. Test: RtiSolver.MeritFromTheLinearizationIsTheDirectEvaluation.
+  // order. Test: RtiSolver.MeritFromTheLinearizationIsTheDirectEvaluation. Not with FMA
+  // contraction (SIGHTLINE_NATIVE): there the RK4 overloads differ in the last bit.
   double objective_at_linearization() const {
     double f = 0.0;
     for (int k = 0; k < N_; ++k) f += cond_.quad[k].cost;
