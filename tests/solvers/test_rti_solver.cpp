@@ -463,6 +463,14 @@ std::vector<Input> fly(Solver& rti, M::State x, int steps, long* allocations = n
 TEST(RtiSolver, RiccatiAndDenseFactorisationsGiveTheSameSteps) {
   EXPECT_EQ(RtiSettings{}.qp_factorization, QpFactorization::riccati);
   EXPECT_EQ(to_string(QpFactorization::dense), "dense");
+  RtiSettings bad;
+  bad.qp_factorization = static_cast<QpFactorization>(7);
+  try {
+    bad.validate();
+    ADD_FAILURE() << "an unknown qp_factorization was accepted";
+  } catch (const InvalidArgument& e) {
+    EXPECT_NE(std::string(e.what()).find("RtiSettings.qp_factorization"), std::string::npos) << e.what();
+  }
   for (unsigned seed : {3u, 11u}) {
     const Instance in = random_instance(seed, 3);
     RtiSettings dense_settings;

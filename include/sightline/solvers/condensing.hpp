@@ -24,7 +24,7 @@
 //
 // Factor (form_factor): H = U U' with U upper triangular, without forming H, by the backward
 // Riccati recursion (the Cholesky factorisation of H in reverse variable order: eliminating
-// the last inputs first is minimising over them, docs/qp.md):
+// the last inputs first is minimising over them, docs/solver.md section 3):
 //   Pr_N = Q_N,  R_k + B_k' Pr_{k+1} B_k = Ur_k Ur_k' (Ur_k upper),  L_k = S_k + B_k' Pr_{k+1} A_k,
 //   W_k = Ur_k^-1 L_k,  Pr_k = Q_k + A_k' Pr_{k+1} A_k - W_k' W_k,
 //   U_kk = Ur_k,  U_jk = G_kj' W_k' (j < k),
@@ -127,8 +127,8 @@ class Condenser {
   Eigen::MatrixXd U;
   [[nodiscard]] bool factor_ok() const noexcept { return factor_ok_; }
 
-  /// Builds H, g0, F, C, cl0, cu0, E from the inputs above; `u` are the current inputs (for
-  /// the rate rows). Allocation-free.
+  /// Builds H (form_hessian) and/or U (form_factor), g0, F, C, cl0, cu0, E from the inputs
+  /// above; `u` are the current inputs (for the rate rows). Allocation-free.
   template <class InputSeq>
   void condense(const InputSeq& u) {
     const int N = N_;

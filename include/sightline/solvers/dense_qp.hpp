@@ -196,20 +196,7 @@ class DenseQp {
   /// Eigen::Ref build a temporary, which allocates.
   QpStatus set_matrices(const MatRef& H, const MatRef& C, HessianTriangle part = HessianTriangle::full) {
     const auto t0 = std::chrono::steady_clock::now();
-    const QpStatus status = load_matrices(H, C, part);
-    matrix_status_ = status;
-    if (status == QpStatus::solved) {
-      switch (settings_.warm_start) {
-        case WarmStart::cold: clear_active(); break;
-        case WarmStart::previous: refactor_current(); break;
-        case WarmStart::given: factor_given(); break;
-      }
-      // The state-independent half of the warm-start check (V = L^-1 N, chol(V'V)) belongs
-      // to the preparation: the next solve only does the g-dependent part.
-      if (!factored_) prepare_listed_normals();
-    }
-    results_.setup_time_us = elapsed_us(t0);
-    return status;
+    return finish_preparation(load_matrices(H, C, part), t0);
   }
 
   /// Preparation with H given by a factor instead of as a matrix: H = U U' with U upper
@@ -223,18 +210,7 @@ class DenseQp {
   /// Same storage rule as set_matrices().
   QpStatus set_factored_hessian(const MatRef& U, const MatRef& C) {
     const auto t0 = std::chrono::steady_clock::now();
-    const QpStatus status = load_factor(U, C);
-    matrix_status_ = status;
-    if (status == QpStatus::solved) {
-      switch (settings_.warm_start) {
-        case WarmStart::cold: clear_active(); break;
-        case WarmStart::previous: refactor_current(); break;
-        case WarmStart::given: factor_given(); break;
-      }
-      if (!factored_) prepare_listed_normals();
-    }
-    results_.setup_time_us = elapsed_us(t0);
-    return status;
+    return finish_preparation(load_factor(U, C), t0);
   }
 
   /// Feedback: solves with the stored matrices (vectors of the active dimensions). Bounds with |value| >= kInf are absent; a
@@ -325,6 +301,23 @@ class DenseQp {
 
   static double elapsed_us(std::chrono::steady_clock::time_point t0) {
     return std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count();
+  }
+
+  // After the matrices are loaded: the working set the next solve starts from.
+  QpStatus finish_preparation(QpStatus status, std::chrono::steady_clock::time_point t0) {
+    matrix_status_ = status;
+    if (status == QpStatus::solved) {
+      switch (settings_.warm_start) {
+        case WarmStart::cold: clear_active(); break;
+        case WarmStart::previous: refactor_current(); break;
+        case WarmStart::given: factor_given(); break;
+      }
+      // The state-independent half of the warm-start check (V = L^-1 N, chol(V'V)) belongs
+      // to the preparation: the next solve only does the g-dependent part.
+      if (!factored_) prepare_listed_normals();
+    }
+    results_.setup_time_us = elapsed_us(t0);
+    return status;
   }
 
   // ---- model ----

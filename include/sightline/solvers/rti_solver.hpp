@@ -32,7 +32,7 @@
 
 namespace sightline {
 
-/// How the condensed QP's Hessian is factorised (docs/qp.md).
+/// How the condensed QP's Hessian is factorised (docs/solver.md, section 3).
 enum class QpFactorization {
   riccati,  ///< backward Riccati recursion over the stages: O(N) + O(N^2) small blocks (default)
   dense,    ///< the condensed H formed, then its dense Cholesky factorisation: O(N^3)
