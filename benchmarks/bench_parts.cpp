@@ -66,6 +66,7 @@ void linearize(const FlightPoint& p, Cond& c) {
 struct PointQp {
   explicit PointQp(const FlightPoint& p) : cond(p.ocp.horizon()) {
     linearize(p, cond);
+    cond.form_factor = true;  // H and its Riccati factor U, for both QP preparations
     cond.condense(p.u);
     const int n = cond.num_variables(), m = cond.num_rows(), N = p.ocp.horizon();
     g.setZero(n);
@@ -211,20 +212,26 @@ void BM_Linearize(benchmark::State& st) {
 BENCHMARK(BM_Linearize)->Name("Linearize")->ArgName("N")->Arg(10)->Arg(20)->Arg(40)->Arg(80)->Unit(benchmark::kMicrosecond);
 
 // ------------------------------------------------------------------ condensing
+/// Condense: H formed (the dense path's input); CondenseRiccatiFactor: its factor U instead, by
+/// the Riccati recursion (what RtiSolver does by default).
+template <bool kFactor>
 void BM_Condense(benchmark::State& st) {
   const FlightPoint& p = point(static_cast<int>(st.range(0)), 3);
   Cond c(p.ocp.horizon());
+  c.form_hessian = !kFactor;
+  c.form_factor = kFactor;
   linearize(p, c);
   timed(st, [&] {
     c.condense(p.u);
-    benchmark::DoNotOptimize(c.H.data());
+    benchmark::DoNotOptimize(kFactor ? c.U.data() : c.H.data());
     benchmark::ClobberMemory();
   });
   st.counters["n"] = c.num_variables();
   st.counters["m_reserved"] = c.num_rows();
   st.counters["m_used"] = c.rows_used();
 }
-BENCHMARK(BM_Condense)->Name("Condense")->ArgName("N")->Arg(10)->Arg(20)->Arg(40)->Arg(80)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_Condense<false>)->Name("Condense")->ArgName("N")->Arg(10)->Arg(20)->Arg(40)->Arg(80)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_Condense<true>)->Name("CondenseRiccatiFactor")->ArgName("N")->Arg(10)->Arg(20)->Arg(40)->Arg(80)->Unit(benchmark::kMicrosecond);
 
 void BM_FeedbackVectors(benchmark::State& st) {
   const PointQp& q = point_qp(static_cast<int>(st.range(0)), 3);
@@ -264,14 +271,19 @@ enum Start : int { kCold = 0, kPreviousStep = 1, kOwnSolution = 2 };
 struct QpData {
   QpData(const PointQp& q, bool trimmed)
       : n(trimmed ? q.cond.num_active_variables() : q.cond.num_variables()),
-        m(trimmed ? q.cond.rows_used() : q.cond.num_rows()), H(q.cond.H), C(q.cond.C), g(q.g), lb(q.lb), ub(q.ub),
-        cl(q.cl), cu(q.cu) {}
+        m(trimmed ? q.cond.rows_used() : q.cond.num_rows()), H(q.cond.H), U(q.cond.U), C(q.cond.C), g(q.g), lb(q.lb),
+        ub(q.ub), cl(q.cl), cu(q.cu) {}
   int n, m;
-  Eigen::MatrixXd H, C;
+  Eigen::MatrixXd H, U, C;
   Eigen::VectorXd g, lb, ub, cl, cu;
   QpStatus set(DenseQp& qp) const {
     if (qp.set_dimensions(n, m) != QpStatus::solved) return QpStatus::invalid_input;
     return qp.set_matrices(H.topLeftCorner(n, n), C.topLeftCorner(m, n));
+  }
+  /// As RtiSolver prepares by default: the Riccati factor U instead of H.
+  QpStatus set_factored(DenseQp& qp) const {
+    if (qp.set_dimensions(n, m) != QpStatus::solved) return QpStatus::invalid_input;
+    return qp.set_factored_hessian(U.topLeftCorner(n, n), C.topLeftCorner(m, n));
   }
   QpStatus solve(DenseQp& qp) const { return qp.solve(g.head(n), lb.head(n), ub.head(n), cl.head(m), cu.head(m)); }
 };
@@ -311,6 +323,16 @@ void BM_QpSetMatrices(benchmark::State& st) {
   st.counters["m"] = d.m;
 }
 
+/// DenseQp::set_factored_hessian: the same with the factor given (no Cholesky).
+void BM_QpSetFactoredHessian(benchmark::State& st) {
+  const int N = static_cast<int>(st.range(0)), start = static_cast<int>(st.range(1));
+  const QpData d(point_qp(N, 3), st.range(2) != 0);
+  DenseQp qp = make_qp(d, point(N, 3), start);
+  timed(st, [&] { benchmark::DoNotOptimize(d.set_factored(qp)); });
+  st.counters["working_set"] = qp.working_set_size();
+  st.counters["m"] = d.m;
+}
+
 /// set_matrices + solve: the QP's share of one RTI step.
 void BM_QpSetAndSolve(benchmark::State& st) {
   const int N = static_cast<int>(st.range(0)), start = static_cast<int>(st.range(1));
@@ -345,6 +367,7 @@ void qp_args(benchmark::internal::Benchmark* b) {
   b->Unit(benchmark::kMicrosecond);
 }
 BENCHMARK(BM_QpSetMatrices)->Name("QpSetMatrices")->Apply(qp_args);
+BENCHMARK(BM_QpSetFactoredHessian)->Name("QpSetFactoredHessian")->Apply(qp_args);
 BENCHMARK(BM_QpSetAndSolve)->Name("QpSetAndSolve")->Apply(qp_args);
 BENCHMARK(BM_QpSolve)->Name("QpSolve")->Apply(qp_args);
 
