@@ -265,7 +265,7 @@ TEST(RtiSolver, MeritFromTheLinearizationIsTheDirectEvaluation) {
         sightline_test::AllocationCounter counter;  // solve() too works in the constructor's storage
         sqp.solve(in.x0);
         counter.stop();
-        allocations = counter.eigen() + counter.news();
+        allocations = counter.all();
       }
       const auto& s = sqp.summary();
       ASSERT_TRUE(s.status == SolverStatus::solved || s.status == SolverStatus::max_iterations)
