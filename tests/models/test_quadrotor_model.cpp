@@ -151,6 +151,122 @@ TEST(Rk4, DoesNotAllocate) {
   EXPECT_TRUE(xn.allFinite());
 }
 
+// ------------------------------------------------------------------ second derivatives
+using Vec13 = Vector<13>;
+using Mat13 = Matrix<13, 13>;
+
+Vec13 stack(const M::State& x, const M::Input& u) {
+  Vec13 z;
+  z << x, u;
+  return z;
+}
+
+TEST(QuadrotorModel, DynamicsCurvatureMatchesFiniteDifferences) {
+  // H = sum_i w_i d^2 f_i / dz^2: the Jacobian of z -> [A' w; B' w], nonzero only on the
+  // declared curvature variables.
+  const M m;
+  std::mt19937 rng(11);
+  std::normal_distribution<double> n(0.0, 3.0);
+  for (int trial = 0; trial < 300; ++trial) {
+    const auto x = random_state(rng, trial % 2 ? 1.5 : 0.5);
+    const auto u = random_input(rng);
+    M::State w;
+    for (int i = 0; i < 9; ++i) w[i] = n(rng);
+    M::Curvature C;
+    m.dynamics_curvature(x, u, w, C);
+    Mat13 H = Mat13::Zero();
+    for (std::size_t a = 0; a < M::curvature_variables.size(); ++a)
+      for (std::size_t b = 0; b < M::curvature_variables.size(); ++b)
+        H(M::curvature_variables[a], M::curvature_variables[b]) = C(static_cast<int>(a), static_cast<int>(b));
+    const auto grad = [&](const Vec13& z, Vec13& g) {
+      M::State xd;
+      M::StateJacobian A;
+      M::InputJacobian B;
+      m.dynamics(z.head<9>(), z.tail<4>(), xd, A, B);
+      g << A.transpose() * w, B.transpose() * w;
+    };
+    const DerivativeReport rep = compare_jacobian<13, 13>(grad, stack(x, u), H);
+    ASSERT_TRUE(rep.ok(1e-6)) << "trial " << trial << ": " << rep.to_string();
+    EXPECT_LT((C - C.transpose()).cwiseAbs().maxCoeff(), 1e-14);
+  }
+}
+
+TEST(Rk4, CurvatureMatchesFiniteDifferencesOfTheSensitivities) {
+  // d^2 (lambda' Phi) / dz^2 is the Jacobian of z -> [A' lambda; B' lambda] of the discrete map.
+  const M m;
+  std::mt19937 rng(12);
+  std::normal_distribution<double> n(0.0, 50.0);
+  for (int substeps : {1, 3}) {
+    const Rk4<M> rk(Rk4Settings{substeps});
+    auto ws = rk.curvature_workspace();
+    double worst = 0.0;
+    for (int trial = 0; trial < 200; ++trial) {
+      const auto x = random_state(rng, trial % 2 ? 1.5 : 0.5);
+      const auto u = random_input(rng);
+      M::State lambda;
+      for (int i = 0; i < 9; ++i) lambda[i] = n(rng);
+      Mat13 H = Mat13::Zero();
+      rk.curvature(m, x, u, 0.2, lambda, ws, H);
+      const auto grad = [&](const Vec13& z, Vec13& g) {
+        M::State xn;
+        M::StateJacobian A;
+        M::InputJacobian B;
+        rk.integrate(m, z.head<9>(), z.tail<4>(), 0.2, xn, A, B);
+        g << A.transpose() * lambda, B.transpose() * lambda;
+      };
+      const DerivativeReport rep = compare_jacobian<13, 13>(grad, stack(x, u), H);
+      ASSERT_TRUE(rep.ok(1e-6)) << "substeps " << substeps << ", trial " << trial << ": " << rep.to_string();
+      worst = std::max(worst, rep.max_error);
+      ASSERT_LT((H - H.transpose()).cwiseAbs().maxCoeff(), 1e-10 * (1.0 + H.cwiseAbs().maxCoeff()));
+    }
+    RecordProperty(fmt::format("worst_relative_error_substeps_{}", substeps), std::to_string(worst));
+  }
+}
+
+TEST(Rk4, CurvaturePassGivesTheSameStateAndSensitivities) {
+  // The one-pass overload (used by the exact-Hessian SQP): x_next bitwise as integrate()'s,
+  // A and B as the sensitivity overload's to round-off, and H added to what H held.
+  const M m;
+  std::mt19937 rng(13);
+  for (int substeps : {1, 2}) {
+    const Rk4<M> rk(Rk4Settings{substeps});
+    auto ws = rk.curvature_workspace();
+    for (int trial = 0; trial < 50; ++trial) {
+      const auto x = random_state(rng, 1.0);
+      const auto u = random_input(rng);
+      const M::State lambda = M::State::Constant(3.0);
+      M::State xa, xb, xc;
+      M::StateJacobian A1, A2;
+      M::InputJacobian B1, B2;
+      rk.integrate(m, x, u, 0.2, xa);
+      rk.integrate(m, x, u, 0.2, xb, A1, B1);
+      Mat13 H0 = Mat13::Zero(), H1 = Mat13::Identity();
+      rk.integrate(m, x, u, 0.2, xc, A2, B2, lambda, ws, H0);
+      rk.integrate(m, x, u, 0.2, xc, A2, B2, lambda, ws, H1);
+#ifndef __FMA__
+      EXPECT_TRUE((xc.array() == xa.array()).all()) << "substeps " << substeps << ", trial " << trial;
+#endif
+      EXPECT_LT((xc - xb).cwiseAbs().maxCoeff(), 1e-12);
+      EXPECT_LT((A2 - A1).cwiseAbs().maxCoeff(), 1e-12);
+      EXPECT_LT((B2 - B1).cwiseAbs().maxCoeff(), 1e-12);
+      EXPECT_LT((H1 - H0 - Mat13::Identity()).cwiseAbs().maxCoeff(), 1e-12 * (1.0 + H0.cwiseAbs().maxCoeff()));
+    }
+  }
+}
+
+TEST(Rk4, CurvatureDoesNotAllocateWithItsWorkspace) {
+  const M m;
+  const Rk4<M> rk(Rk4Settings{3});
+  auto ws = rk.curvature_workspace();
+  Mat13 H = Mat13::Zero();
+  sightline_test::AllocationCounter counter;
+  rk.curvature(m, M::State::Constant(0.1), m.hover_input(), 0.2, M::State::Ones(), ws, H);
+  counter.stop();
+  EXPECT_EQ(counter.all(), 0);
+  EXPECT_TRUE(H.allFinite());
+  EXPECT_GT(H.cwiseAbs().maxCoeff(), 0.0);
+}
+
 // The condenser's structured products rely on the exact form of the RK4 map's Jacobian:
 // A = [I diag(a) X; 0 I Y; 0 0 Z] over (position, velocity, attitude). If the model changes so
 // that this no longer holds, the condenser silently takes its dense path; this test says so.

@@ -2,6 +2,7 @@
 // The paper's 9-state, 4-input multirotor model (Sec. II-A, eq. (2)): point-mass translation
 // driven by mass-normalised thrust, first-order roll and pitch response, integrated yaw rate.
 
+#include <array>
 #include <cmath>
 
 #include "sightline/core/error.hpp"
@@ -120,6 +121,39 @@ class QuadrotorModel {
     B(kRoll, kRollCmd) = p_.k_roll / p_.tau_roll;
     B(kPitch, kPitchCmd) = p_.k_pitch / p_.tau_pitch;
     B(kYaw, kYawRateCmd) = 1.0;
+  }
+
+  /// The variables of z = (x, u) that f depends on nonlinearly: roll, pitch, yaw and thrust
+  /// (as indices into z). Every other second derivative of f is zero.
+  static constexpr std::array<int, 4> curvature_variables{kRoll, kPitch, kYaw, nx + kThrust};
+  using Curvature = Matrix<4, 4>;
+
+  /// H = sum_i w_i d^2 f_i / dz^2 over curvature_variables. Only the thrust term t R_WB e_z is
+  /// nonlinear: w_v' f_v = t g(phi, theta, psi), g = w_v . R_WB e_z, so H = [t g'' g'; g' 0].
+  void dynamics_curvature(const State& x, const Input& u, const State& w, Curvature& H) const {
+    const Trig c(x);
+    const double t = u[kThrust];
+    const double wx = w[kVx], wy = w[kVy], wz = w[kVz];
+    // Thrust direction z = R_WB e_z and its partials in (phi, theta, psi).
+    const double zx = c.cy * c.sp * c.cr + c.sy * c.sr;
+    const double zy = c.sy * c.sp * c.cr - c.cy * c.sr;
+    const double zz = c.cp * c.cr;
+    const double zx_r = -c.cy * c.sp * c.sr + c.sy * c.cr, zy_r = -c.sy * c.sp * c.sr - c.cy * c.cr, zz_r = -c.cp * c.sr;
+    const double zx_p = c.cy * c.cp * c.cr, zy_p = c.sy * c.cp * c.cr, zz_p = -c.sp * c.cr;
+    const double zx_y = -zy, zy_y = zx;  // zz does not depend on psi
+    // g and its derivatives: g_a = w . z_a, g_ab = w . z_ab.
+    const auto dot = [&](double ax, double ay, double az) { return wx * ax + wy * ay + wz * az; };
+    const double g_r = dot(zx_r, zy_r, zz_r), g_p = dot(zx_p, zy_p, zz_p), g_y = dot(zx_y, zy_y, 0.0);
+    const double g_rr = -dot(zx, zy, zz);
+    const double g_pp = dot(-c.cy * c.sp * c.cr, -c.sy * c.sp * c.cr, -c.cp * c.cr);
+    const double g_yy = -dot(zx, zy, 0.0);
+    const double g_rp = dot(-c.cy * c.cp * c.sr, -c.sy * c.cp * c.sr, c.sp * c.sr);
+    const double g_ry = dot(-zy_r, zx_r, 0.0);
+    const double g_py = dot(-zy_p, zx_p, 0.0);
+    H << t * g_rr, t * g_rp, t * g_ry, g_r,  //
+        t * g_rp, t * g_pp, t * g_py, g_p,   //
+        t * g_ry, t * g_py, t * g_yy, g_y,   //
+        g_r, g_p, g_y, 0.0;
   }
 
   /// out = A X for an A written by dynamics(): uses its structure (p' = v; v' depends on the

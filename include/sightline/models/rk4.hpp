@@ -5,7 +5,11 @@
 // lazyProduct: for 9x9x9 Eigen would otherwise take its dynamic GEMM path (rows + cols + depth
 // above EIGEN_GEMM_TO_COEFFBASED_THRESHOLD), several times slower at this size.
 
+#include <array>
+#include <vector>
+
 #include "sightline/core/error.hpp"
+#include "sightline/core/types.hpp"
 
 namespace sightline {
 
@@ -59,6 +63,133 @@ class Rk4 {
       }
     }
     integrate_columns<0>(m, x, u, dt, x_next, A, B);
+  }
+
+  static constexpr int nz = Model::nx + Model::nu;
+  using Hessian = Matrix<nz, nz>;
+
+  /// Storage for curvature(): four stages per substep, sized once (curvature_workspace()) so
+  /// that the evaluation itself does not allocate.
+  struct CurvatureWorkspace {
+    struct Stage {
+      State y;                         // the stage's argument
+      Matrix<Model::nx, nz> Y;         // d y / d(x, u)
+      StateJacobian A;                 // df/dx at y
+    };
+    std::vector<Stage> stages;
+  };
+  [[nodiscard]] CurvatureWorkspace curvature_workspace() const {
+    CurvatureWorkspace ws;
+    ws.stages.resize(4 * static_cast<std::size_t>(s_.substeps));
+    return ws;
+  }
+
+  /// H += d^2 (lambda' Phi(x, u)) / d(x, u)^2, exactly (to round-off): the second-order adjoint
+  /// of the scheme. Every operation of RK4 is linear except the stage evaluations k_j = f(y_j),
+  /// so the Hessian is sum_j Y_j' (wbar_j . f'') Y_j with Y_j = dy_j/d(x, u) from the forward
+  /// sensitivities and wbar_j the adjoint of k_j (docs/solver.md, "Exact Hessian"). Needs
+  /// the model's dynamics_curvature(); allocation-free with a workspace from
+  /// curvature_workspace() (a smaller one is grown).
+  void curvature(const Model& m, const State& x, const Input& u, double dt, const State& lambda,
+                 CurvatureWorkspace& ws, Hessian& H) const {
+    State x_next;
+    StateJacobian A;
+    InputJacobian B;
+    integrate(m, x, u, dt, x_next, A, B, lambda, ws, H);
+  }
+
+  /// integrate() with sensitivities and curvature() in one pass: x_next is bitwise the same
+  /// as without them, A and B equal the other overload's to round-off.
+  void integrate(const Model& m, const State& x, const Input& u, double dt, State& x_next, StateJacobian& A,
+                 InputJacobian& B, const State& lambda, CurvatureWorkspace& ws, Hessian& H) const {
+    constexpr int nx = Model::nx;
+    const double h = dt / s_.substeps;
+    if (ws.stages.size() < 4 * static_cast<std::size_t>(s_.substeps)) ws = curvature_workspace();
+    // Forward: the stage arguments and their sensitivities.
+    State xs = x, k, sum;
+    Matrix<nx, nz> S = Matrix<nx, nz>::Zero(), K, Ssum;
+    S.template leftCols<nx>().setIdentity();
+    InputJacobian Bk;
+    const double c[4] = {0.0, 0.5 * h, 0.5 * h, h};
+    const double w[4] = {1.0, 2.0, 2.0, 1.0};
+    for (int i = 0; i < s_.substeps; ++i) {
+      for (int j = 0; j < 4; ++j) {
+        auto& st = ws.stages[static_cast<std::size_t>(4 * i + j)];
+        if (j == 0) {
+          st.y = xs;
+          st.Y = S;
+        } else {
+          st.y = xs + c[j] * k;
+          st.Y = S + c[j] * K;
+        }
+        m.dynamics(st.y, u, k, st.A, Bk);
+        product(st.A, st.Y, K);
+        K.template rightCols<Model::nu>() += Bk;
+        if (j == 0) {
+          sum = k;
+          Ssum = K;
+        } else {
+          sum += w[j] * k;
+          Ssum += w[j] * K;
+        }
+      }
+      xs += (h / 6.0) * sum;
+      S += (h / 6.0) * Ssum;
+    }
+    x_next = xs;
+    A = S.template leftCols<nx>();
+    B = S.template rightCols<Model::nu>();
+    // Backward: lb is the adjoint of the substep's end state, wb that of the stage's k.
+    constexpr auto& vars = Model::curvature_variables;
+    constexpr int nv = static_cast<int>(vars.size());
+    State lb = lambda, wb, yb = State::Zero();
+    typename Model::Curvature C;
+    Matrix<nv, nz> P;
+    Matrix<nv, nz> CP;
+    std::array<int, nz> cols{};
+    for (int i = s_.substeps - 1; i >= 0; --i) {
+      State adj = lb;
+      for (int j = 3; j >= 0; --j) {
+        const auto& st = ws.stages[static_cast<std::size_t>(4 * i + j)];
+        // k_j feeds the sum with weight h w_j / 6 and stage j + 1's argument with c_{j+1}.
+        wb = (h * w[j] / 6.0) * lb;
+        if (j < 3) wb += c[j + 1] * yb;
+        m.dynamics_curvature(st.y, u, wb, C);
+        yb.noalias() = st.A.transpose() * wb;
+        adj += yb;
+        // Y_j' C Y_j over the curvature variables: the rows of Y_j for states, unit rows for
+        // inputs, on the columns where they are nonzero (few: the quadrotor's attitude rows
+        // depend on their own angle and command only).
+        int n = 0;
+        for (int col = 0; col < nz; ++col) {
+          bool used = false;
+          for (int a = 0; a < nv; ++a) used = used || (vars[a] < nx ? st.Y(vars[a], col) != 0.0 : vars[a] == col);
+          if (!used) continue;
+          for (int a = 0; a < nv; ++a) P(a, n) = vars[a] < nx ? st.Y(vars[a], col) : (vars[a] == col ? 1.0 : 0.0);
+          cols[static_cast<std::size_t>(n++)] = col;
+        }
+        // Plain loops: n is known at run time only, and Eigen's dynamic blocks cost more than
+        // the arithmetic at this size.
+        for (int b = 0; b < n; ++b)
+          for (int r = 0; r < nv; ++r) {
+            double v = 0.0;
+            for (int q = 0; q < nv; ++q) v += C(r, q) * P(q, b);
+            CP(r, b) = v;
+          }
+        for (int b = 0; b < n; ++b) {
+          const int cb = cols[static_cast<std::size_t>(b)];
+          for (int a = b; a < n; ++a) {
+            double v = 0.0;
+            for (int r = 0; r < nv; ++r) v += P(r, a) * CP(r, b);
+            const int ca = cols[static_cast<std::size_t>(a)];
+            H(ca, cb) += v;
+            if (a != b) H(cb, ca) += v;
+          }
+        }
+      }
+      lb = adj;
+      yb.setZero();
+    }
   }
 
  private:
