@@ -161,13 +161,16 @@ BENCHMARK(BM_ClosedLoop)->Name("ClosedLoop")->ArgName("rigid_body")->Arg(0)->Arg
 /// ratio are counters.
 void BM_FullSolve(benchmark::State& st) {
   const int obstacles = static_cast<int>(st.range(0));
+  // Both solvers with the same Hessian: the Lagrangian's (exact) or Gauss-Newton's.
+  const HessianModel hessian = st.range(1) ? HessianModel::exact : HessianModel::gauss_newton;
   const PaperOcp ocp = make_problem(10, obstacles);
   RtiSettings rs = rti_settings();
   rs.tolerance = 1e-6;
+  rs.solve_hessian = hessian;
   std::optional<Solver> sqp;
   const M::State x0 = start_state();
   Samples rti_us(st);
-  int sqp_iterations = 0;
+  int sqp_iterations = 0, sqp_gauss_newton_iterations = 0;
   double sqp_objective = 0.0;
   bool sqp_solved = false;
 #if SIGHTLINE_HAS_IPOPT
@@ -188,11 +191,13 @@ void BM_FullSolve(benchmark::State& st) {
     st.SetIterationTime(1e-6 * us);
     rti_us.add(us);
     sqp_iterations = s.sqp_iterations;
+    sqp_gauss_newton_iterations = s.gauss_newton_iterations;
     sqp_objective = s.objective;
     sqp_solved = s.status == SolverStatus::solved;
 #if SIGHTLINE_HAS_IPOPT
     const auto t1 = Clock::now();
     OcpNlp<PaperOcp> nlp(ocp, x0);
+    nlp.set_hessian(hessian);
     const IpoptResult r = ipopt.solve(nlp);
     ipopt_us.add(us_between(t1, Clock::now()));
     ipopt_inside_us.add(r.solve_time_us);
@@ -204,6 +209,7 @@ void BM_FullSolve(benchmark::State& st) {
   share.report(st);
   st.counters["sqp_median_us"] = median(rti_us.v);
   st.counters["sqp_iterations"] = sqp_iterations;
+  st.counters["sqp_gauss_newton_iterations"] = sqp_gauss_newton_iterations;
   st.counters["sqp_solved"] = sqp_solved;
   st.counters["sqp_objective"] = sqp_objective;
 #if SIGHTLINE_HAS_IPOPT
@@ -215,7 +221,13 @@ void BM_FullSolve(benchmark::State& st) {
   st.counters["ipopt_over_sqp"] = median(ipopt_us.v) / median(rti_us.v);
 #endif
 }
-BENCHMARK(BM_FullSolve)->Name("FullSolve")->ArgName("obstacles")->Arg(0)->Arg(3)->Iterations(7)->UseManualTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_FullSolve)
+    ->Name("FullSolve")
+    ->ArgNames({"obstacles", "exact_hessian"})
+    ->ArgsProduct({{0, 3}, {0, 1}})
+    ->Iterations(7)
+    ->UseManualTime()
+    ->Unit(benchmark::kMillisecond);
 
 /// What one steady_clock reading costs here (every timed sample pays two).
 void BM_ClockNow(benchmark::State& st) {

@@ -11,6 +11,8 @@ class ActionCost : public TermBase, public TermTypes<4, 9, 4> {
   using Model = QuadrotorModel;
   using State = Model::State;
   using Input = Model::Input;
+  /// r is affine in (x, u): no curvature beyond Gauss-Newton (Ocp::add_curvature skips it).
+  static constexpr bool linear_residual = true;
   using Weight = Matrix<4, 4>;
 
   /// Defaults: the reference's, thrust unpenalised, 100 on roll, pitch and yaw-rate commands.

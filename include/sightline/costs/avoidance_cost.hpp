@@ -27,6 +27,25 @@ class AvoidanceCost : public TermBase, public TermTypes<kMaxObstacles, 9, 4> {
 
   [[nodiscard]] bool active_at(const NodeContext& c) const noexcept { return !c.terminal; }
 
+  /// H += sum_i rbar_i d^2 r_i / d(x, u)^2, in closed form: with q = d'Wd + eps and
+  /// r = sqrt(w / q), d^2 r / dp^2 = 3 r/q^2 (W d)(W d)' - r/q W (position block only).
+  template <class Hessian>
+  bool add_residual_curvature(const NodeContext& c, const Environment& env, const State& x, const Input&,
+                              const Residual& rbar, Hessian& H) const {
+    const ObstacleSet& obs = env.obstacles;
+    for (int i = 0; i < obs.size(); ++i) {
+      if (rbar[i] == 0.0) continue;
+      const Vector3 d = x.segment<3>(Model::kPx) - obs.predicted_position(i, c.t);
+      const Vector3 Wd = obs.weights(i).cwiseProduct(d);
+      const double q = d.dot(Wd) + eps_;
+      const double ri = std::sqrt(obs[i].weight / q);
+      auto Hp = H.template block<3, 3>(Model::kPx, Model::kPx);
+      Hp.noalias() += (rbar[i] * 3.0 * ri / (q * q)) * Wd * Wd.transpose();
+      Hp.diagonal() -= (rbar[i] * ri / q) * obs.weights(i);
+    }
+    return true;
+  }
+
   void evaluate(const NodeContext& c, const Environment& env, const State& x, const Input&, Residual& r,
                 JacobianX* Jx, JacobianU* Ju) const {
     r.setZero();

@@ -14,6 +14,8 @@ class NavigationCost : public TermBase, public TermTypes<9, 9, 4> {
   using Model = QuadrotorModel;
   using State = Model::State;
   using Input = Model::Input;
+  /// r is affine in (x, u): no curvature beyond Gauss-Newton (Ocp::add_curvature skips it).
+  static constexpr bool linear_residual = true;
   using Weight = Matrix<9, 9>;
 
   /// Defaults: the reference's weights, 100 on every state at stages and at the end.

@@ -85,6 +85,84 @@ inline TargetProjection project_target(const CameraParams& cam, const QuadrotorM
   return out;
 }
 
+/// H += d^2 (rho . s) / dx^2 (s = (s_x, s_y) of project_target) over the 9 states, in closed
+/// form where the projection is the pinhole one (bearing <= extension_angle, Z > 0). Returns
+/// false, leaving H untouched, beyond it (the continued projection: callers difference its
+/// Jacobian instead). docs/math.md, "Perception curvature":
+///   rho.s = phi(P) = (rho_x f_x X + rho_y f_y Y) / Z,  P = R_BC' (b - p_BC),  b = R' (t - p),
+///   d^2 = Jb' (R_BC phi'' R_BC') Jb + d^2 (beta' b),  beta = R_BC phi',
+/// and beta' b = beta' R' (t - p) is differentiated through R = Rz(psi) Ry(theta) Rx(phi).
+template <class Hessian>
+bool add_projection_curvature(const CameraParams& cam, const QuadrotorModel::State& x, const Vector3& target,
+                              double extension_angle, const Vector2& rho, Hessian& H) {
+  using M = QuadrotorModel;
+  const double cr = std::cos(x[M::kRoll]), sr = std::sin(x[M::kRoll]);
+  const double cp = std::cos(x[M::kPitch]), sp = std::sin(x[M::kPitch]);
+  const double cy = std::cos(x[M::kYaw]), sy = std::sin(x[M::kYaw]);
+  Matrix3 Rx, Ry, Rz;
+  Rx << 1, 0, 0, 0, cr, -sr, 0, sr, cr;
+  Ry << cp, 0, sp, 0, 1, 0, -sp, 0, cp;
+  Rz << cy, -sy, 0, sy, cy, 0, 0, 0, 1;
+  const Matrix3 Rzy = Rz * Ry;
+  const Matrix3 R = Rzy * Rx;
+  const Vector3 d = target - x.segment<3>(M::kPx);
+  const Vector3 b = R.transpose() * d;
+  const Vector3 P = cam.R_BC.transpose() * (b - cam.p_BC);
+  const double X = P.x(), Y = P.y(), Z = P.z();
+  if (!(Z > 0.0) || std::atan2(std::hypot(X, Y), Z) > extension_angle) return false;
+  const double ax = rho.x() * cam.fx, ay = rho.y() * cam.fy;
+  const double iz = 1.0 / Z;
+  const double num = ax * X + ay * Y;
+  const Vector3 grad(ax * iz, ay * iz, -num * iz * iz);  // d phi / dP
+  Matrix3 G = Matrix3::Zero();                            // d^2 phi / dP^2
+  G(0, 2) = G(2, 0) = -ax * iz * iz;
+  G(1, 2) = G(2, 1) = -ay * iz * iz;
+  G(2, 2) = 2.0 * num * iz * iz * iz;
+  const Vector3 beta = cam.R_BC * grad;
+  const Matrix3 Gb = cam.R_BC * G * cam.R_BC.transpose();
+  // Jb = db/d(p, phi, theta, psi): -R' and b x axis (axes e_x, Rx' e_y, R' e_z in the body frame).
+  Matrix<3, 6> Jb;
+  Jb.leftCols<3>() = -R.transpose();
+  Jb.col(3) = b.cross(Vector3::UnitX());
+  Jb.col(4) = b.cross(Vector3(0.0, cr, -sr));
+  Jb.col(5) = b.cross(R.row(2).transpose());
+  Matrix<6, 6> Hv = Jb.transpose() * Gb * Jb;
+  // d^2 (beta' R' d): the p-p block is zero; p-angle: -(dR/da) beta; angle-angle: d' (d2R) beta.
+  const Vector3 ex = Vector3::UnitX(), ey = Vector3::UnitY(), ez = Vector3::UnitZ();
+  const Vector3 bx = Rx * beta;                 // Rx beta
+  const Vector3 ex_b = ex.cross(beta);          // [ex]x beta
+  const Vector3 ey_bx = ey.cross(bx);           // [ey]x Rx beta
+  const Vector3 Rb = R * beta;
+  const Vector3 dR_r = R * ex_b;                // dR/dphi beta
+  const Vector3 dR_p = Rzy * ey_bx;             // dR/dtheta beta
+  const Vector3 dR_y = ez.cross(Rb);            // dR/dpsi beta
+  Hv.block<3, 1>(0, 3) -= dR_r;
+  Hv.block<3, 1>(0, 4) -= dR_p;
+  Hv.block<3, 1>(0, 5) -= dR_y;
+  Hv.block<1, 3>(3, 0) -= dR_r.transpose();
+  Hv.block<1, 3>(4, 0) -= dR_p.transpose();
+  Hv.block<1, 3>(5, 0) -= dR_y.transpose();
+  const double rr = d.dot(R * ex.cross(ex_b));
+  const double rp = d.dot(Rzy * ey.cross(Rx * ex_b));
+  const double ry = d.dot(ez.cross(dR_r));
+  const double pp = d.dot(Rzy * ey.cross(ey_bx));
+  const double py = d.dot(ez.cross(dR_p));
+  const double yy = d.dot(ez.cross(dR_y));
+  Hv(3, 3) += rr;
+  Hv(4, 4) += pp;
+  Hv(5, 5) += yy;
+  Hv(3, 4) += rp;
+  Hv(4, 3) += rp;
+  Hv(3, 5) += ry;
+  Hv(5, 3) += ry;
+  Hv(4, 5) += py;
+  Hv(5, 4) += py;
+  const int idx[6] = {M::kPx, M::kPy, M::kPz, M::kRoll, M::kPitch, M::kYaw};
+  for (int j = 0; j < 6; ++j)
+    for (int i = 0; i < 6; ++i) H(idx[i], idx[j]) += Hv(i, j);
+  return true;
+}
+
 struct PerceptionParams {
   CameraParams camera{};
   /// h [1/px]: 7.49 makes h/f_c * f_x^2 = 2000, the reference's weight on x/z.
@@ -123,6 +201,15 @@ class PerceptionCost : public TermBase, public TermTypes<2, 9, 4> {
   [[nodiscard]] const Params& params() const noexcept { return p_; }
 
   [[nodiscard]] bool active_at(const NodeContext&) const noexcept { return true; }
+
+  /// H += sum_i rbar_i d^2 r_i / d(x, u)^2 in closed form where the projection is the pinhole
+  /// one; false (H untouched) beyond the extension angle.
+  template <class Hessian>
+  bool add_residual_curvature(const NodeContext& c, const Environment& env, const State& x, const Input&,
+                              const Residual& rbar, Hessian& H) const {
+    const Vector2& w = c.terminal ? sqrt_terminal_ : sqrt_stage_;
+    return add_projection_curvature(p_.camera, x, env.target, p_.extension_angle, rbar.cwiseProduct(w), H);
+  }
 
   void evaluate(const NodeContext& c, const Environment& env, const State& x, const Input&, Residual& r,
                 JacobianX* Jx, JacobianU* Ju) const {

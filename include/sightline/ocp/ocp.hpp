@@ -118,6 +118,20 @@ struct OcpSettings {
   }
 };
 
+/// Which Hessian a solver's quadratic models use (docs/solver.md, "Exact Hessian").
+enum class HessianModel {
+  gauss_newton,  ///< 2 J'J of the cost residuals: positive semidefinite, linear convergence
+  exact,         ///< the Lagrangian's: costs, dynamics and path rows (Ocp::add_curvature)
+};
+
+[[nodiscard]] constexpr std::string_view to_string(HessianModel h) noexcept {
+  switch (h) {
+    case HessianModel::gauss_newton: return "gauss_newton";
+    case HessianModel::exact: return "exact";
+  }
+  return "unknown";
+}
+
 /// Gauss-Newton quadratic model of the cost at one node:
 /// 1/2 [dx; du]' [Q S'; S R] [dx; du] + [q; r]' [dx; du] + cost.
 template <int NX, int NU>
@@ -158,6 +172,11 @@ class Ocp {
   using Quadratic = NodeQuadratic<nx, nu>;
   using Rows = PathRows<nx>;
   using Slacks = Vector<max_slacks>;
+  static constexpr int nz = nx + nu;
+  using Hessian = Matrix<nz, nz>;
+  /// One multiplier per path row of a node, in path_rows() order.
+  using RowMultipliers = std::array<double, Rows::capacity>;
+  using CurvatureWorkspace = typename Rk4<Model>::CurvatureWorkspace;
 
   static_assert((CostTerm<Terms, Model> && ...), "every term must satisfy sightline::CostTerm for this model");
 
@@ -364,10 +383,160 @@ class Ocp {
   }
   [[nodiscard]] bool has_rate_bounds() const noexcept { return (s_.du_max.array() < kInf).any(); }
 
+  /// Storage for add_curvature(), sized once so that it does not allocate.
+  [[nodiscard]] CurvatureWorkspace curvature_workspace() const { return rk_.curvature_workspace(); }
+
+  /// Adds to H (over z = (x_k, u_k)) the curvature that node_quadratic()'s Gauss-Newton model
+  /// leaves out, so that Q, S, R plus H is the Hessian of node k's part of the Lagrangian
+  ///   cost_weight * sum_terms |r|^2 + lambda' Phi(x_k, u_k) + sum_r y_r g_r(x_k):
+  ///  - cost_weight * 2 sum_i r_i d^2 r_i for every term whose residual is not affine
+  ///    (`linear_residual`): closed form when the term has add_residual_curvature(), else
+  ///    forward differences of its analytic Jacobian over the columns where it is nonzero;
+  ///  - d^2 (lambda' Phi) for k < N (lambda: the multiplier of x_{k+1} = Phi(x_k, u_k)), by
+  ///    Rk4::curvature when the model has dynamics_curvature(), else by differences of A, B;
+  ///  - sum_r y_r d^2 g_r for k >= 1: forward differences of the rows' Jacobian.
+  /// At k = N the input rows and columns are left as they are. Allocation-free.
+  void add_curvature(int k, const State& x, const Input& u, double cost_weight, const State& lambda,
+                     const RowMultipliers& y, CurvatureWorkspace& ws, Hessian& H) const {
+    const NodeContext c = node(k);
+    if (cost_weight != 0.0)
+      std::apply([&](const auto&... t) { (add_term_curvature(t, c, x, u, cost_weight, H), ...); }, terms_);
+    if (k < s_.horizon && !lambda.isZero(0.0)) {
+      State xn;
+      StateJacobian A;
+      InputJacobian B;
+      integrate(x, u, xn, A, B, lambda, ws, H);
+    }
+    if (k >= 1) add_row_curvature(k, x, y, H);
+  }
+
+  /// integrate() with A, B, and H += d^2 (lambda' Phi) / d(x, u)^2 in one pass (the dynamics part
+  /// of add_curvature()): Rk4's second-order adjoint when the model has dynamics_curvature(),
+  /// else forward differences of A' lambda and B' lambda.
+  void integrate(const State& x, const Input& u, State& x_next, StateJacobian& A, InputJacobian& B,
+                 const State& lambda, CurvatureWorkspace& ws, Hessian& H) const {
+    if constexpr (requires(typename Model::Curvature C) { model_.dynamics_curvature(x, u, lambda, C); }) {
+      rk_.integrate(model_, x, u, s_.dt, x_next, A, B, lambda, ws, H);
+    } else {
+      (void)ws;
+      rk_.integrate(model_, x, u, s_.dt, x_next, A, B);
+      if (lambda.isZero(0.0)) return;
+      const Vector<nz> g0 = stacked(A.transpose() * lambda, B.transpose() * lambda);
+      Hessian D;
+      StateJacobian Ap;
+      InputJacobian Bp;
+      State xp;
+      for (int j = 0; j < nz; ++j) {
+        Vector<nz> z = stacked(x, u);
+        const double h = fd_step(z[j]);
+        z[j] += h;
+        rk_.integrate(model_, z.template head<nx>(), z.template tail<nu>(), s_.dt, xp, Ap, Bp);
+        D.col(j) = (stacked(Ap.transpose() * lambda, Bp.transpose() * lambda) - g0) / h;
+      }
+      H += 0.5 * (D + D.transpose());
+    }
+  }
+
   /// Bearing beyond which the FOV row uses the continued projection (outside any image).
   static constexpr double kFovExtensionAngle = 1.2;
 
  private:
+  static Vector<nz> stacked(const Vector<nx>& a, const Vector<nu>& b) {
+    Vector<nz> z;
+    z << a, b;
+    return z;
+  }
+  /// Forward-difference step for second derivatives from analytic first ones.
+  static double fd_step(double v) { return 1.5e-8 * std::max(1.0, std::abs(v)); }
+
+  template <class T>
+  void add_term_curvature(const T& t, const NodeContext& c, const State& x, const Input& u, double weight,
+                          Hessian& H) const {
+    if constexpr (requires { T::linear_residual; }) {
+      if constexpr (T::linear_residual) return;
+    }
+    if (!t.enabled() || !t.active_at(c)) return;
+    typename T::Residual r;
+    if constexpr (requires(Hessian& Ht) {
+                    { t.add_residual_curvature(c, env_, x, u, r, Ht) } -> std::convertible_to<bool>;
+                  }) {
+      t.evaluate(c, env_, x, u, r, nullptr, nullptr);
+      Hessian D = Hessian::Zero();
+      if (t.add_residual_curvature(c, env_, x, u, r, D)) {
+        H += (2.0 * weight) * D;
+        return;
+      }
+    }
+    {  // forward differences of the analytic Jacobian
+      typename T::JacobianX Jx, Jxp;
+      typename T::JacobianU Ju, Jup;
+      typename T::Residual rp;
+      t.evaluate(c, env_, x, u, r, &Jx, &Ju);
+      if (r.isZero(0.0)) return;
+      const Vector<nz> g0 = stacked(Jx.transpose() * r, Ju.transpose() * r);
+      Hessian D = Hessian::Zero();
+      const int n = c.terminal ? nx : nz;
+      for (int j = 0; j < n; ++j) {
+        if ((j < nx ? Jx.col(j).isZero(0.0) : Ju.col(j - nx).isZero(0.0))) continue;
+        State xp = x;
+        Input up = u;
+        const double h = fd_step(j < nx ? x[j] : u[j - nx]);
+        if (j < nx) xp[j] += h;
+        else up[j - nx] += h;
+        t.evaluate(c, env_, xp, up, rp, &Jxp, &Jup);
+        D.col(j) = (stacked(Jxp.transpose() * r, Jup.transpose() * r) - g0) / h;
+      }
+      H += weight * (D + D.transpose());  // 2 weight sym(D)
+    }
+  }
+
+  /// Closed form for the node-only obstacle rows (d^2 (d'Wd) = 2 W) and the pinhole part of
+  /// the field-of-view rows; forward differences of the rows' Jacobian for the rest (swept rows,
+  /// the continued projection).
+  void add_row_curvature(int k, const State& x, const RowMultipliers& y, Hessian& H) const {
+    RowMultipliers rest = y;  // the multipliers left for differences
+    if constexpr (is_quadrotor) {
+      // path_rows() order: one row per obstacle, then the two image axes.
+      int r = 0;
+      if (s_.obstacle_mode != ConstraintMode::off) {
+        for (int i = 0; i < env_.obstacles.size(); ++i, ++r) {
+          if (s_.obstacle_sweep || y[static_cast<std::size_t>(r)] == 0.0) continue;
+          H.template block<3, 3>(0, 0).diagonal() += 2.0 * y[static_cast<std::size_t>(r)] * env_.obstacles.weights(i);
+          rest[static_cast<std::size_t>(r)] = 0.0;
+        }
+      }
+      const FieldOfViewSettings& f = s_.field_of_view;
+      if (f.mode != ConstraintMode::off) {
+        const auto a = static_cast<std::size_t>(r);
+        const Vector2 rho(y[a], y[a + 1]);
+        if (rho.isZero(0.0) || add_projection_curvature(f.camera, x, env_.target, kFovExtensionAngle, rho, H))
+          rest[a] = rest[a + 1] = 0.0;
+      }
+    }
+    bool any = false;
+    for (double v : rest) any = any || v != 0.0;
+    if (!any) return;
+    Rows rows;
+    path_rows(k, x, rows, true);
+    const auto weighted = [&](const Rows& R) {
+      Vector<nx> g = Vector<nx>::Zero();
+      for (int r = 0; r < R.count; ++r) g += rest[static_cast<std::size_t>(r)] * R.J.row(r).transpose();
+      return g;
+    };
+    const Vector<nx> g0 = weighted(rows);
+    Matrix<nx, nx> D = Matrix<nx, nx>::Zero();
+    Rows rp;
+    for (int j = 0; j < nx; ++j) {
+      if (rows.J.col(j).head(rows.count).isZero(0.0)) continue;
+      State xp = x;
+      const double h = fd_step(x[j]);
+      xp[j] += h;
+      path_rows(k, xp, rp, true);
+      D.col(j) = (weighted(rp) - g0) / h;
+    }
+    H.template topLeftCorner<nx, nx>() += 0.5 * (D + D.transpose());
+  }
+
   template <class T>
   void set_term_horizon(T& t) {
     if constexpr (requires { t.set_horizon(1); }) t.set_horizon(s_.horizon);

@@ -3,9 +3,10 @@
 // so IpoptSolver (compiled in src/) can solve it as reference and fallback.
 //   w = (x_0, u_0, x_1, u_1, ..., x_{N-1}, u_{N-1}, x_N, s),  x_0 fixed by its bounds,
 //   g = (Phi(x_k, u_k) - x_{k+1} = 0,  path rows with slacks,  u_k - u_{k-1} rate rows).
-// Exact first derivatives; the Hessian is the Gauss-Newton one of the objective (constraint
-// curvature omitted): it is positive semidefinite, so Ipopt needs no inertia correction, and
-// it is the model the SQP uses.  The set of path rows is frozen at construction.
+// Exact first derivatives. The Hessian is by default the Gauss-Newton one of the objective
+// (constraint curvature omitted: positive semidefinite, so Ipopt needs no inertia correction);
+// with HessianModel::exact it is the Lagrangian's (Ocp::add_curvature), indefinite in general.
+// The set of path rows is frozen at construction.
 
 #include <vector>
 
@@ -22,6 +23,14 @@ class OcpNlp final : public NlpProblem {
 
   /// The problem for initial state x0, started from the trajectory (x, u) (hover at x0 if empty).
   OcpNlp(const OcpT& ocp, const State& x0, const std::vector<State>& x = {}, const std::vector<Input>& u = {});
+
+  /// The Hessian hessian_values() gives (gauss_newton by default).
+  void set_hessian(HessianModel h) {
+    if (h != HessianModel::gauss_newton && h != HessianModel::exact)
+      throw InvalidArgument("OcpNlp.hessian", fmt::format("{}", static_cast<int>(h)), "must be gauss_newton or exact");
+    hessian_ = h;
+  }
+  [[nodiscard]] HessianModel hessian() const noexcept { return hessian_; }
 
   [[nodiscard]] int xi(int k) const { return k * nz; }
   [[nodiscard]] int ui(int k) const { return k * nz + nx; }
@@ -78,6 +87,9 @@ class OcpNlp final : public NlpProblem {
   std::vector<Input> u_init_;
   std::vector<PathRef> path_;
   std::vector<RateRef> rate_;
+  HessianModel hessian_ = HessianModel::gauss_newton;
+  typename OcpT::CurvatureWorkspace cws_;
+  std::vector<typename OcpT::RowMultipliers> yrow_;
 };
 
 // Out of class, so that `extern template class OcpNlp<...>` (solvers/paper_rti_solver.hpp) keeps
@@ -104,6 +116,8 @@ OcpNlp<OcpT>::OcpNlp(const OcpT& ocp, const State& x0, const std::vector<State>&
   for (int k = 1; k < N_; ++k)
     for (int i = 0; i < nu; ++i)
       if (ocp_.settings().du_max[i] < kInf) rate_.push_back({k, i});
+  cws_ = ocp_.curvature_workspace();
+  yrow_.resize(static_cast<std::size_t>(N_) + 1);
 }
 
 template <class OcpT>
@@ -257,10 +271,16 @@ void OcpNlp<OcpT>::hessian_structure(IVecRef rows, IVecRef cols) const {
 }
 
 template <class OcpT>
-void OcpNlp<OcpT>::hessian_values(const CVecRef& w, double sigma, const CVecRef&, VecRef values) {
+void OcpNlp<OcpT>::hessian_values(const CVecRef& w, double sigma, const CVecRef& lambda, VecRef values) {
   int e = 0;
   typename OcpT::Quadratic q;
   Matrix<nz, nz> Hk;
+  const bool exact = hessian_ == HessianModel::exact;
+  if (exact) {  // the path rows' multipliers per node and row (copies of a row add up)
+    for (auto& y : yrow_) y.fill(0.0);
+    int c = N_ * nx;
+    for (const auto& p : path_) yrow_[static_cast<std::size_t>(p.k)][static_cast<std::size_t>(p.r)] += lambda[c++];
+  }
   for (int k = 0; k <= N_; ++k) {
     const Input u = k < N_ ? Input(w.segment<nu>(ui(k))) : Input::Zero();
     ocp_.node_quadratic(k, w.segment<nx>(xi(k)), u, q);
@@ -270,9 +290,14 @@ void OcpNlp<OcpT>::hessian_values(const CVecRef& w, double sigma, const CVecRef&
       Hk.template bottomLeftCorner<nu, nx>() = q.S;
       Hk.template bottomRightCorner<nu, nu>() = q.R;
     }
+    Hk *= sigma;
+    if (exact) {
+      const State lam = k < N_ ? State(lambda.template segment<nx>(k * nx)) : State::Zero();
+      ocp_.add_curvature(k, w.segment<nx>(xi(k)), u, sigma, lam, yrow_[static_cast<std::size_t>(k)], cws_, Hk);
+    }
     const int n = k < N_ ? nz : nx;
     for (int i = 0; i < n; ++i)
-      for (int j = 0; j <= i; ++j) values[e++] = sigma * Hk(i, j);
+      for (int j = 0; j <= i; ++j) values[e++] = Hk(i, j);
   }
   for (int s = 0; s < ns; ++s) values[e++] = ocp_.slack_in_use(s) ? sigma * 2.0 * ocp_.slack_penalty(s).l2 : 0.0;
 }

@@ -50,8 +50,11 @@ struct RtiSettings {
   double control_period = 0.01;      ///< time between feedback calls [s]; the warm start shifts by it
   double tolerance = 1e-6;           ///< solve(): bound on infeasibility and on the reduced gradient
                                      ///< of the Lagrangian, in the problem's units [-]
-  int max_iterations = 200;          ///< solve(): SQP iterations [-] (GN converges linearly on active
-                                     ///< non-convex constraints: docs/solver.md)
+  int max_iterations = 200;          ///< solve(): SQP iterations [-]
+  /// solve(): exact converges locally quadratically. The first QP of a call (no multipliers
+  /// yet) and any whose exact condensed Hessian is not positive definite take the Gauss-Newton
+  /// one instead. The real-time steps (prepare/feedback) always use Gauss-Newton.
+  HessianModel solve_hessian = HessianModel::exact;
   double time_budget_us = 0.0;       ///< solve(): wall-clock budget [us]; 0 = none. feedback() and
                                      ///< solve() skip the Ipopt fallback when it would not fit
   bool line_search = true;           ///< solve(): backtracking on the L1 merit function
@@ -82,6 +85,9 @@ struct RtiSettings {
     if (max_backtracks < 0)
       throw InvalidArgument("RtiSettings.max_backtracks", fmt::format("{}", max_backtracks), "must be >= 0");
     check::non_negative("RtiSettings.levenberg_marquardt", levenberg_marquardt);
+    if (solve_hessian != HessianModel::gauss_newton && solve_hessian != HessianModel::exact)
+      throw InvalidArgument("RtiSettings.solve_hessian", fmt::format("{}", static_cast<int>(solve_hessian)),
+                            "must be gauss_newton or exact");
     if (qp_factorization != QpFactorization::riccati && qp_factorization != QpFactorization::dense)
       throw InvalidArgument("RtiSettings.qp_factorization", fmt::format("{}", static_cast<int>(qp_factorization)),
                             "must be riccati or dense");
@@ -103,6 +109,9 @@ struct RtiSummary {
   int sqp_iterations = 0;        ///< QPs solved in this call
   int qp_iterations = 0;         ///< active-set iterations, summed
   int active_set_changes = 0;    ///< active-set changes, summed
+  /// solve() with the exact Hessian: iterations that used Gauss-Newton instead (the exact
+  /// condensed Hessian was not positive definite).
+  int gauss_newton_iterations = 0;
   // KKT figures. solve(): at the returned trajectory, with the last QP's multipliers.
   // feedback(): at the trajectory this step's QP was linearised at (computed in prepare(), so
   // they cost the feedback phase nothing), stationarity with the previous QP's multipliers.
@@ -227,15 +236,20 @@ class RtiSolver {
   /// merit function's data (defects, costs, rows), see line_search().
   void linearize(SolverTimings& tm) {
     const auto t0 = Clock::now();
-    for (int k = 0; k < N_; ++k) {
-      State xn;
-      ocp_.integrate(x_[k], u_[k], xn, cond_.A[k], cond_.B[k]);
-      cond_.d[k] = xn - x_[k + 1];
-      ocp_.node_quadratic(k, x_[k], u_[k], cond_.quad[k]);
-      if (k > 0) ocp_.path_rows(k, x_[k], cond_.rows[k]);
+    curvature_added_ = exact_hessian_;
+    if (exact_hessian_) {
+      linearize_exact();
+    } else {
+      for (int k = 0; k < N_; ++k) {
+        State xn;
+        ocp_.integrate(x_[k], u_[k], xn, cond_.A[k], cond_.B[k]);
+        cond_.d[k] = xn - x_[k + 1];
+        ocp_.node_quadratic(k, x_[k], u_[k], cond_.quad[k]);
+        if (k > 0) ocp_.path_rows(k, x_[k], cond_.rows[k]);
+      }
+      ocp_.node_quadratic(N_, x_[N_], u_[N_ - 1], cond_.quad[N_]);
+      ocp_.path_rows(N_, x_[N_], cond_.rows[N_]);
     }
-    ocp_.node_quadratic(N_, x_[N_], u_[N_ - 1], cond_.quad[N_]);
-    ocp_.path_rows(N_, x_[N_], cond_.rows[N_]);
     for (int s = 0; s < ns; ++s) {
       cond_.slack_used[s] = ocp_.slack_in_use(s);
       cond_.slack_l1[s] = ocp_.slack_penalty(s).l1;
@@ -247,9 +261,46 @@ class RtiSolver {
     tm.linearize_us += us_since(t0);
   }
 
-  /// Condenses the last linearize() and gives the QP its matrices.
+  /// linearize() with the exact Hessian: the Gauss-Newton models kept (gn_, to fall back on)
+  /// and the Lagrangian's curvature with the last QP's multipliers (lam_, yrow_) added to them.
+  void linearize_exact() {
+    const State zero = State::Zero();
+    for (int k = 0; k <= N_; ++k) {
+      typename OcpT::Hessian H = OcpT::Hessian::Zero();
+      if (k < N_) {
+        State xn;
+        ocp_.integrate(x_[k], u_[k], xn, cond_.A[k], cond_.B[k], lam_[k + 1], cws_, H);
+        cond_.d[k] = xn - x_[k + 1];
+      }
+      const Input& u = k < N_ ? u_[k] : u_[N_ - 1];
+      auto& q = cond_.quad[k];
+      ocp_.node_quadratic(k, x_[k], u, q);
+      if (k > 0) ocp_.path_rows(k, x_[k], cond_.rows[k]);
+      gn_[k] = q;
+      ocp_.add_curvature(k, x_[k], u, 1.0, zero, yrow_[k], cws_, H);
+      q.Q += H.template topLeftCorner<nx, nx>();
+      if (k < N_) {
+        q.S += H.template bottomLeftCorner<nu, nx>();
+        q.R += H.template bottomRightCorner<nu, nu>();
+      }
+    }
+  }
+
+  /// Condenses the last linearize() and gives the QP its matrices. An exact Hessian that is not
+  /// positive definite on the condensed variables falls back to Gauss-Newton for this QP.
   void condense(SolverTimings& tm) {
     const auto t1 = Clock::now();
+    condense_once();
+    if (matrix_status_ == QpStatus::not_convex && curvature_added_) {
+      for (int k = 0; k <= N_; ++k) cond_.quad[k] = gn_[k];
+      curvature_added_ = false;
+      ++sum_.gauss_newton_iterations;
+      condense_once();
+    }
+    tm.condense_us += us_since(t1);
+  }
+
+  void condense_once() {
     cond_.condense(u_);
     // The QP gets only the slacks and rows in use (the condenser compacts them to the front).
     const int na = cond_.num_active_variables(), mu = cond_.rows_used();
@@ -263,7 +314,6 @@ class RtiSolver {
         matrix_status_ = qp_.set_matrices(cond_.H.topLeftCorner(na, na), cond_.C.topLeftCorner(mu, na),
                                           HessianTriangle::lower);
     }
-    tm.condense_us += us_since(t1);
   }
 
   QpStatus solve_qp(const State& dx0) {
@@ -388,8 +438,7 @@ class RtiSolver {
   /// numbers, without the sensitivities). Returns true when the new point is linearised.
   bool line_search(double& nu_merit) {
     const DenseQpResults& r = qp_.results();
-    const double ymax = std::max(r.y_row.size() ? r.y_row.cwiseAbs().maxCoeff() : 0.0,
-                                 dynamics_multiplier_bound());
+    const double ymax = std::max(r.y_row.size() ? r.y_row.cwiseAbs().maxCoeff() : 0.0, store_multipliers());
     nu_merit = std::max(nu_merit, 1.5 * ymax + 1.0);
     // Directional derivative of f along the step: the GN model's gradient is exact.
     double df = 0.0;
@@ -430,18 +479,24 @@ class RtiSolver {
     return false;
   }
 
-  /// |lambda|_inf of the dynamics multipliers, by the backward recursion of the full QP's
-  /// stationarity: lambda_k = Q dx + S' du + q + A' lambda_{k+1} + J' y.
-  double dynamics_multiplier_bound() {
+  /// The last QP's multipliers in the full layout: lam_[k] of x_k = Phi(x_{k-1}, u_{k-1}) by
+  /// the backward recursion of the full QP's stationarity, lambda_k = Q dx + S' du + q +
+  /// A' lambda_{k+1} + J' y, and yrow_[k] of node k's path rows. Returns |lambda|_inf.
+  double store_multipliers() {
     const DenseQpResults& r = qp_.results();
+    for (auto& y : yrow_) y.fill(0.0);
+    for (int row = 0; row < cond_.rows_used(); ++row)
+      yrow_[cond_.row_node(row)][static_cast<std::size_t>(cond_.row_index(row))] = r.y_row[row];
     State lam = cond_.quad[N_].Q * dx_[N_] + cond_.quad[N_].q;
     add_row_multipliers(N_, r, lam);
+    lam_[N_] = lam;
     double m = lam.cwiseAbs().maxCoeff();
     for (int k = N_ - 1; k >= 1; --k) {
       State next = cond_.quad[k].Q * dx_[k] + cond_.quad[k].S.transpose() * z_.template segment<nu>(nu * k) +
                    cond_.quad[k].q + cond_.A[k].transpose() * lam;
       add_row_multipliers(k, r, next);
       lam = next;
+      lam_[k] = lam;
       m = std::max(m, lam.cwiseAbs().maxCoeff());
     }
     return m;
@@ -642,6 +697,14 @@ class RtiSolver {
   Kkt prep_kkt_{};
   double plan_age_ = 0.0;
   bool plan_valid_ = false;
+  // solve()'s exact Hessian: on for its linearisations; the multipliers it uses; the
+  // Gauss-Newton models to fall back on.
+  bool exact_hessian_ = false;
+  bool curvature_added_ = false;
+  std::vector<State> lam_;
+  std::vector<typename OcpT::RowMultipliers> yrow_;
+  std::vector<typename OcpT::Quadratic> gn_;
+  typename OcpT::CurvatureWorkspace cws_;
   bool initialized_ = false;
   bool prepared_ = false;
   bool step_pending_ = false;
@@ -667,6 +730,10 @@ RtiSolver<OcpT>::RtiSolver(OcpT ocp, const RtiSettings& settings)
   xt_ = x_;
   ut_ = u_;
   plan_ = u_;
+  lam_.assign(N_ + 1, State::Zero());
+  yrow_.assign(N_ + 1, typename OcpT::RowMultipliers{});
+  gn_.resize(N_ + 1);
+  cws_ = ocp_.curvature_workspace();
   cond_.form_hessian = s_.qp_factorization == QpFactorization::dense;
   cond_.form_factor = s_.qp_factorization == QpFactorization::riccati;
   const int n = cond_.num_variables(), m = cond_.num_rows();
@@ -790,6 +857,8 @@ auto RtiSolver<OcpT>::solve(const State& x0) -> const Summary& {
   x_[0] = x0;
   double nu_merit = 1.0;
   sum_.status = SolverStatus::max_iterations;
+  // The exact Hessian needs multipliers: the first QP of a call has none and is Gauss-Newton.
+  exact_hessian_ = false;
   const State zero = State::Zero();
   bool have_multipliers = false;
   bool linearized = false;  // by the line search, at its accepted full step
@@ -814,6 +883,7 @@ auto RtiSolver<OcpT>::solve(const State& x0) -> const Summary& {
       break;
     }
     have_multipliers = true;
+    exact_hessian_ = s_.solve_hessian == HessianModel::exact;  // from the next linearisation on
     const auto te = Clock::now();
     dx0_ = zero;
     cond_.expand(dx0_, z_, dx_);
@@ -822,6 +892,7 @@ auto RtiSolver<OcpT>::solve(const State& x0) -> const Summary& {
     if (s_.line_search) {
       linearized = line_search(nu_merit);
     } else {
+      if (exact_hessian_) store_multipliers();
       apply_step(1.0);
       linearized = false;
     }
@@ -829,6 +900,7 @@ auto RtiSolver<OcpT>::solve(const State& x0) -> const Summary& {
     sum_.timing.expand_us += us_since(te) - (sum_.timing.linearize_us - linearize_us);
   }
   prepared_ = false;
+  exact_hessian_ = false;
   finish_solve();
   if (sum_.status == SolverStatus::solved || sum_.status == SolverStatus::max_iterations ||
       sum_.status == SolverStatus::time_budget) {
