@@ -170,7 +170,7 @@ void BM_FullSolve(benchmark::State& st) {
   std::optional<Solver> sqp;
   const M::State x0 = start_state();
   Samples rti_us(st);
-  int sqp_iterations = 0, sqp_gauss_newton_iterations = 0;
+  int sqp_iterations = 0, sqp_gauss_newton_fallbacks = 0;
   double sqp_objective = 0.0;
   bool sqp_solved = false;
 #if SIGHTLINE_HAS_IPOPT
@@ -191,7 +191,7 @@ void BM_FullSolve(benchmark::State& st) {
     st.SetIterationTime(1e-6 * us);
     rti_us.add(us);
     sqp_iterations = s.sqp_iterations;
-    sqp_gauss_newton_iterations = s.gauss_newton_iterations;
+    sqp_gauss_newton_fallbacks = s.gauss_newton_fallbacks;
     sqp_objective = s.objective;
     sqp_solved = s.status == SolverStatus::solved;
 #if SIGHTLINE_HAS_IPOPT
@@ -209,7 +209,7 @@ void BM_FullSolve(benchmark::State& st) {
   share.report(st);
   st.counters["sqp_median_us"] = median(rti_us.v);
   st.counters["sqp_iterations"] = sqp_iterations;
-  st.counters["sqp_gauss_newton_iterations"] = sqp_gauss_newton_iterations;
+  st.counters["sqp_gauss_newton_fallbacks"] = sqp_gauss_newton_fallbacks;
   st.counters["sqp_solved"] = sqp_solved;
   st.counters["sqp_objective"] = sqp_objective;
 #if SIGHTLINE_HAS_IPOPT

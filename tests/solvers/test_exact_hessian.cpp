@@ -261,8 +261,8 @@ TEST(RtiSolver, ExactHessianSolveReachesTheGaussNewtonSolutionInFewerIterations)
       const auto b = ex.solve(in.x0);
       ASSERT_EQ(a.status, SolverStatus::solved) << "obstacles " << obstacles << " seed " << seed;
       ASSERT_EQ(b.status, SolverStatus::solved) << "obstacles " << obstacles << " seed " << seed;
-      EXPECT_EQ(a.gauss_newton_iterations, 0);
-      EXPECT_LE(b.gauss_newton_iterations, b.sqp_iterations + 1);
+      EXPECT_EQ(a.gauss_newton_fallbacks, 0);
+      EXPECT_LE(b.gauss_newton_fallbacks, b.sqp_iterations + 1);
       EXPECT_LT(b.stationarity, 1e-7);
       EXPECT_LT(b.defect, 1e-7);
       EXPECT_NEAR(a.objective, b.objective, 1e-7 * std::abs(a.objective)) << "obstacles " << obstacles;
@@ -272,13 +272,13 @@ TEST(RtiSolver, ExactHessianSolveReachesTheGaussNewtonSolutionInFewerIterations)
       EXPECT_LT(du, 1e-4) << "obstacles " << obstacles << " seed " << seed;
       exact_total += b.sqp_iterations;
       gn_total += a.sqp_iterations;
-      fallbacks += b.gauss_newton_iterations;
+      fallbacks += b.gauss_newton_fallbacks;
     }
   }
   // Locally quadratic against linear convergence: several times fewer QPs in all.
   EXPECT_LT(3 * exact_total, gn_total) << "exact " << exact_total << ", Gauss-Newton " << gn_total;
   RecordProperty("exact_iterations", exact_total);
-  RecordProperty("gauss_newton_iterations", gn_total);
+  RecordProperty("gauss_newton_fallbacks", gn_total);
   RecordProperty("gauss_newton_fallbacks", fallbacks);
 }
 
@@ -291,7 +291,7 @@ TEST(RtiSolver, IndefiniteExactHessianFallsBackToGaussNewtonAndStillConverges) {
     Solver s(in.ocp);
     const auto& r = s.solve(in.x0);
     ASSERT_EQ(r.status, SolverStatus::solved) << "seed " << seed;
-    fallbacks += r.gauss_newton_iterations;
+    fallbacks += r.gauss_newton_fallbacks;
   }
   EXPECT_GT(fallbacks, 0) << "no instance exercised the fallback";
 }

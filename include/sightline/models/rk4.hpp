@@ -146,7 +146,6 @@ class Rk4 {
     typename Model::Curvature C;
     Matrix<nv, nz> P;
     Matrix<nv, nz> CP;
-    std::array<int, nz> cols{};
     for (int i = s_.substeps - 1; i >= 0; --i) {
       State adj = lb;
       for (int j = 3; j >= 0; --j) {
@@ -158,34 +157,18 @@ class Rk4 {
         yb.noalias() = st.A.transpose() * wb;
         adj += yb;
         // Y_j' C Y_j over the curvature variables: the rows of Y_j for states, unit rows for
-        // inputs, on the columns where they are nonzero (few: the quadrotor's attitude rows
-        // depend on their own angle and command only).
-        int n = 0;
-        for (int col = 0; col < nz; ++col) {
-          bool used = false;
-          for (int a = 0; a < nv; ++a) used = used || (vars[a] < nx ? st.Y(vars[a], col) != 0.0 : vars[a] == col);
-          if (!used) continue;
-          for (int a = 0; a < nv; ++a) P(a, n) = vars[a] < nx ? st.Y(vars[a], col) : (vars[a] == col ? 1.0 : 0.0);
-          cols[static_cast<std::size_t>(n++)] = col;
-        }
-        // Plain loops: n is known at run time only, and Eigen's dynamic blocks cost more than
-        // the arithmetic at this size.
-        for (int b = 0; b < n; ++b)
-          for (int r = 0; r < nv; ++r) {
-            double v = 0.0;
-            for (int q = 0; q < nv; ++q) v += C(r, q) * P(q, b);
-            CP(r, b) = v;
-          }
-        for (int b = 0; b < n; ++b) {
-          const int cb = cols[static_cast<std::size_t>(b)];
-          for (int a = b; a < n; ++a) {
-            double v = 0.0;
-            for (int r = 0; r < nv; ++r) v += P(r, a) * CP(r, b);
-            const int ca = cols[static_cast<std::size_t>(a)];
-            H(ca, cb) += v;
-            if (a != b) H(cb, ca) += v;
+        // inputs. Fixed-size (vectorised) products over all columns: cheaper at this size than
+        // skipping the zero ones at run time.
+        for (int a = 0; a < nv; ++a) {
+          if (vars[a] < nx) {
+            P.row(a) = st.Y.row(vars[a]);
+          } else {
+            P.row(a).setZero();
+            P(a, vars[a]) = 1.0;
           }
         }
+        CP.noalias() = C.lazyProduct(P);
+        H.noalias() += P.transpose().lazyProduct(CP);
       }
       lb = adj;
       yb.setZero();

@@ -109,9 +109,10 @@ struct RtiSummary {
   int sqp_iterations = 0;        ///< QPs solved in this call
   int qp_iterations = 0;         ///< active-set iterations, summed
   int active_set_changes = 0;    ///< active-set changes, summed
-  /// solve() with the exact Hessian: iterations that used Gauss-Newton instead (the exact
-  /// condensed Hessian was not positive definite).
-  int gauss_newton_iterations = 0;
+  /// solve() with the exact Hessian: linearisations whose exact condensed Hessian was not
+  /// positive definite, so they were condensed again with Gauss-Newton (the last one, at the
+  /// returned point, counts too though no QP follows it).
+  int gauss_newton_fallbacks = 0;
   // KKT figures. solve(): at the returned trajectory, with the last QP's multipliers.
   // feedback(): at the trajectory this step's QP was linearised at (computed in prepare(), so
   // they cost the feedback phase nothing), stationarity with the previous QP's multipliers.
@@ -294,7 +295,7 @@ class RtiSolver {
     if (matrix_status_ == QpStatus::not_convex && curvature_added_) {
       for (int k = 0; k <= N_; ++k) cond_.quad[k] = gn_[k];
       curvature_added_ = false;
-      ++sum_.gauss_newton_iterations;
+      ++sum_.gauss_newton_fallbacks;
       condense_once();
     }
     tm.condense_us += us_since(t1);
