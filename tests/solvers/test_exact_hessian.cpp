@@ -282,6 +282,37 @@ TEST(RtiSolver, ExactHessianSolveReachesTheGaussNewtonSolutionInFewerIterations)
   RecordProperty("gauss_newton_fallbacks", fallbacks);
 }
 
+TEST(RtiSolver, ExactHessianSolveWithRateAndFieldOfViewRows) {
+  // Rate rows (linear: no curvature, and no node of their own) and the soft two-sided image
+  // rows (two QP rows per path row, whose multipliers add up) next to the obstacle rows.
+  OcpSettings<M> os;
+  os.du_max = M::Input(4.0, 0.15, 0.15, 0.4);
+  os.field_of_view.mode = ConstraintMode::soft;
+  os.field_of_view.margin = 150.0;  // a narrow window: the image rows become active
+  int exact_total = 0, gn_total = 0;
+  for (unsigned seed = 1; seed <= 3; ++seed) {
+    const auto in = sightline_test::paper_instance(400 + seed, 2, os);
+    RtiSettings rs;
+    rs.tolerance = 1e-7;
+    rs.max_iterations = 2000;
+    rs.solve_hessian = HessianModel::gauss_newton;
+    Solver gn(in.ocp, rs);
+    const auto a = gn.solve(in.x0);
+    rs.solve_hessian = HessianModel::exact;
+    Solver ex(in.ocp, rs);
+    const auto b = ex.solve(in.x0);
+    ASSERT_EQ(a.status, SolverStatus::solved) << "seed " << seed;
+    ASSERT_EQ(b.status, SolverStatus::solved) << "seed " << seed;
+    EXPECT_NEAR(a.objective, b.objective, 1e-7 * std::abs(a.objective)) << "seed " << seed;
+    // Where the image rows' curvature keeps the exact Hessian indefinite, every QP falls back
+    // and the iterations are Gauss-Newton's (seed 3: 43 and 43).
+    EXPECT_LE(b.sqp_iterations, a.sqp_iterations) << "seed " << seed << ", fallbacks " << b.gauss_newton_fallbacks;
+    exact_total += b.sqp_iterations;
+    gn_total += a.sqp_iterations;
+  }
+  EXPECT_LT(exact_total, gn_total);
+}
+
 TEST(RtiSolver, IndefiniteExactHessianFallsBackToGaussNewtonAndStillConverges) {
   // Three obstacles across the path from hover: some of the first exact condensed Hessians are
   // not positive definite (perception and avoidance curvature far from the solution).

@@ -485,9 +485,12 @@ class RtiSolver {
   /// A' lambda_{k+1} + J' y, and yrow_[k] of node k's path rows. Returns |lambda|_inf.
   double store_multipliers() {
     const DenseQpResults& r = qp_.results();
+    // Path rows only (rate rows, node -1, are linear); the two copies of a soft two-sided row
+    // add up, as in add_row_multipliers.
     for (auto& y : yrow_) y.fill(0.0);
     for (int row = 0; row < cond_.rows_used(); ++row)
-      yrow_[cond_.row_node(row)][static_cast<std::size_t>(cond_.row_index(row))] = r.y_row[row];
+      if (const int k = cond_.row_node(row); k >= 0)
+        yrow_[static_cast<std::size_t>(k)][static_cast<std::size_t>(cond_.row_index(row))] += r.y_row[row];
     State lam = cond_.quad[N_].Q * dx_[N_] + cond_.quad[N_].q;
     add_row_multipliers(N_, r, lam);
     lam_[N_] = lam;
