@@ -106,8 +106,10 @@ class Rk4 {
     const double h = dt / s_.substeps;
     if (ws.stages.size() < 4 * static_cast<std::size_t>(s_.substeps)) ws = curvature_workspace();
     // Forward: the stage arguments and their sensitivities.
-    State xs = x, k, sum;
-    Matrix<nx, nz> S = Matrix<nx, nz>::Zero(), K, Ssum;
+    // Zero-initialised although every entry is written before it is read: GCC's -O1
+    // -Wmaybe-uninitialized (the TSan pass) cannot see that through the j == 0 branch.
+    State xs = x, k = State::Zero(), sum = State::Zero();
+    Matrix<nx, nz> S = Matrix<nx, nz>::Zero(), K = Matrix<nx, nz>::Zero(), Ssum = Matrix<nx, nz>::Zero();
     S.template leftCols<nx>().setIdentity();
     InputJacobian Bk;
     const double c[4] = {0.0, 0.5 * h, 0.5 * h, h};
