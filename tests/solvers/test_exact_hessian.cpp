@@ -245,20 +245,31 @@ TEST(OcpNlp, ExactHessianIsTheHessianOfItsLagrangian) {
   EXPECT_GT((gv - hv).cwiseAbs().maxCoeff(), 1.0);
 }
 
+/// One instance solved to 1e-7 from the same start twice: with the Gauss-Newton Hessian (gn, a)
+/// and with the exact one (ex, b).
+struct SolvedBothWays {
+  Solver gn, ex;
+  Solver::Summary a, b;
+  explicit SolvedBothWays(const sightline_test::PaperInstance& in)
+      : gn(in.ocp, settings(HessianModel::gauss_newton)),
+        ex(in.ocp, settings(HessianModel::exact)),
+        a(gn.solve(in.x0)),
+        b(ex.solve(in.x0)) {}
+  static RtiSettings settings(HessianModel h) {
+    RtiSettings rs;
+    rs.tolerance = 1e-7;
+    rs.max_iterations = 2000;
+    rs.solve_hessian = h;
+    return rs;
+  }
+};
+
 TEST(RtiSolver, ExactHessianSolveReachesTheGaussNewtonSolutionInFewerIterations) {
   int exact_total = 0, gn_total = 0, fallbacks = 0;
   for (int obstacles : {0, 1, 3}) {
     for (unsigned seed = 1; seed <= 3; ++seed) {
-      const auto in = sightline_test::paper_instance(200 * obstacles + seed, obstacles);
-      RtiSettings rs;
-      rs.tolerance = 1e-7;
-      rs.max_iterations = 2000;
-      rs.solve_hessian = HessianModel::gauss_newton;
-      Solver gn(in.ocp, rs);
-      const auto a = gn.solve(in.x0);
-      rs.solve_hessian = HessianModel::exact;
-      Solver ex(in.ocp, rs);
-      const auto b = ex.solve(in.x0);
+      const SolvedBothWays s(sightline_test::paper_instance(200 * obstacles + seed, obstacles));
+      const auto &a = s.a, &b = s.b;
       ASSERT_EQ(a.status, SolverStatus::solved) << "obstacles " << obstacles << " seed " << seed;
       ASSERT_EQ(b.status, SolverStatus::solved) << "obstacles " << obstacles << " seed " << seed;
       EXPECT_EQ(a.gauss_newton_fallbacks, 0);
@@ -267,8 +278,8 @@ TEST(RtiSolver, ExactHessianSolveReachesTheGaussNewtonSolutionInFewerIterations)
       EXPECT_LT(b.defect, 1e-7);
       EXPECT_NEAR(a.objective, b.objective, 1e-7 * std::abs(a.objective)) << "obstacles " << obstacles;
       double du = 0.0;
-      for (int k = 0; k < in.ocp.horizon(); ++k)
-        du = std::max(du, (gn.inputs()[k] - ex.inputs()[k]).cwiseAbs().maxCoeff());
+      for (int k = 0; k < s.gn.ocp().horizon(); ++k)
+        du = std::max(du, (s.gn.inputs()[k] - s.ex.inputs()[k]).cwiseAbs().maxCoeff());
       EXPECT_LT(du, 1e-4) << "obstacles " << obstacles << " seed " << seed;
       exact_total += b.sqp_iterations;
       gn_total += a.sqp_iterations;
@@ -291,16 +302,8 @@ TEST(RtiSolver, ExactHessianSolveWithRateAndFieldOfViewRows) {
   os.field_of_view.margin = 150.0;  // a narrow window: the image rows become active
   int exact_total = 0, gn_total = 0;
   for (unsigned seed = 1; seed <= 3; ++seed) {
-    const auto in = sightline_test::paper_instance(400 + seed, 2, os);
-    RtiSettings rs;
-    rs.tolerance = 1e-7;
-    rs.max_iterations = 2000;
-    rs.solve_hessian = HessianModel::gauss_newton;
-    Solver gn(in.ocp, rs);
-    const auto a = gn.solve(in.x0);
-    rs.solve_hessian = HessianModel::exact;
-    Solver ex(in.ocp, rs);
-    const auto b = ex.solve(in.x0);
+    const SolvedBothWays s(sightline_test::paper_instance(400 + seed, 2, os));
+    const auto &a = s.a, &b = s.b;
     ASSERT_EQ(a.status, SolverStatus::solved) << "seed " << seed;
     ASSERT_EQ(b.status, SolverStatus::solved) << "seed " << seed;
     EXPECT_NEAR(a.objective, b.objective, 1e-7 * std::abs(a.objective)) << "seed " << seed;
