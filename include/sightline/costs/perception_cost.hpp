@@ -8,6 +8,8 @@
 #include <algorithm>
 #include <cmath>
 
+#include <Eigen/Geometry>  // cross()
+
 #include "sightline/core/camera.hpp"
 #include "sightline/costs/cost_term.hpp"
 #include "sightline/models/quadrotor_model.hpp"
