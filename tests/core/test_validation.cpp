@@ -8,6 +8,7 @@
 #include <string>
 #include <string_view>
 
+#include <Eigen/Eigenvalues>
 #include <fmt/format.h>
 
 #include "sightline/core/camera.hpp"

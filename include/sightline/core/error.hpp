@@ -8,7 +8,6 @@
 #include <string_view>
 
 #include <Eigen/Core>
-#include <Eigen/Eigenvalues>
 #include <fmt/format.h>
 
 namespace sightline {
@@ -74,24 +73,6 @@ void positive(std::string_view field, const Eigen::DenseBase<Derived>& m) {
     if (!(v > 0.0))
       throw InvalidArgument(fmt::format("{}[{}]", field, i), fmt::format("{}", v), "must be > 0");
   }
-}
-
-/// Symmetric positive semidefinite (to a relative tolerance); used for weight matrices.
-template <class Derived>
-void symmetric_psd(std::string_view field, const Eigen::MatrixBase<Derived>& m) {
-  finite(field, m);
-  using Mat = typename Derived::PlainObject;
-  const Mat a = m;
-  const double scale = std::max(1.0, a.cwiseAbs().maxCoeff());
-  Eigen::Index i = 0, j = 0;
-  if ((a - a.transpose()).cwiseAbs().maxCoeff(&i, &j) > 1e-12 * scale)
-    throw InvalidArgument(fmt::format("{}({}, {})", field, i, j), fmt::format("{}", a(i, j)),
-                          fmt::format("must be symmetric, but entry ({}, {}) is {}", j, i, a(j, i)));
-  Eigen::SelfAdjointEigenSolver<Mat> es(a, Eigen::EigenvaluesOnly);
-  const double lmin = es.eigenvalues().minCoeff();
-  if (lmin < -1e-12 * scale)
-    throw InvalidArgument(field, "(matrix)",
-                          fmt::format("must be positive semidefinite (smallest eigenvalue {})", lmin));
 }
 
 }  // namespace check

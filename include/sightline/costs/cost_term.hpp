@@ -50,13 +50,18 @@ struct TermTypes {
   using JacobianU = Matrix<NR, NU>;
 };
 
-/// Symmetric square root S of a symmetric positive semidefinite W (S S = W), validated.
+namespace detail {
+/// Compiled once in libsightline (src/weights.cpp), so that Eigen's eigensolver is not
+/// instantiated in every translation unit that includes a cost term.
+Eigen::MatrixXd weight_sqrt(std::string_view field, const Eigen::Ref<const Eigen::MatrixXd>& W);
+}  // namespace detail
+
+/// Symmetric square root S of a symmetric positive semidefinite W (S S = W), validated:
+/// W must be finite, symmetric and positive semidefinite to a relative tolerance of 1e-12, or
+/// InvalidArgument names the field and the offending entry (configuration time; allocates).
 template <int N>
 Matrix<N, N> weight_sqrt(std::string_view field, const Matrix<N, N>& W) {
-  check::symmetric_psd(field, W);
-  Eigen::SelfAdjointEigenSolver<Matrix<N, N>> es(W);
-  const Vector<N> root = es.eigenvalues().cwiseMax(0.0).cwiseSqrt();
-  return es.eigenvectors() * root.asDiagonal() * es.eigenvectors().transpose();
+  return detail::weight_sqrt(field, W);
 }
 
 }  // namespace sightline
