@@ -15,7 +15,7 @@ using M = QuadrotorModel;
 
 // The solver-level case (one controller fed a seeded sequence on the main thread and on two
 // threads, Determinism.TwoSolversOnTwoThreadsGiveBitwiseIdenticalCommands) is in
-// tests/solvers/test_rti_solver.cpp, which instantiates the solver anyway.
+// tests/solvers/test_rti_threads.cpp.
 
 TEST(Determinism, SoakWithTheSameSeedOnTwoThreads) {
   SoakSettings s;
