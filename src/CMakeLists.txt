@@ -8,6 +8,7 @@ configure_file(${PROJECT_SOURCE_DIR}/cmake/config.hpp.in ${SIGHTLINE_GENERATED_C
 add_library(sightline
   version.cpp
   weights.cpp
+  dense_qp.cpp
   paper_rti_solver.cpp
 )
 if(SIGHTLINE_WITH_IPOPT)
