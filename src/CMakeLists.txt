@@ -32,7 +32,7 @@ target_link_libraries(sightline PRIVATE yaml-cpp)
 
 # The closed-loop simulation (flight and soak): compiled once here, so the tools and tests that
 # fly scenarios do not each instantiate the solver, the plant and the attitude controller.
-target_sources(sightline PRIVATE sim/flight.cpp sim/soak.cpp)
+target_sources(sightline PRIVATE sim/attitude_controller.cpp sim/flight.cpp sim/soak.cpp)
 
 # Fixed-size Eigen members change their alignment with the instruction set (16 bytes for
 # x86-64, 32 with AVX, 64 with AVX-512), and Scenario, FlightLog, Flight and Soak cross the

@@ -9,7 +9,6 @@
 
 #include <Eigen/Core>
 #include <Eigen/Geometry>
-#include <Eigen/LU>
 
 #include "sightline/core/error.hpp"
 #include "sightline/core/types.hpp"
@@ -54,19 +53,9 @@ class AttitudeController {
   using Command = Vector<4>;
 
   /// `vehicle` is the controller's belief about the vehicle (it may differ from the plant's).
-  explicit AttitudeController(const MultirotorParams& vehicle = {}, const AttitudeControllerParams& params = {})
-      : vehicle_(vehicle), params_(params) {
-    vehicle_.validate();
-    params_.validate();
-    allocation_ = vehicle_.allocation_matrix();
-    // A^+ = A^T (A A^T)^-1: the minimum-norm squared speeds for a wrench, computed once.
-    const Matrix<4, 4> aat = allocation_ * allocation_.transpose();
-    Eigen::FullPivLU<Matrix<4, 4>> lu(aat);
-    if (lu.rank() < 4)
-      throw InvalidArgument("AttitudeController.vehicle", "(rotor geometry)",
-                            "allocation matrix must have full row rank");
-    allocation_pinv_ = allocation_.transpose() * lu.inverse();
-  }
+  /// Throws InvalidArgument on invalid parameters or a rotor geometry without full row rank.
+  /// Compiled in libsightline (src/sim/attitude_controller.cpp: the LU is instantiated once).
+  explicit AttitudeController(const MultirotorParams& vehicle = {}, const AttitudeControllerParams& params = {});
 
   [[nodiscard]] AttitudeControllerOutput compute(const Command& command, const Eigen::Quaterniond& attitude,
                                                  const Vector3& body_rates) const {
