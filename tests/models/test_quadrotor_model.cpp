@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <array>
 #include <random>
 
 #include "sightline/diff/derivative_checker.hpp"
@@ -250,6 +251,59 @@ TEST(Rk4, CurvaturePassGivesTheSameStateAndSensitivities) {
       EXPECT_LT((A2 - A1).cwiseAbs().maxCoeff(), 1e-12);
       EXPECT_LT((B2 - B1).cwiseAbs().maxCoeff(), 1e-12);
       EXPECT_LT((H1 - H0 - Mat13::Identity()).cwiseAbs().maxCoeff(), 1e-12 * (1.0 + H0.cwiseAbs().maxCoeff()));
+    }
+  }
+}
+
+// The quadrotor without its ignored_leading_states (and without its structured product): Rk4
+// then propagates every column of the sensitivities and of H, the general path.
+struct QuadrotorAllColumns {
+  static constexpr int nx = M::nx, nu = M::nu;
+  using State = M::State;
+  using Input = M::Input;
+  using StateJacobian = M::StateJacobian;
+  using InputJacobian = M::InputJacobian;
+  using Curvature = M::Curvature;
+  static constexpr std::array<int, 4> curvature_variables = M::curvature_variables;
+  M m;
+  void dynamics(const State& x, const Input& u, State& xd) const { m.dynamics(x, u, xd); }
+  void dynamics(const State& x, const Input& u, State& xd, StateJacobian& A, InputJacobian& B) const {
+    m.dynamics(x, u, xd, A, B);
+  }
+  void dynamics_curvature(const State& x, const Input& u, const State& w, Curvature& C) const {
+    m.dynamics_curvature(x, u, w, C);
+  }
+};
+
+TEST(Rk4, CurvaturePassSkippingThePositionColumnsMatchesTheFullPass) {
+  // The quadrotor's pass skips the position columns (unit vectors in A, zero in H); the
+  // general one propagates them. Same x_next, A, B and H to round-off.
+  const M m;
+  const QuadrotorAllColumns full;
+  std::mt19937 rng(14);
+  for (int substeps : {1, 2}) {
+    const Rk4<M> rk(Rk4Settings{substeps});
+    const Rk4<QuadrotorAllColumns> rk_full(Rk4Settings{substeps});
+    auto ws = rk.curvature_workspace();
+    auto ws_full = rk_full.curvature_workspace();
+    for (int trial = 0; trial < 50; ++trial) {
+      const auto x = random_state(rng, 1.0);
+      const auto u = random_input(rng);
+      M::State lambda;
+      for (int i = 0; i < 9; ++i) lambda[i] = 10.0 * std::normal_distribution<double>()(rng);
+      M::State xa, xb;
+      M::StateJacobian Aa, Ab;
+      M::InputJacobian Ba, Bb;
+      Mat13 Ha = Mat13::Identity(), Hb = Mat13::Identity();
+      rk.integrate(m, x, u, 0.2, xa, Aa, Ba, lambda, ws, Ha);
+      rk_full.integrate(full, x, u, 0.2, xb, Ab, Bb, lambda, ws_full, Hb);
+      const double scale = 1.0 + Hb.cwiseAbs().maxCoeff();
+      EXPECT_LT((xa - xb).cwiseAbs().maxCoeff(), 1e-12) << "substeps " << substeps << ", trial " << trial;
+      EXPECT_LT((Aa - Ab).cwiseAbs().maxCoeff(), 1e-12) << "substeps " << substeps << ", trial " << trial;
+      EXPECT_LT((Ba - Bb).cwiseAbs().maxCoeff(), 1e-12) << "substeps " << substeps << ", trial " << trial;
+      EXPECT_LT((Ha - Hb).cwiseAbs().maxCoeff(), 1e-12 * scale) << "substeps " << substeps << ", trial " << trial;
+      // The skipped block is exactly what it was: nothing is added on the positions.
+      EXPECT_TRUE(Ha.topRows<3>() == Mat13::Identity().topRows<3>());
     }
   }
 }

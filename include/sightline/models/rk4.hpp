@@ -99,33 +99,67 @@ class Rk4 {
   }
 
   /// integrate() with sensitivities and curvature() in one pass: x_next is bitwise the same
-  /// as without them, A and B equal the other overload's to round-off.
+  /// as without them, A and B equal the other overload's to round-off. With the model's
+  /// ignored_leading_states (as integrate() above) those columns of the sensitivities and
+  /// those rows and columns of H are skipped: they are unit vectors and zeros exactly.
   void integrate(const Model& m, const State& x, const Input& u, double dt, State& x_next, StateJacobian& A,
                  InputJacobian& B, const State& lambda, CurvatureWorkspace& ws, Hessian& H) const {
-    constexpr int nx = Model::nx;
-    const double h = dt / s_.substeps;
     if (ws.stages.size() < 4 * static_cast<std::size_t>(s_.substeps)) ws = curvature_workspace();
-    // Forward: the stage arguments and their sensitivities.
+    if constexpr (requires { Model::ignored_leading_states; }) {
+      constexpr int z = Model::ignored_leading_states;
+      static_assert(z >= 0 && z < Model::nx, "ignored_leading_states must lie in [0, nx)");
+      if constexpr (z > 0 && curvature_skips<z>()) {
+        if (curvature_columns<z>(m, x, u, dt, x_next, A, B, lambda, ws, H)) return;
+      }
+    }
+    curvature_columns<0>(m, x, u, dt, x_next, A, B, lambda, ws, H);
+  }
+
+ private:
+  /// Every curvature variable lies at or after state z (so skipping the first z is exact).
+  template <int z>
+  static constexpr bool curvature_skips() {
+    for (const int v : Model::curvature_variables)
+      if (v < z) return false;
+    return true;
+  }
+
+  /// The one-pass integrate(..., H) on the sensitivity columns z.. of (x, u) only: the first z
+  /// columns of A stay unit vectors and H's first z rows and columns are not touched. false (and
+  /// H unchanged, x_next, A, B unusable) when a stage Jacobian depends on the first z states.
+  template <int z>
+  bool curvature_columns(const Model& m, const State& x, const Input& u, double dt, State& x_next,
+                         StateJacobian& A, InputJacobian& B, const State& lambda, CurvatureWorkspace& ws,
+                         Hessian& H) const {
+    constexpr int nx = Model::nx;
+    constexpr int r = nz - z;  // the columns propagated: states z.., then the inputs
+    using Cols = Matrix<nx, r>;
+    const double h = dt / s_.substeps;
+    // Forward: the stage arguments and their sensitivities (Y's columns z.. in the workspace).
     // Zero-initialised although every entry is written before it is read: GCC's -O1
     // -Wmaybe-uninitialized (the TSan pass) cannot see that through the j == 0 branch.
     State xs = x, k = State::Zero(), sum = State::Zero();
-    Matrix<nx, nz> S = Matrix<nx, nz>::Zero(), K = Matrix<nx, nz>::Zero(), Ssum = Matrix<nx, nz>::Zero();
-    S.template leftCols<nx>().setIdentity();
+    Cols S = Cols::Zero(), K = Cols::Zero(), Ssum = Cols::Zero();
+    for (int i = 0; i < nx - z; ++i) S(z + i, i) = 1.0;
     InputJacobian Bk;
     const double c[4] = {0.0, 0.5 * h, 0.5 * h, h};
     const double w[4] = {1.0, 2.0, 2.0, 1.0};
     for (int i = 0; i < s_.substeps; ++i) {
       for (int j = 0; j < 4; ++j) {
         auto& st = ws.stages[static_cast<std::size_t>(4 * i + j)];
+        auto Y = st.Y.template rightCols<r>();
         if (j == 0) {
           st.y = xs;
-          st.Y = S;
+          Y = S;
         } else {
           st.y = xs + c[j] * k;
-          st.Y = S + c[j] * K;
+          Y = S + c[j] * K;
         }
         m.dynamics(st.y, u, k, st.A, Bk);
-        product(st.A, st.Y, K);
+        if constexpr (z > 0) {
+          if (!(st.A.template leftCols<z>().cwiseAbs().sum() == 0.0)) return false;
+        }
+        product(st.A, Y, K);
         K.template rightCols<Model::nu>() += Bk;
         if (j == 0) {
           sum = k;
@@ -139,15 +173,17 @@ class Rk4 {
       S += (h / 6.0) * Ssum;
     }
     x_next = xs;
-    A = S.template leftCols<nx>();
+    A.template leftCols<z>().setIdentity();
+    A.template rightCols<nx - z>() = S.template leftCols<nx - z>();
     B = S.template rightCols<Model::nu>();
     // Backward: lb is the adjoint of the substep's end state, wb that of the stage's k.
     constexpr auto& vars = Model::curvature_variables;
     constexpr int nv = static_cast<int>(vars.size());
     State lb = lambda, wb, yb = State::Zero();
     typename Model::Curvature C;
-    Matrix<nv, nz> P;
-    Matrix<nv, nz> CP;
+    Matrix<nv, r> P;
+    Matrix<nv, r> CP;
+    auto Hr = H.template bottomRightCorner<r, r>();
     for (int i = s_.substeps - 1; i >= 0; --i) {
       State adj = lb;
       for (int j = 3; j >= 0; --j) {
@@ -163,21 +199,21 @@ class Rk4 {
         // skipping the zero ones at run time.
         for (int a = 0; a < nv; ++a) {
           if (vars[a] < nx) {
-            P.row(a) = st.Y.row(vars[a]);
+            P.row(a) = st.Y.template rightCols<r>().row(vars[a]);
           } else {
             P.row(a).setZero();
-            P(a, vars[a]) = 1.0;
+            P(a, vars[a] - z) = 1.0;
           }
         }
         CP.noalias() = C.lazyProduct(P);
-        H.noalias() += P.transpose().lazyProduct(CP);
+        Hr.noalias() += P.transpose().lazyProduct(CP);
       }
       lb = adj;
       yb.setZero();
     }
+    return true;
   }
 
- private:
   /// RK4 with sensitivities, propagating only the columns z.. of A (the first z stay unit
   /// vectors). false (A, B, x_next unusable) when a stage Jacobian depends on the first z states.
   template <int z>
