@@ -97,8 +97,9 @@ TEST(CameraParamsValidation, RejectsNonPositiveRows) {
 TEST(CameraParamsValidation, RejectsAReflection) {
   CameraParams c;
   c.R_BC.col(0) *= -1.0;  // orthogonal, determinant -1
-  EXPECT_TRUE(rejects([&] { c.validate(); }, "CameraParams.R_BC", "(orthogonality error 0, determinant -1)",
-                      "must be a rotation matrix"));
+  // The orthogonality error is 0 or a rounding error (8.9e-18 with FMA contractions: native).
+  EXPECT_TRUE(rejects([&] { c.validate(); }, "CameraParams.R_BC", "(orthogonality error ",
+                      ", determinant -1): must be a rotation matrix"));
 }
 
 TEST(CameraParamsValidation, RejectsANonOrthogonalMatrix) {
