@@ -1,6 +1,6 @@
-// DenseQp's method (solvers/dense_qp.hpp, docs/qp.md), compiled once in libsightline: the class
-// is not a template, so every translation unit that included the solver used to parse and
-// instantiate all of it. The calls from RtiSolver are a few per QP, never per element.
+// DenseQp's dual active-set method (solvers/dense_qp.hpp, docs/qp.md), compiled once in
+// libsightline: the class is not a template, so every translation unit that included the solver
+// used to parse and instantiate all of it. RtiSolver calls it a few times per QP, never per element.
 #include "sightline/solvers/dense_qp.hpp"
 
 #include <algorithm>
@@ -224,7 +224,8 @@ bool DenseQp::cholesky() {
   return true;
 }
 
-QpStatus DenseQp::load_vectors(const VecRef& g, const VecRef& lb, const VecRef& ub, const VecRef& cl, const VecRef& cu) {
+QpStatus DenseQp::load_vectors(const VecRef& g, const VecRef& lb, const VecRef& ub, const VecRef& cl,
+                               const VecRef& cu) {
   if (matrix_status_ != QpStatus::solved)
     return matrix_status_ == QpStatus::not_convex ? QpStatus::not_convex : QpStatus::invalid_input;
   if (g.size() != n_ || lb.size() != n_ || ub.size() != n_ || cl.size() != m_ || cu.size() != m_)
