@@ -486,28 +486,30 @@ class RtiSolver {
   double store_multipliers() {
     const DenseQpResults& r = qp_.results();
     // Path rows only (rate rows, node -1, are linear); the two copies of a soft two-sided row
-    // add up, as in add_row_multipliers.
+    // add up.
     for (auto& y : yrow_) y.fill(0.0);
     for (int row = 0; row < cond_.rows_used(); ++row)
       if (const int k = cond_.row_node(row); k >= 0)
         yrow_[static_cast<std::size_t>(k)][static_cast<std::size_t>(cond_.row_index(row))] += r.y_row[row];
     State lam = cond_.quad[N_].Q * dx_[N_] + cond_.quad[N_].q;
-    add_row_multipliers(N_, r, lam);
+    add_row_multipliers(N_, lam);
     lam_[N_] = lam;
     double m = lam.cwiseAbs().maxCoeff();
     for (int k = N_ - 1; k >= 1; --k) {
       State next = cond_.quad[k].Q * dx_[k] + cond_.quad[k].S.transpose() * z_.template segment<nu>(nu * k) +
                    cond_.quad[k].q + cond_.A[k].transpose() * lam;
-      add_row_multipliers(k, r, next);
+      add_row_multipliers(k, next);
       lam = next;
       lam_[k] = lam;
       m = std::max(m, lam.cwiseAbs().maxCoeff());
     }
     return m;
   }
-  void add_row_multipliers(int k, const DenseQpResults& r, State& lam) const {
-    for (int row = 0; row < cond_.rows_used(); ++row)
-      if (cond_.row_node(row) == k) lam += r.y_row[row] * cond_.rows[k].J.row(cond_.row_index(row)).transpose();
+  /// lam += J_k' y_k with node k's row multipliers as store_multipliers() gathered them.
+  void add_row_multipliers(int k, State& lam) const {
+    const auto& R = cond_.rows[k];
+    const auto& y = yrow_[static_cast<std::size_t>(k)];
+    for (int r = 0; r < R.count; ++r) lam += y[static_cast<std::size_t>(r)] * R.J.row(r).transpose();
   }
 
   /// |reduced gradient of the Lagrangian|_inf at the current linearisation, with the last QP's
