@@ -555,18 +555,25 @@ class Ocp {
   }
 
   template <class T>
-  SIGHTLINE_FLATTEN void accumulate(const T& t, const NodeContext& c, const State& x, const Input& u,
-                                    Quadratic& out) const {
+  void accumulate(const T& t, const NodeContext& c, const State& x, const Input& u, Quadratic& out) const {
     if (!t.enabled() || !t.active_at(c)) return;
     typename T::Residual r;
     typename T::JacobianX Jx;
     typename T::JacobianU Ju;
     t.evaluate(c, env_, x, u, r, &Jx, &Ju);
+    add_gauss_newton<T::nr>(r, Jx, Ju, c.terminal, out);
+  }
+
+  /// out += the Gauss-Newton model of |r|^2: cost |r|^2, 2 J'J, 2 J'r. Flattened (only these
+  /// products, not the term's evaluate(), which would make every instantiation several times
+  /// larger), and shared by the terms of one residual size.
+  template <int nr>
+  SIGHTLINE_FLATTEN static void add_gauss_newton(const Vector<nr>& r, const Matrix<nr, nx>& Jx,
+                                                 const Matrix<nr, nu>& Ju, bool terminal, Quadratic& out) {
     out.cost += r.squaredNorm();
     // 2 J'J and 2 J'r on the part of J that is not structurally zero: terms fill fixed-capacity
     // rows (the avoidance term one per obstacle slot), and most depend on x or u only. Exact
     // zeros add nothing, so skipping them changes no result.
-    constexpr int nr = T::nr;
     int rows = nr;
     while (rows > 0 && r[rows - 1] == 0.0 && Jx.row(rows - 1).isZero(0.0) && Ju.row(rows - 1).isZero(0.0)) --rows;
     if (rows == 0) return;
@@ -574,7 +581,7 @@ class Ocp {
     int x1 = nx;
     while (x0 < nx && Jx.col(x0).head(rows).isZero(0.0)) ++x0;
     while (x1 > x0 && Jx.col(x1 - 1).head(rows).isZero(0.0)) --x1;
-    const bool has_u = !c.terminal && !Ju.topRows(rows).isZero(0.0);
+    const bool has_u = !terminal && !Ju.topRows(rows).isZero(0.0);
     if (rows == nr) {  // all rows: fixed-size products (faster than dynamic blocks)
       if constexpr (nr == nx) {
         // A diagonal Jx (the navigation term with diagonal weights): 2 Jx'Jx is diagonal too.
@@ -582,7 +589,7 @@ class Ocp {
         // if any entry is non-finite, which then takes the dense path as before.
         bool diagonal = x0 == 0 && x1 == nx;
         if (diagonal) {
-          typename T::JacobianX off = Jx;
+          Matrix<nr, nx> off = Jx;
           off.diagonal().setZero();
           diagonal = off.cwiseAbs().sum() == 0.0;
         }
