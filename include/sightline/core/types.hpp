@@ -7,7 +7,10 @@
 /// kernels whose fixed-size Eigen products must be inlined whatever the translation unit's
 /// inlining budget: without it GCC 12 called Eigen's per-coefficient assignment 81 times per
 /// 9x9 product in the unit that compiles the paper's solver (about 5 % more instructions per step).
-#if defined(__GNUC__)
+/// Off in sanitizer builds (SIGHTLINE_SANITIZED, cmake/SightlineSanitize.cmake): there speed does
+/// not matter, and the instrumented, flattened dynamic-block products grew to a few hundred kB
+/// of code per instantiation, which dominated those builds' compile time.
+#if defined(__GNUC__) && !defined(SIGHTLINE_SANITIZED)
 #define SIGHTLINE_FLATTEN [[gnu::flatten]]
 #else
 #define SIGHTLINE_FLATTEN
