@@ -4,6 +4,7 @@
 #include <cmath>
 #include <numbers>
 #include <random>
+#include <utility>
 
 #include "sightline/constraints/obstacle_constraint.hpp"
 #include "sightline/costs/action_cost.hpp"
@@ -46,6 +47,42 @@ void expect_jacobians_ok(const Term& term, const NodeContext& c, const Environme
                            << x.transpose();
 }
 
+/// A term's own add_gauss_newton() against the model Ocp forms from evaluate(): the same cost
+/// bit for bit, and 2 J'J, 2 J'r to rounding, added to what `out` already holds.
+template <class Term>
+void expect_gauss_newton_model_of_evaluate(const Term& term, const NodeContext& c, const Environment& env,
+                                           const M::State& x, const M::Input& u) {
+  typename Term::Residual r;
+  typename Term::JacobianX Jx;
+  typename Term::JacobianU Ju;
+  term.evaluate(c, env, x, u, r, &Jx, &Ju);
+  NodeQuadratic<M::nx, M::nu> start;
+  start.Q.setConstant(1.0);
+  start.S.setConstant(2.0);
+  start.R.setConstant(3.0);
+  start.q.setConstant(4.0);
+  start.r.setConstant(5.0);
+  start.cost = 0.0;
+  NodeQuadratic<M::nx, M::nu> out = start;
+  term.add_gauss_newton(c, env, x, u, out);
+  EXPECT_EQ(out.cost, r.squaredNorm()) << term.name() << " at node " << c.k;
+  const auto near = [&](const auto& got, const auto& want, const char* what) {
+    const double scale = std::max(1.0, want.cwiseAbs().maxCoeff());
+    EXPECT_LE((got - want).cwiseAbs().maxCoeff(), 1e-13 * scale) << term.name() << " " << what << " at node " << c.k;
+  };
+  near(out.Q, start.Q + 2.0 * Jx.transpose() * Jx, "Q");
+  near(out.q, start.q + 2.0 * Jx.transpose() * r, "q");
+  if (c.terminal) {
+    EXPECT_EQ(out.S, start.S);
+    EXPECT_EQ(out.R, start.R);
+    EXPECT_EQ(out.r, start.r);
+  } else {
+    near(out.S, start.S + 2.0 * Ju.transpose() * Jx, "S");
+    near(out.R, start.R + 2.0 * Ju.transpose() * Ju, "R");
+    near(out.r, start.r + 2.0 * Ju.transpose() * r, "r");
+  }
+}
+
 // ---------------------------------------------------------------- navigation and action
 TEST(NavigationCost, ValueIsTheQuadraticFormAndJacobianIsExact) {
   Sampler s(10);
@@ -67,6 +104,27 @@ TEST(NavigationCost, ValueIsTheQuadraticFormAndJacobianIsExact) {
     const double expected = e.dot((k == 10 ? 2.0 : 1.0) * Q * e);
     EXPECT_NEAR(r.squaredNorm(), expected, 1e-9 * std::max(1.0, expected));
     expect_jacobians_ok(term, c, env, x, s.input());
+  }
+}
+
+TEST(NavigationCost, ItsGaussNewtonModelIsTheOneOfItsResidual) {
+  Sampler s(12);
+  M::State qd;
+  qd << 1, 2, 3, 4, 5, 6, 7, 8, 9;
+  Matrix<9, 9> dense = qd.asDiagonal();
+  dense(0, 1) = dense(1, 0) = 0.5;
+  const Environment env;
+  // Diagonal weights (the defaults' path), then a non-diagonal stage weight with a diagonal
+  // terminal one, stage and terminal nodes.
+  for (const auto& [Q, QN] : {std::pair{NavigationCost::default_Q(), NavigationCost::default_QN()},
+                              std::pair{dense, Matrix<9, 9>(2.0 * Matrix<9, 9>(qd.asDiagonal()))}}) {
+    NavigationCost term(Q, QN);
+    term.set_horizon(10);
+    for (int trial = 0; trial < 22; ++trial) {
+      const int k = trial % 11;
+      term.set_reference(k, s.state());
+      expect_gauss_newton_model_of_evaluate(term, {k, 0.2 * k, k == 10}, env, s.state(), s.input());
+    }
   }
 }
 
@@ -100,6 +158,19 @@ TEST(ActionCost, ValueAndJacobian) {
     expect_jacobians_ok(term, {0, 0.0, false}, env, s.state(), u);
   }
   EXPECT_FALSE(term.active_at({10, 2.0, true}));
+}
+
+TEST(ActionCost, ItsGaussNewtonModelIsTheOneOfItsResidual) {
+  Sampler s(13);
+  Matrix<4, 4> dense = ActionCost::default_R();
+  dense(0, 0) = 2.0;
+  dense(1, 2) = dense(2, 1) = 30.0;  // positive definite, not diagonal
+  const Environment env;
+  for (const Matrix<4, 4>& R : {ActionCost::default_R(), dense}) {
+    const ActionCost term(R, s.input());
+    for (int trial = 0; trial < 10; ++trial)
+      expect_gauss_newton_model_of_evaluate(term, {trial, 0.2 * trial, false}, env, s.state(), s.input());
+  }
 }
 
 // ---------------------------------------------------------------- perception

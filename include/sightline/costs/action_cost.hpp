@@ -27,6 +27,7 @@ class ActionCost : public TermBase, public TermTypes<4, 9, 4> {
   void set_weight(const Weight& R) {
     S_ = weight_sqrt<4>("ActionCost.R", R);
     R_ = R;
+    G_ = 2.0 * S_.transpose() * S_;
   }
   [[nodiscard]] const Weight& R() const noexcept { return R_; }
   void set_reference(const Input& u_ref) {
@@ -44,8 +45,20 @@ class ActionCost : public TermBase, public TermTypes<4, 9, 4> {
     if (Ju) *Ju = S_;
   }
 
+  /// The Gauss-Newton model without Ocp's generic products: 2 J'J = 2 S'S (formed by
+  /// set_weight()), 2 J'r = 2 S r. The cost is evaluate()'s |r|^2 bit for bit.
+  void add_gauss_newton(const NodeContext&, const Environment&, const State&, const Input& u,
+                        NodeQuadratic<Model::nx, Model::nu>& out) const {
+    Residual r;
+    r.noalias() = S_ * (u - u_ref_);
+    out.cost += r.squaredNorm();
+    out.R += G_;
+    out.r.noalias() += 2.0 * S_.transpose() * r;
+  }
+
  private:
   Weight R_, S_;
+  Weight G_;  // 2 S'S
   Input u_ref_;
 };
 

@@ -25,11 +25,28 @@ class TermBase {
   bool enabled_ = true;
 };
 
+/// Gauss-Newton quadratic model of the cost at one node:
+/// 1/2 [dx; du]' [Q S'; S R] [dx; du] + [q; r]' [dx; du] + cost.
+template <int NX, int NU>
+struct NodeQuadratic {
+  Matrix<NX, NX> Q;
+  Matrix<NU, NX> S;
+  Matrix<NU, NU> R;
+  Vector<NX> q;
+  Vector<NU> r;
+  double cost = 0.0;
+};
+
 /// A cost term for model M:
 ///  - `nr`: residual rows (a compile-time capacity; unused rows are zero),
 ///  - `active_at(ctx)`: whether it contributes at this node (stage nodes, terminal node or both),
 ///  - `evaluate(ctx, env, x, u, r, Jx, Ju)`: the weighted residual, and its Jacobians when the
 ///    pointers are non-null (at the terminal node u is meaningless and Ju is left zero).
+/// Optionally `add_gauss_newton(ctx, env, x, u, NodeQuadratic<nx, nu>& out)`: adds |r|^2,
+/// 2 J'J and 2 J'r to `out` directly, for a term that knows them more cheaply than Ocp's
+/// products over evaluate()'s Jacobians (a residual linear in x or u, whose J'J is fixed by
+/// its weights). It must agree with evaluate(): Ocp then uses it for the quadratic model and
+/// evaluate() for everything else (tests/costs/test_cost_terms.cpp compares the two).
 template <class T, class M>
 concept CostTerm = requires(const T& t, const NodeContext& c, const Environment& e, const typename M::State& x,
                             const typename M::Input& u, typename T::Residual& r, typename T::JacobianX* jx,

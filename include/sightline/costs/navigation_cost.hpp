@@ -42,6 +42,8 @@ class NavigationCost : public TermBase, public TermTypes<9, 9, 4> {
     SN_ = SN;
     Q_ = Q;
     QN_ = QN;
+    stage_ = gauss_newton_hessian(S);
+    terminal_ = gauss_newton_hessian(SN);
   }
   [[nodiscard]] const Weight& Q() const noexcept { return Q_; }
   [[nodiscard]] const Weight& QN() const noexcept { return QN_; }
@@ -73,9 +75,39 @@ class NavigationCost : public TermBase, public TermTypes<9, 9, 4> {
     if (Ju) Ju->setZero();
   }
 
+  /// The Gauss-Newton model without Ocp's generic products: J = S is fixed, so 2 J'J = 2 S'S
+  /// was formed by set_weights(), and 2 J'r = 2 S r (S is symmetric). The cost is evaluate()'s
+  /// |r|^2 bit for bit; the model agrees with the generic one to rounding.
+  void add_gauss_newton(const NodeContext& c, const Environment&, const State& x, const Input&,
+                        NodeQuadratic<Model::nx, Model::nu>& out) const {
+    const Weight& S = c.terminal ? SN_ : S_;
+    const GaussNewtonHessian& G = c.terminal ? terminal_ : stage_;
+    Residual r;
+    r.noalias() = S * (x - reference(c.k));
+    out.cost += r.squaredNorm();
+    if (G.diagonal) {
+      out.Q.diagonal() += G.H.diagonal();
+      out.q += 2.0 * S.diagonal().cwiseProduct(r);
+    } else {
+      out.Q += G.H;
+      out.q.noalias() += 2.0 * S.transpose() * r;
+    }
+  }
+
  private:
+  struct GaussNewtonHessian {
+    Weight H;       // 2 S'S
+    bool diagonal;  // S (so H) is diagonal exactly: the default and the paper's weights
+  };
+  static GaussNewtonHessian gauss_newton_hessian(const Weight& S) {
+    Weight off = S;
+    off.diagonal().setZero();
+    return {2.0 * S.transpose() * S, off.isZero(0.0)};
+  }
+
   std::vector<State> refs_;
   Weight Q_, QN_, S_, SN_;
+  GaussNewtonHessian stage_, terminal_;
 };
 
 }  // namespace sightline

@@ -132,18 +132,6 @@ enum class HessianModel {
   return "unknown";
 }
 
-/// Gauss-Newton quadratic model of the cost at one node:
-/// 1/2 [dx; du]' [Q S'; S R] [dx; du] + [q; r]' [dx; du] + cost.
-template <int NX, int NU>
-struct NodeQuadratic {
-  Matrix<NX, NX> Q;
-  Matrix<NU, NX> S;
-  Matrix<NU, NU> R;
-  Vector<NX> q;
-  Vector<NU> r;
-  double cost = 0.0;
-};
-
 /// The linearised path rows of one node, lower <= g + J dx (+- slack) <= upper.
 template <int NX>
 struct PathRows {
@@ -557,11 +545,15 @@ class Ocp {
   template <class T>
   void accumulate(const T& t, const NodeContext& c, const State& x, const Input& u, Quadratic& out) const {
     if (!t.enabled() || !t.active_at(c)) return;
-    typename T::Residual r;
-    typename T::JacobianX Jx;
-    typename T::JacobianU Ju;
-    t.evaluate(c, env_, x, u, r, &Jx, &Ju);
-    add_gauss_newton<T::nr>(r, Jx, Ju, c.terminal, out);
+    if constexpr (requires { t.add_gauss_newton(c, env_, x, u, out); }) {
+      t.add_gauss_newton(c, env_, x, u, out);  // the term's own (a constant J'J)
+    } else {
+      typename T::Residual r;
+      typename T::JacobianX Jx;
+      typename T::JacobianU Ju;
+      t.evaluate(c, env_, x, u, r, &Jx, &Ju);
+      add_gauss_newton<T::nr>(r, Jx, Ju, c.terminal, out);
+    }
   }
 
   /// out += the Gauss-Newton model of |r|^2: cost |r|^2, 2 J'J, 2 J'r. Flattened (only these
