@@ -180,15 +180,34 @@ void DenseQp::invert_factor() {
   auto X = Jm();
   auto L = Lm();
   if (upper_factor_) {
+    // X(:k, k) = -(X(:k, :k) U(:k, k)) / U(k, k): a sum of X's columns j < k (nonzero in rows
+    // 0..j) weighted by U(j, k), four columns per pass over X(:, k). Plain loops: Eigen's
+    // triangular matrix-vector product per column took twice as long at n = 43.
+    const Eigen::Index ldx = X.outerStride();
     for (int k = 0; k < n_; ++k) {
-      const double inv = 1.0 / L(k, k);
-      X.col(k).tail(n_ - k - 1).setZero();
-      X(k, k) = inv;
-      if (k > 0) {
-        auto col = X.col(k).head(k);
-        col.noalias() = X.topLeftCorner(k, k).template triangularView<Eigen::Upper>() * L.col(k).head(k);
-        col *= -inv;
+      double* __restrict xk = X.col(k).data();
+      const double* uk = L.col(k).data();
+      std::fill(xk, xk + n_, 0.0);
+      int j = 0;
+      for (; j + 3 < k; j += 4) {
+        const double a = uk[j], b = uk[j + 1], c = uk[j + 2], d = uk[j + 3];
+        const double* __restrict xa = X.col(j).data();
+        const double* __restrict xb = xa + ldx;
+        const double* __restrict xc = xb + ldx;
+        const double* __restrict xd = xc + ldx;
+        for (int i = 0; i <= j; ++i) xk[i] += (a * xa[i] + b * xb[i]) + (c * xc[i] + d * xd[i]);
+        xk[j + 1] += (b * xb[j + 1] + c * xc[j + 1]) + d * xd[j + 1];
+        xk[j + 2] += c * xc[j + 2] + d * xd[j + 2];
+        xk[j + 3] += d * xd[j + 3];
       }
+      for (; j < k; ++j) {
+        const double a = uk[j];
+        const double* __restrict xj = X.col(j).data();
+        for (int i = 0; i <= j; ++i) xk[i] += a * xj[i];
+      }
+      const double inv = 1.0 / uk[k];
+      for (int i = 0; i < k; ++i) xk[i] *= -inv;
+      xk[k] = inv;
     }
     J0m() = X.transpose();
     return;
