@@ -9,7 +9,8 @@ find_package(benchmark REQUIRED)
 function(sightline_add_benchmark name source filter)
   add_executable(${name} ${source})
   target_link_libraries(${name} PRIVATE Sightline::sightline benchmark::benchmark)
-  target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+  # tests/support/heap_hooks.hpp: the counting heap hooks the tests use too
+  target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/tests)
   sightline_set_warnings(${name})
   if(SIGHTLINE_BUILD_TESTS AND (NOT DEFINED BUILD_TESTING OR BUILD_TESTING))
     add_test(NAME benchmark.${name}

@@ -4,9 +4,10 @@
 // and per-sample statistics. Include it FIRST, before anything that pulls in Eigen, and in
 // exactly one translation unit per binary (it defines the global operator new).
 //
-// Allocation counting, as in tests/support/allocation_counter.hpp, with one difference: Eigen
-// allocates with malloc, which a counting operator new does not see, so EIGEN_RUNTIME_NO_MALLOC
-// is defined and eigen_assert is routed to a counter; but here only Eigen's heap check is kept.
+// Allocation counting, as in tests/support/allocation_counter.hpp, on the same heap hooks
+// (tests/support/heap_hooks.hpp: operator new, malloc, calloc, realloc), with one difference:
+// EIGEN_RUNTIME_NO_MALLOC is defined and eigen_assert is routed to a counter, but here only
+// Eigen's heap check is kept.
 // Every other eigen_assert (index and size checks) stays compiled out as in any Release build,
 // so the timed code is the code a user gets.
 
@@ -16,9 +17,6 @@
 
 namespace sightline_bench {
 inline std::atomic<long> g_eigen_heap{0};  ///< Eigen allocations seen while forbidden
-inline std::atomic<long> g_news{0};        ///< operator new calls seen while counting
-inline std::atomic<long> g_mallocs{0};     ///< malloc/calloc/realloc calls seen while counting
-inline std::atomic<bool> g_count_news{false};
 /// True only for the assertion in Eigen's check_that_malloc_is_allowed().
 constexpr bool is_heap_check(std::string_view expr) { return expr.find("heap allocation is forbidden") != expr.npos; }
 inline void eigen_heap_allocation() { ++g_eigen_heap; }
@@ -51,47 +49,7 @@ inline void eigen_heap_allocation() { ++g_eigen_heap; }
 
 #include <sightline/sightline.hpp>
 
-// GCC pairs the inlined malloc/free of this replacement with new/delete and warns falsely.
-#pragma GCC diagnostic push
-#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
-void* operator new(std::size_t n) {
-  if (sightline_bench::g_count_news.load(std::memory_order_relaxed))
-    sightline_bench::g_news.fetch_add(1, std::memory_order_relaxed);
-  if (void* p = std::malloc(n == 0 ? 1 : n)) return p;
-  throw std::bad_alloc();
-}
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
-#pragma GCC diagnostic pop
-
-// The solver's code compiled into libsightline (RtiSolver<PaperOcp>) cannot see the eigen_assert
-// above, and Eigen allocates with malloc: malloc, calloc and realloc are wrapped too (counting
-// forwarders to glibc's own; not under a sanitizer, which replaces them itself), as in
-// tests/support/allocation_counter.hpp.
-#if defined(__GLIBC__) && !defined(SIGHTLINE_SANITIZED)
-extern "C" {
-void* __libc_malloc(std::size_t);
-void* __libc_calloc(std::size_t, std::size_t);
-void* __libc_realloc(void*, std::size_t);
-void __libc_free(void*);
-void* malloc(std::size_t n) noexcept {
-  if (sightline_bench::g_count_news.load(std::memory_order_relaxed))
-    sightline_bench::g_mallocs.fetch_add(1, std::memory_order_relaxed);
-  return __libc_malloc(n);
-}
-void* calloc(std::size_t count, std::size_t size) noexcept {
-  if (sightline_bench::g_count_news.load(std::memory_order_relaxed))
-    sightline_bench::g_mallocs.fetch_add(1, std::memory_order_relaxed);
-  return __libc_calloc(count, size);
-}
-void* realloc(void* p, std::size_t n) noexcept {
-  if (sightline_bench::g_count_news.load(std::memory_order_relaxed))
-    sightline_bench::g_mallocs.fetch_add(1, std::memory_order_relaxed);
-  return __libc_realloc(p, n);
-}
-void free(void* p) noexcept { __libc_free(p); }
-}
-#endif
+#include "support/heap_hooks.hpp"  // operator new, malloc, calloc, realloc: counted
 
 namespace sightline_bench {
 
@@ -130,17 +88,18 @@ class AllocationCounter {
  public:
   void start() {
     eigen0_ = g_eigen_heap.load(std::memory_order_relaxed);
-    new0_ = g_news.load(std::memory_order_relaxed);
-    malloc0_ = g_mallocs.load(std::memory_order_relaxed);
+    new0_ = sightline_heap::g_news.load(std::memory_order_relaxed);
+    malloc0_ = sightline_heap::g_mallocs.load(std::memory_order_relaxed);
     Eigen::internal::set_is_malloc_allowed(false);
-    g_count_news.store(true, std::memory_order_relaxed);
+    sightline_heap::g_counting.store(true, std::memory_order_relaxed);
   }
   /// Stops counting; returns the allocations seen since start().
   long stop() {
-    g_count_news.store(false, std::memory_order_relaxed);
+    sightline_heap::g_counting.store(false, std::memory_order_relaxed);
     Eigen::internal::set_is_malloc_allowed(true);
-    return (g_eigen_heap.load(std::memory_order_relaxed) - eigen0_) + (g_news.load(std::memory_order_relaxed) - new0_) +
-           (g_mallocs.load(std::memory_order_relaxed) - malloc0_);
+    return (g_eigen_heap.load(std::memory_order_relaxed) - eigen0_) +
+           (sightline_heap::g_news.load(std::memory_order_relaxed) - new0_) +
+           (sightline_heap::g_mallocs.load(std::memory_order_relaxed) - malloc0_);
   }
 
  private:
