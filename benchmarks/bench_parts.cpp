@@ -67,6 +67,7 @@ struct PointQp {
   explicit PointQp(const FlightPoint& p) : cond(p.ocp.horizon()) {
     linearize(p, cond);
     cond.form_factor = true;  // H and its Riccati factor U, for both QP preparations
+    cond.fit_storage();
     cond.condense(p.u);
     const int n = cond.num_variables(), m = cond.num_rows(), N = p.ocp.horizon();
     g.setZero(n);
@@ -220,6 +221,7 @@ void BM_Condense(benchmark::State& st) {
   Cond c(p.ocp.horizon());
   c.form_hessian = !kFactor;
   c.form_factor = kFactor;
+  c.fit_storage();
   linearize(p, c);
   timed(st, [&] {
     c.condense(p.u);

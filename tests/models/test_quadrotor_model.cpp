@@ -602,6 +602,37 @@ TEST(Condenser, RiccatiFactorTimesItsTransposeIsTheHessian) {
   }
 }
 
+// fit_storage() keeps only the matrix that is formed (RtiSolver's default: U alone), and a
+// flag switched on afterwards still works: condense() sizes that matrix on first use.
+TEST(Condenser, FitStorageKeepsOnlyTheFormedMatrix) {
+  std::mt19937 rng(14);
+  const int N = 6;
+  CondenserCase<9, 4, 3> c(N);
+  c.fill(rng, N, true, true);
+  auto& factor_only = c.structured;
+  factor_only.form_hessian = false;
+  factor_only.form_factor = true;
+  factor_only.fit_storage();
+  EXPECT_EQ(factor_only.H.size(), 0);
+  const int n = factor_only.num_variables();
+  EXPECT_EQ(factor_only.U.rows(), n);
+  factor_only.condense(c.u);
+  ASSERT_TRUE(factor_only.factor_ok());
+  EXPECT_EQ(factor_only.H.size(), 0) << "H formed although form_hessian is off";
+  auto& both = c.dense;  // the reference: H and U from one condense()
+  both.exploit_structure = true;
+  both.form_factor = true;
+  both.condense(c.u);
+  EXPECT_EQ(factor_only.U, both.U);
+  factor_only.form_hessian = true;  // switched on later: sized by condense()
+  factor_only.condense(c.u);
+  EXPECT_EQ(factor_only.H, both.H);
+  factor_only.form_factor = false;
+  factor_only.fit_storage();
+  EXPECT_EQ(factor_only.U.size(), 0);
+  EXPECT_EQ(factor_only.H, both.H);
+}
+
 // A stage whose reduced Hessian R + B' Pr B is not positive definite: factor_ok() is false and
 // the diagonal shows it (0, so that DenseQp says not_convex; NaN for NaN data: invalid_input).
 TEST(Condenser, RiccatiFactorFlagsANonConvexOrNonFiniteStage) {

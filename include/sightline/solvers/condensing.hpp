@@ -69,8 +69,7 @@ class Condenser {
     M_.resize(N);
     kin_.assign(N, 0);
     phi_kin_.assign(N + 1, 0);
-    H.setZero(n_, n_);
-    U.setZero(n_, n_);
+    H.setZero(n_, n_);  // form_hessian's default; U when form_factor is set (fit_storage)
     Wr_.resize(N);
     g0.setZero(n_);
     F.setZero(n_, NX);
@@ -127,11 +126,22 @@ class Condenser {
   Eigen::MatrixXd U;
   [[nodiscard]] bool factor_ok() const noexcept { return factor_ok_; }
 
+  /// Sizes H and U for form_hessian and form_factor as they are now and frees the one not
+  /// formed (each is n x n: 0.8 MB at N = 80). For a solver that fixes the two at construction
+  /// (configuration time; allocates). Without it, condense() sizes a formed one that is empty
+  /// on first use, which allocates once.
+  void fit_storage() {
+    if (!form_hessian) H.resize(0, 0);
+    if (!form_factor) U.resize(0, 0);
+    size_formed();
+  }
+
   /// Builds H (form_hessian) and/or U (form_factor), g0, F, C, cl0, cu0, E from the inputs
   /// above; `u` are the current inputs (for the rate rows). Allocation-free.
   template <class InputSeq>
   void condense(const InputSeq& u) {
     const int N = N_;
+    if ((form_hessian && H.rows() != n_) || (form_factor && U.rows() != n_)) size_formed();
     // Forward: Phi_k, abar_k (defect propagation) and the sensitivity blocks G_kj.
     for (int k = 0; k < N; ++k) kin_[k] = exploit_structure && is_kinematic(A[k]);
     Phi_[0].setIdentity();
@@ -327,6 +337,13 @@ class Condenser {
   [[nodiscard]] int row_index(int row) const { return row_index_[row]; }
 
  private:
+  // condense() with a formed H or U still empty (fit_storage() not called, or a flag switched
+  // on after it): sized once here, zero below U's diagonal as the recursion expects.
+  void size_formed() {
+    if (form_hessian && H.rows() != n_) H.setZero(n_, n_);
+    if (form_factor && U.rows() != n_) U.setZero(n_, n_);
+  }
+
   // G_kj is kept transposed (NU x NX): its columns are NU-vectors, which vectorise in every
   // product below (the NX = 9 rows of G_kj do not, two doubles at a time).
   Matrix<NU, NX>& Gt(int k, int j) { return G_[static_cast<std::size_t>(k - 1) * N_ + j]; }

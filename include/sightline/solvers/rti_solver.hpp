@@ -742,6 +742,7 @@ RtiSolver<OcpT>::RtiSolver(OcpT ocp, const RtiSettings& settings)
   cws_ = ocp_.curvature_workspace();
   cond_.form_hessian = s_.qp_factorization == QpFactorization::dense;
   cond_.form_factor = s_.qp_factorization == QpFactorization::riccati;
+  cond_.fit_storage();  // only the matrix the QP takes (H or its factor U) is kept
   const int n = cond_.num_variables(), m = cond_.num_rows();
   g_.setZero(n);
   lb_.setZero(n);
