@@ -137,7 +137,8 @@ class Condenser {
   }
 
   /// Builds H (form_hessian) and/or U (form_factor), g0, F, C, cl0, cu0, E from the inputs
-  /// above; `u` are the current inputs (for the rate rows). Allocation-free.
+  /// above; `u` are the current inputs (for the rate rows). Allocation-free once the formed
+  /// matrices are sized (fit_storage(), or the first call).
   template <class InputSeq>
   void condense(const InputSeq& u) {
     const int N = N_;
