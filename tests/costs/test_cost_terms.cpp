@@ -282,6 +282,18 @@ TEST(PerceptionCost, JacobiansMatchFiniteDifferencesEverywhere) {
   }
 }
 
+TEST(PerceptionCost, ItsGaussNewtonModelIsTheOneOfItsResidual) {
+  Sampler s(16);
+  CameraScene sc;
+  for (int trial = 0; trial < 60; ++trial) {
+    const bool terminal = trial % 5 == 0;
+    const M::State x = s.state(trial % 3 == 0 ? 1.4 : 0.5);
+    // In view, beyond the extension angle and behind the camera alike.
+    sc.env.target = x.segment<3>(0) + s.unit() * s.uni(0.3, 25.0);
+    expect_gauss_newton_model_of_evaluate(sc.term, {terminal ? 10 : 1, 0.2, terminal}, sc.env, x, s.input());
+  }
+}
+
 // ---------------------------------------------------------------- avoidance
 TEST(EllipsoidShaping, GrowsWithSizeUncertaintyAndAlongTheMotion) {
   const EllipsoidShaping sh;
@@ -371,6 +383,25 @@ TEST(AvoidanceCost, JacobiansMatchFiniteDifferencesIncludingCentimetresAway) {
     }
     const NodeContext c{trial % 10, 0.2 * (trial % 10), false};
     expect_jacobians_ok(term, c, env, x, s.input());
+  }
+}
+
+TEST(AvoidanceCost, ItsGaussNewtonModelIsTheOneOfItsResidual) {
+  Sampler s(15);
+  const AvoidanceCost term;
+  for (int trial = 0; trial < 90; ++trial) {
+    Environment env;
+    const M::State x = s.state();
+    const int n = trial % (kMaxObstacles + 1);  // 0 .. all slots
+    for (int i = 0; i < n; ++i) {
+      Obstacle o;
+      o.position = x.segment<3>(0) + s.uni(0.05, 4.0) * s.unit();
+      o.velocity = trial % 2 ? s.vec(-0.6, 0.6) : Vector3::Zero();
+      o.size = s.vec(0.1, 3.0);
+      o.weight = s.uni(1.0, 50.0);
+      env.obstacles.push_back(o);
+    }
+    expect_gauss_newton_model_of_evaluate(term, {trial % 10, 0.2 * (trial % 10), false}, env, x, s.input());
   }
 }
 

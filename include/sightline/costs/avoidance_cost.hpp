@@ -53,17 +53,44 @@ class AvoidanceCost : public TermBase, public TermTypes<kMaxObstacles, 9, 4> {
     if (Ju) Ju->setZero();
     const ObstacleSet& obs = env.obstacles;
     for (int i = 0; i < obs.size(); ++i) {
-      const Vector3 d = x.segment<3>(Model::kPx) - obs.predicted_position(i, c.t);
-      const Vector3 Wd = obs.weights(i).cwiseProduct(d);
-      const double q = d.dot(Wd) + eps_;
-      const double ri = std::sqrt(obs[i].weight / q);
-      r[i] = ri;
-      // dr/dp = -1/2 sqrt(w) q^{-3/2} dq/dp, dq/dp = 2 W d.
-      if (Jx) Jx->block<1, 3>(i, Model::kPx) = (-ri / q) * Wd.transpose();
+      Vector3 g;
+      r[i] = row(c, obs, i, x, g);
+      if (Jx) Jx->block<1, 3>(i, Model::kPx) = g.transpose();
     }
   }
 
+  /// out += the Gauss-Newton model of the residual above (cost_term.hpp). J is zero outside
+  /// the position columns, so only q_p and the 3 x 3 block Q_pp change: sums over the
+  /// obstacles in use of g_i r_i and g_i g_i', g_i = (dr_i/dp)', where the generic model
+  /// would form the products of the 8 x 9 J of all slots.
+  void add_gauss_newton(const NodeContext& c, const Environment& env, const State& x, const Input&,
+                        NodeQuadratic<Model::nx, Model::nu>& out) const {
+    const ObstacleSet& obs = env.obstacles;
+    Residual r = Residual::Zero();
+    Vector3 Jtr = Vector3::Zero();
+    Matrix3 JtJ = Matrix3::Zero();
+    for (int i = 0; i < obs.size(); ++i) {
+      Vector3 g;
+      r[i] = row(c, obs, i, x, g);
+      Jtr += r[i] * g;
+      JtJ.noalias() += g * g.transpose();
+    }
+    out.cost += r.squaredNorm();  // as the generic model sums it
+    out.q.segment<3>(Model::kPx) += 2.0 * Jtr;
+    out.Q.block<3, 3>(Model::kPx, Model::kPx) += 2.0 * JtJ;
+  }
+
  private:
+  /// r_i and g = (dr_i/dp)' for obstacle i: dr/dp = -1/2 sqrt(w) q^{-3/2} dq/dp, dq/dp = 2 W d.
+  double row(const NodeContext& c, const ObstacleSet& obs, int i, const State& x, Vector3& g) const {
+    const Vector3 d = x.segment<3>(Model::kPx) - obs.predicted_position(i, c.t);
+    const Vector3 Wd = obs.weights(i).cwiseProduct(d);
+    const double q = d.dot(Wd) + eps_;
+    const double ri = std::sqrt(obs[i].weight / q);
+    g = (-ri / q) * Wd;
+    return ri;
+  }
+
   double eps_ = 0.01;
 };
 

@@ -222,6 +222,27 @@ class PerceptionCost : public TermBase, public TermTypes<2, 9, 4> {
     if (Ju) Ju->setZero();
   }
 
+  /// out += the Gauss-Newton model of the residual above (cost_term.hpp). The projection
+  /// depends on the position and the attitude only: J's velocity columns and Ju are zero, so
+  /// only those two 3 x 3 blocks of J enter 2 J'J and 2 J'r (the generic model forms the
+  /// 9 x 9 product).
+  void add_gauss_newton(const NodeContext& c, const Environment& env, const State& x, const Input& u,
+                        NodeQuadratic<Model::nx, Model::nu>& out) const {
+    Residual r;
+    JacobianX J;
+    evaluate(c, env, x, u, r, &J, nullptr);
+    out.cost += r.squaredNorm();
+    const Matrix<2, 3> Jp = J.template middleCols<3>(Model::kPx);
+    const Matrix<2, 3> Ja = J.template middleCols<3>(Model::kRoll);
+    out.q.template segment<3>(Model::kPx).noalias() += 2.0 * Jp.transpose() * r;
+    out.q.template segment<3>(Model::kRoll).noalias() += 2.0 * Ja.transpose() * r;
+    const Matrix3 pa = 2.0 * Jp.transpose().lazyProduct(Ja);
+    out.Q.template block<3, 3>(Model::kPx, Model::kPx).noalias() += 2.0 * Jp.transpose().lazyProduct(Jp);
+    out.Q.template block<3, 3>(Model::kPx, Model::kRoll) += pa;
+    out.Q.template block<3, 3>(Model::kRoll, Model::kPx) += pa.transpose();
+    out.Q.template block<3, 3>(Model::kRoll, Model::kRoll).noalias() += 2.0 * Ja.transpose().lazyProduct(Ja);
+  }
+
  private:
   Params p_;
   Vector2 sqrt_stage_, sqrt_terminal_;
