@@ -3,6 +3,8 @@
 #include <gtest/gtest.h>
 
 #include <array>
+#include <cmath>
+#include <limits>
 #include <random>
 
 #include "sightline/diff/derivative_checker.hpp"
@@ -470,6 +472,47 @@ TEST(Condenser, StructuredProductsEqualTheDenseOnes) {
     CondenserCase<5, 2, 1> small(N);
     small.fill(rng, N, false, false);
     small.compare(fmt::format("NX=5, N={}", N));
+  }
+}
+
+TEST(Condenser, DetectsTheDoubleIntegratorFormExactly) {
+  using C = Condenser<9, 4, 3>;
+  std::mt19937 rng(8);
+  std::normal_distribution<double> nd(0.0, 1.0);
+  Matrix<9, 9> A = Matrix<9, 9>::NullaryExpr([&] { return nd(rng); });
+  A.leftCols<6>().setZero();
+  for (int i = 0; i < 6; ++i) A(i, i) = 1.0;
+  for (int i = 0; i < 3; ++i) A(i, i + 3) = 0.2 + nd(rng);
+  EXPECT_TRUE(C::has_kinematic_form(A));
+  // Any other value in any entry of the first six columns breaks it, however small.
+  for (int c = 0; c < 6; ++c) {
+    for (int r = 0; r < 9; ++r) {
+      Matrix<9, 9> B = A;
+      if (c >= 3 && r == c - 3) {
+        const double inf = std::numeric_limits<double>::infinity();  // (kInf is a finite 1e20)
+        for (double bad : {inf, -inf, std::numeric_limits<double>::quiet_NaN()}) {
+          B(r, c) = bad;
+          EXPECT_FALSE(C::has_kinematic_form(B)) << "a = " << bad << " at (" << r << ", " << c << ")";
+        }
+        continue;
+      }
+      for (double delta : {1e-300, -1e-300, 1e-16, 1.0}) {
+        B(r, c) = A(r, c) + delta;
+        if (B(r, c) == A(r, c)) B(r, c) = std::nextafter(A(r, c), 2.0);
+        EXPECT_FALSE(C::has_kinematic_form(B)) << "+" << delta << " at (" << r << ", " << c << ")";
+      }
+      B(r, c) = std::numeric_limits<double>::quiet_NaN();
+      EXPECT_FALSE(C::has_kinematic_form(B)) << "NaN at (" << r << ", " << c << ")";
+    }
+  }
+  // The quadrotor's RK4 map has it at any state (the structure the condenser relies on).
+  const M model;
+  const Rk4<M> rk;
+  M::State xn;
+  Matrix<9, 4> Bq;
+  for (int trial = 0; trial < 20; ++trial) {
+    rk.integrate(model, random_state(rng, 0.6), random_input(rng), 0.2, xn, A, Bq);
+    EXPECT_TRUE(C::has_kinematic_form(A)) << "trial " << trial;
   }
 }
 

@@ -126,6 +126,10 @@ class Condenser {
   Eigen::MatrixXd U;
   [[nodiscard]] bool factor_ok() const noexcept { return factor_ok_; }
 
+  /// A_k has the double-integrator form of the top of the file (exact zeros and ones in its
+  /// first six columns, finite a), for which condense() takes the structured products.
+  [[nodiscard]] static bool has_kinematic_form(const StateMat& Ak) { return is_kinematic(Ak); }
+
   /// Sizes H and U for form_hessian and form_factor as they are now and frees the one not
   /// formed (each is n x n: 0.8 MB at N = 80). For a solver that fixes the two at construction
   /// (configuration time; allocates). Without it, condense() sizes a formed one that is empty
@@ -378,16 +382,13 @@ class Condenser {
       (void)Ak;
       return false;
     } else {
-      for (int c = 0; c < 6; ++c) {
-        for (int r = 0; r < NX; ++r) {
-          if (c >= 3 && r == c - 3) {
-            if (!std::isfinite(Ak(r, c))) return false;
-          } else if (Ak(r, c) != (r == c ? 1.0 : 0.0)) {
-            return false;
-          }
-        }
-      }
-      return true;
+      // Branch-free over the 6 columns: their difference from [I diag(a); 0 I; 0 0] is zero
+      // exactly when its sum of magnitudes is (a NaN or inf entry makes the sum NaN or inf).
+      Matrix<NX, 6> D = Ak.template leftCols<6>();
+      if (!D.template block<3, 3>(0, 3).diagonal().allFinite()) return false;
+      D.template block<3, 3>(0, 3).diagonal().setZero();
+      D.diagonal().array() -= 1.0;  // (i, i), i < 6: both identity blocks
+      return D.cwiseAbs().sum() == 0.0;
     }
   }
 
