@@ -45,8 +45,9 @@ struct NodeQuadratic {
 /// Optionally `add_gauss_newton(ctx, env, x, u, NodeQuadratic<nx, nu>& out)`: adds |r|^2,
 /// 2 J'J and 2 J'r to `out` directly, for a term that knows them more cheaply than Ocp's
 /// products over evaluate()'s Jacobians (a residual linear in x or u, whose J'J is fixed by
-/// its weights; a Jacobian with known zero columns or unused rows). It must agree with evaluate(): Ocp then uses it for the quadratic model and
-/// evaluate() for everything else (tests/costs/test_cost_terms.cpp compares the two).
+/// its weights; a Jacobian with known zero columns or unused rows). It must agree with
+/// evaluate(): Ocp then uses it for the quadratic model and evaluate() for everything else
+/// (tests/costs/test_cost_terms.cpp compares the two).
 template <class T, class M>
 concept CostTerm = requires(const T& t, const NodeContext& c, const Environment& e, const typename M::State& x,
                             const typename M::Input& u, typename T::Residual& r, typename T::JacobianX* jx,

@@ -546,7 +546,7 @@ class Ocp {
   void accumulate(const T& t, const NodeContext& c, const State& x, const Input& u, Quadratic& out) const {
     if (!t.enabled() || !t.active_at(c)) return;
     if constexpr (requires { t.add_gauss_newton(c, env_, x, u, out); }) {
-      t.add_gauss_newton(c, env_, x, u, out);  // the term's own (a constant J'J)
+      t.add_gauss_newton(c, env_, x, u, out);  // the term's own model (cost_term.hpp)
     } else {
       typename T::Residual r;
       typename T::JacobianX Jx;
