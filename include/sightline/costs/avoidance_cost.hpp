@@ -35,13 +35,10 @@ class AvoidanceCost : public TermBase, public TermTypes<kMaxObstacles, 9, 4> {
     const ObstacleSet& obs = env.obstacles;
     for (int i = 0; i < obs.size(); ++i) {
       if (rbar[i] == 0.0) continue;
-      const Vector3 d = x.segment<3>(Model::kPx) - obs.predicted_position(i, c.t);
-      const Vector3 Wd = obs.weights(i).cwiseProduct(d);
-      const double q = d.dot(Wd) + eps_;
-      const double ri = std::sqrt(obs[i].weight / q);
+      const Row o = row(c, obs, i, x);
       auto Hp = H.template block<3, 3>(Model::kPx, Model::kPx);
-      Hp.noalias() += (rbar[i] * 3.0 * ri / (q * q)) * Wd * Wd.transpose();
-      Hp.diagonal() -= (rbar[i] * ri / q) * obs.weights(i);
+      Hp.noalias() += (rbar[i] * 3.0 * o.r / (o.q * o.q)) * o.Wd * o.Wd.transpose();
+      Hp.diagonal() -= (rbar[i] * o.r / o.q) * obs.weights(i);
     }
     return true;
   }
@@ -53,9 +50,9 @@ class AvoidanceCost : public TermBase, public TermTypes<kMaxObstacles, 9, 4> {
     if (Ju) Ju->setZero();
     const ObstacleSet& obs = env.obstacles;
     for (int i = 0; i < obs.size(); ++i) {
-      Vector3 g;
-      r[i] = row(c, obs, i, x, g);
-      if (Jx) Jx->block<1, 3>(i, Model::kPx) = g.transpose();
+      const Row o = row(c, obs, i, x);
+      r[i] = o.r;
+      if (Jx) Jx->block<1, 3>(i, Model::kPx) = o.gradient().transpose();
     }
   }
 
@@ -70,8 +67,9 @@ class AvoidanceCost : public TermBase, public TermTypes<kMaxObstacles, 9, 4> {
     Vector3 Jtr = Vector3::Zero();
     Matrix3 JtJ = Matrix3::Zero();
     for (int i = 0; i < obs.size(); ++i) {
-      Vector3 g;
-      r[i] = row(c, obs, i, x, g);
+      const Row o = row(c, obs, i, x);
+      const Vector3 g = o.gradient();
+      r[i] = o.r;
       Jtr += r[i] * g;
       JtJ.noalias() += g * g.transpose();
     }
@@ -81,14 +79,21 @@ class AvoidanceCost : public TermBase, public TermTypes<kMaxObstacles, 9, 4> {
   }
 
  private:
-  /// r_i and g = (dr_i/dp)' for obstacle i: dr/dp = -1/2 sqrt(w) q^{-3/2} dq/dp, dq/dp = 2 W d.
-  double row(const NodeContext& c, const ObstacleSet& obs, int i, const State& x, Vector3& g) const {
+  /// Obstacle i at a node: W d, q = d'Wd + eps and r = sqrt(w / q), shared by the value, the
+  /// Gauss-Newton model and the curvature.
+  struct Row {
+    Vector3 Wd;
+    double q, r;
+    /// (dr/dp)': dr/dp = -1/2 sqrt(w) q^{-3/2} dq/dp, dq/dp = 2 W d.
+    [[nodiscard]] Vector3 gradient() const { return (-r / q) * Wd; }
+  };
+  Row row(const NodeContext& c, const ObstacleSet& obs, int i, const State& x) const {
     const Vector3 d = x.segment<3>(Model::kPx) - obs.predicted_position(i, c.t);
-    const Vector3 Wd = obs.weights(i).cwiseProduct(d);
-    const double q = d.dot(Wd) + eps_;
-    const double ri = std::sqrt(obs[i].weight / q);
-    g = (-ri / q) * Wd;
-    return ri;
+    Row o;
+    o.Wd = obs.weights(i).cwiseProduct(d);
+    o.q = d.dot(o.Wd) + eps_;
+    o.r = std::sqrt(obs[i].weight / o.q);
+    return o;
   }
 
   double eps_ = 0.01;
