@@ -235,21 +235,32 @@ void BM_Condense(benchmark::State& st) {
 BENCHMARK(BM_Condense<false>)->Name("Condense")->ArgName("N")->Arg(10)->Arg(20)->Arg(40)->Arg(80)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_Condense<true>)->Name("CondenseRiccatiFactor")->ArgName("N")->Arg(10)->Arg(20)->Arg(40)->Arg(80)->Unit(benchmark::kMicrosecond);
 
+/// g, cl, cu for the measured state: from F (FeedbackVectors, H formed) or, with the factor
+/// alone (RtiSolver's default), from U Fhat (FeedbackVectorsRiccatiFactor).
+template <bool kFactor>
 void BM_FeedbackVectors(benchmark::State& st) {
+  const FlightPoint& p = point(static_cast<int>(st.range(0)), 3);
   const PointQp& q = point_qp(static_cast<int>(st.range(0)), 3);
+  Cond c(p.ocp.horizon());
+  c.form_hessian = !kFactor;
+  c.form_factor = kFactor;
+  c.fit_storage();
+  linearize(p, c);
+  c.condense(p.u);
   Eigen::VectorXd g = q.g, cl = q.cl, cu = q.cu;
   timed(st, [&] {
-    q.cond.feedback_vectors(q.dx0, g, cl, cu);
+    c.feedback_vectors(q.dx0, g, cl, cu);
     benchmark::DoNotOptimize(g.data());
     benchmark::ClobberMemory();
   });
 }
-BENCHMARK(BM_FeedbackVectors)->Name("FeedbackVectors")->ArgName("N")->Arg(10)->Arg(80);
+BENCHMARK(BM_FeedbackVectors<false>)->Name("FeedbackVectors")->ArgName("N")->Arg(10)->Arg(80);
+BENCHMARK(BM_FeedbackVectors<true>)->Name("FeedbackVectorsRiccatiFactor")->ArgName("N")->Arg(10)->Arg(80);
 
 void BM_Expand(benchmark::State& st) {
   const PointQp& q = point_qp(static_cast<int>(st.range(0)), 3);
   DenseQp qp(q.cond.num_variables(), q.cond.num_rows());
-  (void)qp.set_matrices(q.cond.H, q.cond.C);  // the full capacity: same solution
+  (void)qp.set_matrices(q.cond.H, DenseQp::ConstraintsTransposed{q.cond.C.transpose()});  // the full capacity: same solution
   (void)qp.solve(q.g, q.lb, q.ub, q.cl, q.cu);
   const Eigen::VectorXd z = qp.results().z;
   std::vector<M::State> dx(q.cond.A.size() + 1);
@@ -274,20 +285,28 @@ struct QpData {
   QpData(const PointQp& q, bool trimmed)
       : n(trimmed ? q.cond.num_active_variables() : q.cond.num_variables()),
         m(trimmed ? q.cond.rows_used() : q.cond.num_rows()), H(q.cond.H), U(q.cond.U), C(q.cond.C), g(q.g), lb(q.lb),
-        ub(q.ub), cl(q.cl), cu(q.cu) {}
+        ub(q.ub), cl(q.cl), cu(q.cu) {
+    ghat = U.topLeftCorner(n, n).triangularView<Eigen::Upper>().solve(g.head(n));
+  }
   int n, m;
-  Eigen::MatrixXd H, U, C;
-  Eigen::VectorXd g, lb, ub, cl, cu;
+  Eigen::MatrixXd H, U;
+  Cond::RowMatrix C;  // as the condenser stores it; the QP takes its transpose as it lies
+  Eigen::VectorXd g, ghat, lb, ub, cl, cu;  // ghat = U^-1 g (solve_factored)
+  [[nodiscard]] DenseQp::ConstraintsTransposed rows() const { return {C.topLeftCorner(m, n).transpose()}; }
   QpStatus set(DenseQp& qp) const {
     if (qp.set_dimensions(n, m) != QpStatus::solved) return QpStatus::invalid_input;
-    return qp.set_matrices(H.topLeftCorner(n, n), C.topLeftCorner(m, n));
+    return qp.set_matrices(H.topLeftCorner(n, n), rows());
   }
   /// As RtiSolver prepares by default: the Riccati factor U instead of H.
   QpStatus set_factored(DenseQp& qp) const {
     if (qp.set_dimensions(n, m) != QpStatus::solved) return QpStatus::invalid_input;
-    return qp.set_factored_hessian(U.topLeftCorner(n, n), C.topLeftCorner(m, n));
+    return qp.set_factored_hessian(U.topLeftCorner(n, n), rows());
   }
   QpStatus solve(DenseQp& qp) const { return qp.solve(g.head(n), lb.head(n), ub.head(n), cl.head(m), cu.head(m)); }
+  /// As RtiSolver solves after set_factored(): the gradient as ghat.
+  QpStatus solve_factored(DenseQp& qp) const {
+    return qp.solve_factored(ghat, lb.head(n), ub.head(n), cl.head(m), cu.head(m));
+  }
 };
 
 DenseQp make_qp(const QpData& d, const FlightPoint& p, int start) {
@@ -359,6 +378,17 @@ void BM_QpSolve(benchmark::State& st) {
   st.counters["m"] = d.m;
 }
 
+/// solve_factored alone after set_factored_hessian: the QP's share of RtiSolver's feedback.
+void BM_QpSolveFactored(benchmark::State& st) {
+  const int N = static_cast<int>(st.range(0)), start = static_cast<int>(st.range(1));
+  const QpData d(point_qp(N, 3), st.range(2) != 0);
+  DenseQp qp = make_qp(d, point(N, 3), start);
+  if (d.set_factored(qp) != QpStatus::solved) throw std::runtime_error("set_factored_hessian failed");
+  timed(st, [&] { benchmark::DoNotOptimize(d.solve_factored(qp)); });
+  report_qp(st, qp);
+  st.counters["m"] = d.m;
+}
+
 void qp_args(benchmark::internal::Benchmark* b) {
   // start: 0 cold, 1 previous step's set, 2 own solution; trimmed: 1 = as RtiSolver (the slacks
   // and rows in use), 0 = the full capacity
@@ -372,6 +402,7 @@ BENCHMARK(BM_QpSetMatrices)->Name("QpSetMatrices")->Apply(qp_args);
 BENCHMARK(BM_QpSetFactoredHessian)->Name("QpSetFactoredHessian")->Apply(qp_args);
 BENCHMARK(BM_QpSetAndSolve)->Name("QpSetAndSolve")->Apply(qp_args);
 BENCHMARK(BM_QpSolve)->Name("QpSolve")->Apply(qp_args);
+BENCHMARK(BM_QpSolveFactored)->Name("QpSolveFactored")->Apply(qp_args);
 
 // ------------------------------------------------------------------ reference points
 /// Not Sightline code: one fixed-size product as the hot loops write it, `C.noalias() = A * B`

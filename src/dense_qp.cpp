@@ -38,11 +38,12 @@ QpStatus DenseQp::set_dimensions(int n, int m) {
   return QpStatus::solved;
 }
 
-QpStatus DenseQp::solve(const VecRef& g, const VecRef& lb, const VecRef& ub, const VecRef& cl, const VecRef& cu) {
+QpStatus DenseQp::solve_with(const VecRef& g, bool factored, const VecRef& lb, const VecRef& ub, const VecRef& cl,
+                             const VecRef& cu) {
   const auto t0 = std::chrono::steady_clock::now();
   results_.iterations = 0;
   results_.active_set_changes = 0;
-  QpStatus status = load_vectors(g, lb, ub, cl, cu);
+  QpStatus status = load_vectors(g, factored, lb, ub, cl, cu);
   if (status == QpStatus::solved) {
     switch (settings_.warm_start) {
       case WarmStart::cold: clear_active(); break;
@@ -95,12 +96,16 @@ QpStatus DenseQp::finish_preparation(QpStatus status, std::chrono::steady_clock:
   return status;
 }
 
-QpStatus DenseQp::load_matrices(const MatRef& H, const MatRef& C, HessianTriangle part) {
+bool DenseQp::constraints_valid(const MatRef& C, bool transposed) const {
+  if (C.rows() != (transposed ? n_ : m_) || C.cols() != (transposed ? m_ : n_)) return false;
+  // C' is checked as load_constraints() copies it. C: finiteness by x * 0 (NaN exactly for
+  // inf and NaN), summed.
+  return transposed || C.size() == 0 || !std::isnan((C.array() * 0.0).sum());
+}
+
+QpStatus DenseQp::load_matrices(const MatRef& H, const MatRef& C, bool transposed, HessianTriangle part) {
   upper_factor_ = false;
-  if (H.rows() != n_ || H.cols() != n_ || C.rows() != m_ || C.cols() != n_)
-    return QpStatus::invalid_input;
-  // Finiteness by x * 0 (NaN exactly for inf and NaN), summed.
-  if (C.rows() > 0 && std::isnan((C.array() * 0.0).sum())) return QpStatus::invalid_input;
+  if (H.rows() != n_ || H.cols() != n_ || !constraints_valid(C, transposed)) return QpStatus::invalid_input;
   auto Hs = Hm();
   if (part == HessianTriangle::lower) {
     // Columns of the lower triangle (contiguous), checked as copied, then mirrored.
@@ -112,7 +117,7 @@ QpStatus DenseQp::load_matrices(const MatRef& H, const MatRef& C, HessianTriangl
     if (std::isnan(poison)) return QpStatus::invalid_input;
     for (int j = 1; j < n_; ++j)
       for (int i = 0; i < j; ++i) Hs(i, j) = Hs(j, i);
-    return load_constraints_and_factor(C);
+    return load_constraints_and_factor(C, transposed);
   }
   Hs = H;
   // One pass over the pairs (i, j), (j, i) of the copy: finiteness, largest entry, asymmetry.
@@ -133,25 +138,41 @@ QpStatus DenseQp::load_matrices(const MatRef& H, const MatRef& C, HessianTriangl
   }
   if (std::isnan(poison)) return QpStatus::invalid_input;
   if (asym > settings_.symmetry_tolerance * hmax) return QpStatus::invalid_input;
-  return load_constraints_and_factor(C);
+  return load_constraints_and_factor(C, transposed);
 }
 
-void DenseQp::load_constraints(const MatRef& C) {
-  Ctm() = C.transpose();
-  for (int i = 0; i < m_; ++i) {
-    const double norm = Ctm().col(i).norm();
-    row_scale_[i] = norm > 0.0 ? 1.0 / norm : 1.0;  // rank violations by distance, not value
-  }
+bool DenseQp::load_constraints(const MatRef& C, bool transposed) {
   j0_valid_ = false;  // built on demand (ensure_factor): most warm-started solves never need it
   factored_ = false;
   listed_ready_ = false;
+  // Row scales 1 / |C_i|: violations are ranked by distance, not value. |C_i|^2 must be
+  // finite: a row whose squares overflow (entries near 1e154) is not representable for the
+  // method (the products with its normal overflow) and is rejected like a non-finite one,
+  // instead of a silent scale 1 / inf = 0 that would hide its violations.
+  const auto set_scale = [&](int i, double sq) {
+    if (!std::isfinite(sq)) return false;
+    row_scale_[i] = sq > 0.0 ? 1.0 / std::sqrt(sq) : 1.0;
+    return true;
+  };
+  if (!transposed) {
+    Ctm() = C.transpose();
+    for (int i = 0; i < m_; ++i)
+      if (!set_scale(i, Ctm().col(i).squaredNorm())) return false;
+    return true;
+  }
+  // C' as it lies: its columns (the rows of C) are copied contiguously, and the sum of squares
+  // is the finiteness check (NaN or inf for a non-finite entry).
+  for (int i = 0; i < m_; ++i) {
+    auto row = Ct_.col(i).head(n_);
+    row = C.col(i);
+    if (!set_scale(i, row.squaredNorm())) return false;
+  }
+  return true;
 }
 
-QpStatus DenseQp::load_factor(const MatRef& U, const MatRef& C) {
+QpStatus DenseQp::load_factor(const MatRef& U, const MatRef& C, bool transposed) {
   upper_factor_ = true;
-  if (U.rows() != n_ || U.cols() != n_ || C.rows() != m_ || C.cols() != n_)
-    return QpStatus::invalid_input;
-  if (C.rows() > 0 && std::isnan((C.array() * 0.0).sum())) return QpStatus::invalid_input;
+  if (U.rows() != n_ || U.cols() != n_ || !constraints_valid(C, transposed)) return QpStatus::invalid_input;
   auto F = Lm();
   // One pass by columns (contiguous, vectorised): the copy and diag(H)_i = |row i of U|^2,
   // which is finite exactly when row i is finite (and H representable: |U_ij| < 1e154).
@@ -167,7 +188,7 @@ QpStatus DenseQp::load_factor(const MatRef& U, const MatRef& C) {
     }
   }
   if (!hz_.head(n_).allFinite()) return QpStatus::invalid_input;
-  load_constraints(C);
+  if (!load_constraints(C, transposed)) return QpStatus::invalid_input;
   const double dmax = hz_.head(n_).maxCoeff();
   if (!(dmax > 0.0)) return QpStatus::not_convex;
   const double tol = settings_.pivot_tolerance * dmax;
@@ -243,10 +264,11 @@ bool DenseQp::cholesky() {
   return true;
 }
 
-QpStatus DenseQp::load_vectors(const VecRef& g, const VecRef& lb, const VecRef& ub, const VecRef& cl,
+QpStatus DenseQp::load_vectors(const VecRef& g, bool factored, const VecRef& lb, const VecRef& ub, const VecRef& cl,
                                const VecRef& cu) {
   if (matrix_status_ != QpStatus::solved)
     return matrix_status_ == QpStatus::not_convex ? QpStatus::not_convex : QpStatus::invalid_input;
+  if (factored && !upper_factor_) return QpStatus::invalid_input;  // ghat needs set_factored_hessian()
   if (g.size() != n_ || lb.size() != n_ || ub.size() != n_ || cl.size() != m_ || cu.size() != m_)
     return QpStatus::invalid_input;
   if (!g.allFinite()) return QpStatus::invalid_input;
@@ -265,7 +287,16 @@ QpStatus DenseQp::load_vectors(const VecRef& g, const VecRef& lb, const VecRef& 
     if (!load(cl[i], cu[i], n_ + i)) return QpStatus::invalid_input;
   if (crossed) return QpStatus::primal_infeasible;
   g_.head(n_) = g;
+  g_factored_ = factored;
   return QpStatus::solved;
+}
+
+void DenseQp::form_gradient() {
+  if (!g_factored_) return;
+  auto t = v_.head(n_);
+  t.noalias() = Lm().template triangularView<Eigen::Upper>() * g_.head(n_);
+  g_.head(n_) = t;
+  g_factored_ = false;
 }
 
 void DenseQp::compute_d(int k, int side) {
@@ -397,7 +428,7 @@ bool DenseQp::solved_without_factor() {
   const int q = q_;
   auto y = w_.head(n_);
   y = g_.head(n_);
-  solve_factor(y);
+  if (!g_factored_) solve_factor(y);  // y = F^-1 g (ghat already is)
   const auto V = J_.topLeftCorner(n_, q);
   const auto W = R_.topLeftCorner(q, q);
   for (int j = 0; j < q; ++j) u_[j] = rhs(act_idx_[j], act_side_[j]) + V.col(j).dot(y);
@@ -486,6 +517,7 @@ void DenseQp::recompute_primal_dual() {
   const int q = q_;
   const int f = n_ - q;
   auto z = z_.head(n_);
+  form_gradient();
   w_.head(n_).noalias() = Jm().transpose() * g_.head(n_);
   if (q > 0) {
     for (int j = 0; j < q; ++j) v_[j] = rhs(act_idx_[j], act_side_[j]);
@@ -646,15 +678,23 @@ void DenseQp::extract_results(QpStatus status) {
   res.y_bound.setZero();
   res.y_row.setZero();
   res.active_set.setZero();
-  if (upper_factor_) {  // H z = U (U' z)
+  if (g_factored_) {  // with t = U' z: z'Hz = t't, g'z = ghat't, H z + g = U (t + ghat)
     auto t = v_.head(n_);
     t.noalias() = Lm().transpose().template triangularView<Eigen::Lower>() * z;
+    res.objective = 0.5 * t.squaredNorm() + g_.head(n_).dot(t);
+    t += g_.head(n_);
     hz.noalias() = Lm().template triangularView<Eigen::Upper>() * t;
   } else {
-    hz.noalias() = Hm() * z;
+    if (upper_factor_) {  // H z = U (U' z)
+      auto t = v_.head(n_);
+      t.noalias() = Lm().transpose().template triangularView<Eigen::Lower>() * z;
+      hz.noalias() = Lm().template triangularView<Eigen::Upper>() * t;
+    } else {
+      hz.noalias() = Hm() * z;
+    }
+    res.objective = 0.5 * z.dot(hz) + g_.head(n_).dot(z);
+    hz += g_.head(n_);  // from here on: the stationarity residual
   }
-  res.objective = 0.5 * z.dot(hz) + g_.head(n_).dot(z);
-  hz += g_.head(n_);  // from here on: the stationarity residual
   for (int j = 0; j < q_; ++j) {
     const int k = act_idx_[j];
     const double y = act_side_[j] * u_[j];

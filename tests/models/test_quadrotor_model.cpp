@@ -598,27 +598,51 @@ TEST(Condenser, CondensedQpMatchesItsDefinition) {
   }
 }
 
-// The Riccati factor (form_factor) against the H that condense() forms: U U' = H with U upper
-// triangular, on the structured and the dense path, with a slack in use, one not in use and the
-// Levenberg-Marquardt term; forming only the factor gives the same U and leaves H alone.
+// The Riccati factor (form_factor) against the H and F that condense() forms: U U' = H with U
+// upper triangular and U Fhat = F, on the structured and the dense path, with a slack in use, one
+// not in use and the Levenberg-Marquardt term; forming only the factor gives the same U and
+// Fhat, leaves H and F alone, and the same feedback gradient g0 + F dx0 from U Fhat.
 template <int NX, int NU, int NS>
 void expect_factor_of_hessian(Condenser<NX, NU, NS>& c, const std::vector<Vector<NU>>& u, const std::string& what) {
   c.form_hessian = true;
   c.form_factor = true;
   c.condense(u);
   ASSERT_TRUE(c.factor_ok()) << what;
-  const Eigen::MatrixXd U = c.U;
+  const Eigen::MatrixXd U = c.U, Fhat = c.Fhat;
   EXPECT_TRUE(U.template triangularView<Eigen::StrictlyLower>().toDenseMatrix().isZero(0.0)) << what;
   const double scale = std::max(1.0, c.H.cwiseAbs().maxCoeff());
   EXPECT_LE((U * U.transpose() - c.H).cwiseAbs().maxCoeff(), 1e-12 * scale) << what;
   EXPECT_GT(U.diagonal().minCoeff(), 0.0) << what;
-  const Eigen::MatrixXd H = c.H;
+  const double fscale = std::max(1.0, c.F.cwiseAbs().maxCoeff());
+  EXPECT_LE((U * Fhat - c.F).cwiseAbs().maxCoeff(), 1e-12 * fscale) << what << ": U Fhat = F";
+  const Vector<NX> dx0 = Vector<NX>::LinSpaced(0.3, -0.2);
+  const int m = c.num_rows();
+  Eigen::VectorXd g(c.num_variables()), cl(m), cu(m), g_f(c.num_variables()), cl_f(m), cu_f(m);
+  c.feedback_vectors(dx0, g_f, cl_f, cu_f);
+  const Eigen::MatrixXd H = c.H, F = c.F;
   c.H.setConstant(3.0);
+  c.F.setConstant(3.0);
   c.form_hessian = false;
   c.condense(u);
   EXPECT_EQ(c.U, U) << what << ": factor only";
+  EXPECT_EQ(c.Fhat, Fhat) << what << ": factor only";
   EXPECT_TRUE((c.H.array() == 3.0).all()) << what << ": H formed although form_hessian is off";
+  EXPECT_TRUE((c.F.array() == 3.0).all()) << what << ": F formed although form_hessian is off";
+  c.feedback_vectors(dx0, g, cl, cu);
+  const double gscale = std::max(1.0, g_f.cwiseAbs().maxCoeff());
+  EXPECT_LE((g - g_f).cwiseAbs().maxCoeff(), 1e-12 * gscale) << what << ": g";
+  EXPECT_EQ(cl, cl_f) << what;
+  EXPECT_EQ(cu, cu_f) << what;
+  // In the factor's coordinates: U ghat = g.
+  Eigen::VectorXd ghat(c.num_variables());
+  cl.setZero();
+  cu.setZero();
+  c.feedback_vectors_factored(dx0, ghat, cl, cu);
+  EXPECT_LE((U * ghat - g_f).cwiseAbs().maxCoeff(), 1e-12 * gscale) << what << ": U ghat";
+  EXPECT_EQ(cl, cl_f) << what;
+  EXPECT_EQ(cu, cu_f) << what;
   c.H = H;
+  c.F = F;
   c.form_hessian = true;
   c.form_factor = false;
 }
@@ -691,8 +715,16 @@ TEST(Condenser, RiccatiFactorFlagsANonConvexOrNonFiniteStage) {
       c.structured.quad[2].R(1, 1) = std::numeric_limits<double>::quiet_NaN();
     else
       c.structured.quad[2].R -= 1e6 * Matrix<4, 4>::Identity();
+    c.structured.form_hessian = false;
     c.structured.condense(c.u);
     EXPECT_FALSE(c.structured.factor_ok()) << nan;
+    // No gradient from a factor that failed: NaN, which the QP rejects (never a stale one).
+    const int n = c.structured.num_variables(), m = c.structured.num_rows();
+    Eigen::VectorXd g(n), cl(m), cu(m);
+    c.structured.feedback_vectors(Vector<9>::Zero(), g, cl, cu);
+    EXPECT_TRUE(g.array().isNaN().all()) << nan;
+    c.structured.feedback_vectors_factored(Vector<9>::Zero(), g, cl, cu);
+    EXPECT_TRUE(g.array().isNaN().all()) << nan;
     const Eigen::VectorXd d = c.structured.U.diagonal().segment(8, 4);
     if (nan)
       EXPECT_TRUE(d.array().isNaN().any()) << d.transpose();
@@ -740,6 +772,19 @@ TEST(Condenser, DoesNotAllocate) {
   c.structured.condense(c.u);
   counter.stop();
   EXPECT_EQ(counter.all(), 0);
+  // The factor alone (RtiSolver's default), and the feedback gradient from it.
+  auto& f = c.structured;
+  f.form_hessian = false;
+  f.form_factor = true;
+  f.fit_storage();
+  f.condense(c.u);
+  Eigen::VectorXd g(f.num_variables()), cl(f.num_rows()), cu(f.num_rows());
+  sightline_test::AllocationCounter factor_counter;
+  f.condense(c.u);
+  f.feedback_vectors(Vector<9>::Constant(0.1), g, cl, cu);
+  f.feedback_vectors_factored(Vector<9>::Constant(0.1), g, cl, cu);
+  factor_counter.stop();
+  EXPECT_EQ(factor_counter.all(), 0);
 }
 
 // Rk4 propagates only the columns of A after a model's ignored_leading_states. Two small

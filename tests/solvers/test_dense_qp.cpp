@@ -1116,6 +1116,161 @@ TEST_F(DenseQpTest, FactoredHessianSolvesTheSameQpsAsTheMatrix) {
   }
 }
 
+// solve_factored: the gradient given as ghat = U^-1 g. The same solutions, active sets,
+// objectives and residuals as solve(g), cold and warm, with a drifting g so that some solves
+// change the active set (those form g = U ghat) and others are solved by the prepared check.
+TEST_F(DenseQpTest, FactoredGradientSolvesTheSameQpsAsTheGradient) {
+  int with_changes = 0, without_changes = 0;
+  for (unsigned seed = 1; seed <= 30; ++seed) {
+    const int n = 12, m = 9;
+    Qp p = random_qp(n, m, 1500 + seed);
+    p.H.bottomLeftCorner(1, n - 1).setZero();  // a slack-like last variable, as in the RTI
+    p.H.topRightCorner(n - 1, 1).setZero();
+    const MatrixXd U = reverse_cholesky_factor(p.H);
+    for (WarmStart mode : {WarmStart::cold, WarmStart::previous}) {
+      DenseQpSettings st;
+      st.warm_start = mode;
+      DenseQp plain(n, m, st), factored(n, m, st);
+      Rng rng(1900 + seed);
+      for (int step = 0; step < 6; ++step) {
+        const std::string what = fmt::format("seed {} mode {} step {}", seed, to_string(mode), step);
+        ASSERT_EQ(plain.set_factored_hessian(U, p.C), QpStatus::solved) << what;
+        ASSERT_EQ(factored.set_factored_hessian(U, p.C), QpStatus::solved) << what;
+        const VectorXd ghat = U.triangularView<Eigen::Upper>().solve(p.g);
+        const QpStatus expected = solve(plain, p);
+        ASSERT_EQ(factored.solve_factored(ghat, p.lb, p.ub, p.cl, p.cu), expected) << what;
+        const DenseQpResults& a = plain.results();
+        const DenseQpResults& b = factored.results();
+        const VectorXd drift = (step % 2 == 0 ? 0.05 : 0.6) * rng.normal_vec(n);
+        if (expected != QpStatus::solved) {
+          p.g += drift;
+          continue;
+        }
+        expect_kkt(p, b, what);
+        (b.active_set_changes > 0 ? with_changes : without_changes) += 1;
+        EXPECT_EQ(a.active_set_changes, b.active_set_changes) << what;
+        EXPECT_LE((a.z - b.z).lpNorm<Eigen::Infinity>(), 1e-9 * std::max(1.0, a.z.lpNorm<Eigen::Infinity>())) << what;
+        EXPECT_TRUE(a.active_set == b.active_set) << what;
+        EXPECT_NEAR(a.objective, b.objective, 1e-10 * (1.0 + std::abs(a.objective))) << what;
+        EXPECT_LE(b.dual_residual, 1e-8 * std::max(1.0, p.g.lpNorm<Eigen::Infinity>())) << what;
+        EXPECT_LE((a.y_row - b.y_row).lpNorm<Eigen::Infinity>(), 1e-8 * std::max(1.0, a.y_row.lpNorm<Eigen::Infinity>()))
+            << what;
+        p.g += drift;
+      }
+    }
+  }
+  // Both paths were taken: g formed for active-set changes, and the warm check that needs none.
+  EXPECT_GT(with_changes, 20);
+  EXPECT_GT(without_changes, 20);
+}
+
+// C given as C' (ConstraintsTransposed, from a row-major C as the condenser stores it): the
+// same QPs as with C, for both preparations.
+TEST_F(DenseQpTest, TransposedRowsGiveTheSameQpsAsTheRows) {
+  using RowMajorXd = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+  for (unsigned seed = 1; seed <= 20; ++seed) {
+    const int n = 7 + static_cast<int>(seed % 4), m = 5 + static_cast<int>(seed % 6);  // odd and even n
+    const Qp p = random_qp(n, m, 2100 + seed);
+    const RowMajorXd Crow = p.C;
+    const DenseQp::ConstraintsTransposed Ct{Crow.transpose()};
+    const MatrixXd U = reverse_cholesky_factor(p.H);
+    for (bool factored : {false, true}) {
+      const std::string what = fmt::format("seed {} factored {}", seed, factored);
+      DenseQp by_rows(n, m), by_columns(n, m);
+      ASSERT_EQ(factored ? by_rows.set_factored_hessian(U, p.C) : by_rows.set_matrices(p.H, p.C), QpStatus::solved);
+      ASSERT_EQ(factored ? by_columns.set_factored_hessian(U, Ct) : by_columns.set_matrices(p.H, Ct), QpStatus::solved);
+      const QpStatus expected = solve(by_rows, p);
+      ASSERT_EQ(solve(by_columns, p), expected) << what;
+      if (expected != QpStatus::solved) continue;
+      expect_kkt(p, by_columns.results(), what);
+      EXPECT_TRUE(by_rows.results().active_set == by_columns.results().active_set) << what;
+      EXPECT_LE((by_rows.results().z - by_columns.results().z).lpNorm<Eigen::Infinity>(),
+                1e-12 * std::max(1.0, by_rows.results().z.lpNorm<Eigen::Infinity>()))
+          << what;
+    }
+  }
+}
+
+TEST_F(DenseQpTest, TransposedRowsAreChecked) {
+  const Qp p = random_qp(6, 4, 23);
+  const MatrixXd U = reverse_cholesky_factor(p.H);
+  DenseQp qp(6, 4);
+  MatrixXd Ct = p.C.transpose();
+  EXPECT_EQ(qp.set_matrices(p.H, DenseQp::ConstraintsTransposed{p.C}), QpStatus::invalid_input);  // 4 x 6, not 6 x 4
+  EXPECT_EQ(qp.set_factored_hessian(U, DenseQp::ConstraintsTransposed{p.C}), QpStatus::invalid_input);
+  for (double bad : {std::nan(""), std::numeric_limits<double>::infinity()}) {
+    for (int entry : {0, 5, 13, 23}) {  // both lanes of the copy's pairs, first and last entries
+      MatrixXd b = Ct;
+      b(entry % 6, entry / 6) = bad;
+      EXPECT_EQ(qp.set_matrices(p.H, DenseQp::ConstraintsTransposed{b}), QpStatus::invalid_input) << bad << entry;
+      EXPECT_EQ(qp.set_factored_hessian(U, DenseQp::ConstraintsTransposed{b}), QpStatus::invalid_input) << bad << entry;
+      EXPECT_EQ(solve(qp, p), QpStatus::invalid_input);  // the failed matrices are not used
+    }
+  }
+  EXPECT_EQ(qp.set_factored_hessian(U, DenseQp::ConstraintsTransposed{Ct}), QpStatus::solved);
+  EXPECT_EQ(solve(qp, p), QpStatus::solved);
+  expect_kkt(p, qp.results(), "transposed rows");
+}
+
+// Rows with large entries: 1e100 (squares 1e200) is solved like any row, with C and with C';
+// 1e200, whose squares overflow, is not representable for the method and is invalid_input
+// (before, its scale 1 / inf = 0 hid its violations and the solve ended primal_infeasible).
+TEST_F(DenseQpTest, RowsWhoseSquaresOverflowAreInvalidInput) {
+  const int n = 4;
+  Qp p;
+  p.H = MatrixXd::Identity(n, n);
+  p.g = VectorXd::Constant(n, -1.0);  // unconstrained minimiser z = 1
+  p.lb = VectorXd::Constant(n, -kInf);
+  p.ub = VectorXd::Constant(n, kInf);
+  p.cl = VectorXd::Constant(1, -kInf);
+  p.cu = VectorXd::Zero(1);  // c (z_0 + z_1) <= 0
+  for (double c : {1e100, 1e200}) {
+    p.C = MatrixXd::Zero(1, n);
+    p.C(0, 0) = p.C(0, 1) = c;
+    const MatrixXd Ct = p.C.transpose();
+    for (bool transposed : {false, true}) {
+      const std::string what = fmt::format("c {} transposed {}", c, transposed);
+      DenseQp qp(n, 1);
+      const QpStatus s = transposed ? qp.set_matrices(p.H, DenseQp::ConstraintsTransposed{Ct}) : qp.set_matrices(p.H, p.C);
+      if (c > 1e150) {
+        EXPECT_EQ(s, QpStatus::invalid_input) << what;
+        const MatrixXd U = MatrixXd::Identity(n, n);  // H = I = U U'
+        const QpStatus f =
+            transposed ? qp.set_factored_hessian(U, DenseQp::ConstraintsTransposed{Ct}) : qp.set_factored_hessian(U, p.C);
+        EXPECT_EQ(f, QpStatus::invalid_input) << what;
+        continue;
+      }
+      ASSERT_EQ(s, QpStatus::solved) << what;
+      ASSERT_EQ(solve(qp, p), QpStatus::solved) << what;
+      const VectorXd& z = qp.results().z;
+      EXPECT_NEAR(z[0] + z[1], 0.0, 1e-12) << what;
+      EXPECT_NEAR(z[2], 1.0, 1e-12) << what;
+    }
+  }
+}
+
+TEST_F(DenseQpTest, FactoredGradientNeedsAFactorAndFiniteValues) {
+  const Qp p = random_qp(6, 4, 21);
+  const MatrixXd U = reverse_cholesky_factor(p.H);
+  const VectorXd ghat = U.triangularView<Eigen::Upper>().solve(p.g);
+  DenseQp qp(6, 4);
+  EXPECT_EQ(qp.solve_factored(ghat, p.lb, p.ub, p.cl, p.cu), QpStatus::invalid_input);  // no matrices yet
+  ASSERT_EQ(qp.set_matrices(p.H, p.C), QpStatus::solved);
+  EXPECT_EQ(qp.solve_factored(ghat, p.lb, p.ub, p.cl, p.cu), QpStatus::invalid_input);  // H, not U: no ghat
+  ASSERT_EQ(qp.set_factored_hessian(U, p.C), QpStatus::solved);
+  VectorXd bad = ghat;
+  bad[3] = std::numeric_limits<double>::infinity();
+  EXPECT_EQ(qp.solve_factored(bad, p.lb, p.ub, p.cl, p.cu), QpStatus::invalid_input);
+  bad[3] = std::nan("");
+  EXPECT_EQ(qp.solve_factored(bad, p.lb, p.ub, p.cl, p.cu), QpStatus::invalid_input);
+  EXPECT_EQ(qp.solve_factored(ghat.head(5), p.lb, p.ub, p.cl, p.cu), QpStatus::invalid_input);
+  EXPECT_EQ(qp.solve_factored(ghat, p.lb, p.ub, p.cl, p.cu), QpStatus::solved);
+  expect_kkt(p, qp.results(), "solve_factored");
+  // A plain solve afterwards reads g again.
+  EXPECT_EQ(solve(qp, p), QpStatus::solved);
+  expect_kkt(p, qp.results(), "solve after solve_factored");
+}
+
 // The dual steps need J = U^-T Q from scratch (ensure_factor, invert_factor's upper branch):
 // a cold solve with many constraints to add, compared with the dense path.
 TEST_F(DenseQpTest, FactoredHessianColdSolvesNeedingManySteps) {
@@ -1301,7 +1456,9 @@ TEST_F(DenseQpTest, NoHeapAllocationInSetMatricesAndSolve) {
     given[0] = 1;
     const MatrixXd U = reverse_cholesky_factor(p.H);
     DenseQp qp(n, m);  // allocates here, and only here
-    std::vector<QpStatus> st(17, QpStatus::invalid_input);
+    const VectorXd ghat = U.triangularView<Eigen::Upper>().solve(p.g);
+    const MatrixXd Ct = p.C.transpose();
+    std::vector<QpStatus> st(21, QpStatus::invalid_input);
     {
       AllocationGuard guard;
       st[0] = qp.set_matrices(p.H, p.C);
@@ -1325,7 +1482,11 @@ TEST_F(DenseQpTest, NoHeapAllocationInSetMatricesAndSolve) {
       st[15] = solve(qp, p);
       qp.set_warm_start(WarmStart::cold);
       st[16] = solve(qp, p);  // J = U^-T from scratch
+      st[17] = qp.solve_factored(ghat, p.lb, p.ub, p.cl, p.cu);  // cold: g formed from ghat
       qp.set_warm_start(WarmStart::previous);
+      st[18] = qp.solve_factored(ghat, p.lb, p.ub, p.cl, p.cu);
+      st[19] = qp.set_factored_hessian(U, DenseQp::ConstraintsTransposed{Ct});
+      st[20] = qp.set_matrices(p.H, DenseQp::ConstraintsTransposed{Ct});
       guard.release();
       EXPECT_EQ(guard.eigen_allocations(), 0) << "n=" << n << " m=" << m;
       EXPECT_EQ(dense_qp_test::new_calls.load(), 0) << "n=" << n << " m=" << m;
@@ -1337,7 +1498,7 @@ TEST_F(DenseQpTest, NoHeapAllocationInSetMatricesAndSolve) {
     EXPECT_EQ(st[11], m >= 2 ? QpStatus::primal_infeasible : QpStatus::solved);
     EXPECT_EQ(st[12], QpStatus::not_convex);
     EXPECT_EQ(st[13], QpStatus::not_convex);
-    for (std::size_t k = 14; k <= 16; ++k) EXPECT_EQ(st[k], QpStatus::solved) << "call " << k;
+    for (std::size_t k = 14; k <= 20; ++k) EXPECT_EQ(st[k], QpStatus::solved) << "call " << k;
   }
 }
 

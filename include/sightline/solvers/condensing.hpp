@@ -30,9 +30,14 @@
 //   U_kk = Ur_k,  U_jk = G_kj' W_k' (j < k),
 // O(N) recursion plus one 4x9x4 product per block, where the dense Cholesky of H is O(N^3)
 // (323 x 323 at N = 80: docs/performance.md). DenseQp::set_factored_hessian takes U.
+// The same recursion gives the gradient's x0 part: with x0 as a variable eliminated after all
+// the inputs, the factor of the whole Hessian has the column Phi_k' W_k' for x0 next to u_k's,
+// so F = U Fhat with the rows W_k Phi_k of Fhat (docs/solver.md section 3). A condense() that
+// forms only U therefore skips the cost-to-go P_k and M_k: they serve H and F alone.
 
 #include <array>
 #include <cmath>
+#include <limits>
 #include <vector>
 
 #include <Eigen/Core>
@@ -48,6 +53,7 @@ class Condenser {
   using InputMat = Matrix<NX, NU>;
   using Quadratic = NodeQuadratic<NX, NU>;
   using Rows = PathRows<NX>;
+  using RowMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
   /// Rows of the dense QP that path constraints can take at one node: a soft two-sided row
   /// becomes two one-sided rows.
@@ -73,6 +79,9 @@ class Condenser {
     Wr_.resize(N);
     g0.setZero(n_);
     F.setZero(n_, NX);
+    Fhat.setZero(n_, NX);  // its slack rows stay zero
+    ghat0.setZero(n_);
+    fhat_dx_.setZero(n_);
     C.setZero(m_, n_);
     cl0.setZero(m_);
     cu0.setZero(m_);
@@ -113,17 +122,26 @@ class Condenser {
   bool form_factor = false;
 
   // ---- outputs: the dense QP  min 1/2 z'Hz + g'z, cl <= C z <= cu, with
-  //      g = g0 + F dx0, cl = cl0 - E dx0, cu = cu0 - E dx0, on the leading
+  //      g = g0 + F dx0 (= g0 + U Fhat dx0), cl = cl0 - E dx0, cu = cu0 - E dx0, on the leading
   //      num_active_variables() variables and rows_used() rows. The rest of H is a unit
   //      diagonal (a slack fixed at zero keeps the full-size QP positive definite), of g0,
   //      F and C zero, of the row bounds -inf/inf.
-  Eigen::MatrixXd H, F, C, E;
+  Eigen::MatrixXd H, F;
+  /// Row-major: condense() writes them a row at a time, feedback reads E by rows, and
+  /// C.transpose() is the column-major C' that DenseQp takes as it lies
+  /// (DenseQp::ConstraintsTransposed).
+  RowMatrix C, E;
   Eigen::VectorXd g0, cl0, cu0;
   /// form_factor: H = U U', U upper triangular (zero below the diagonal). Where R_k + B_k'
   /// Pr_{k+1} B_k is not positive definite U's diagonal there is 0 (NaN for non-finite data)
   /// and the recursion stops: factor_ok() is false and DenseQp reports not_convex
   /// (invalid_input) as for H.
   Eigen::MatrixXd U;
+  /// form_factor: F = U Fhat (top of the file); F itself is formed with H only (form_hessian).
+  /// With ghat0 = U^-1 g0, the gradient in the factor's coordinates is U^-1 g = ghat0 + Fhat dx0,
+  /// which DenseQp::solve_factored takes (NaN after a factor that failed).
+  Eigen::MatrixXd Fhat;
+  Eigen::VectorXd ghat0;
   [[nodiscard]] bool factor_ok() const noexcept { return factor_ok_; }
 
   /// A_k has the double-integrator form of the top of the file (exact zeros and ones in its
@@ -160,9 +178,11 @@ class Condenser {
       Gt(k + 1, k) = B[k].transpose();
       for (int j = 0; j < k; ++j) times_at(Gt(k, j), A[k], kin_[k], Gt(k + 1, j));
     }
-    // Cost-to-go recursion: M_k, the diagonal blocks, then H_kj = M_k G_kj below them.
+    // Cost-to-go recursion: M_k, the diagonal blocks, then H_kj = M_k G_kj below them. Only H
+    // and F need it; the factor has its own recursion (factor_hessian), and Fhat gives F.
+    f_formed_ = form_hessian;
     P_ = quad[N].Q;
-    for (int k = N - 1; k >= 0; --k) {
+    for (int k = N - 1; k >= 0 && form_hessian; --k) {
       if constexpr (kMaybeKinematic) {
         if (kin_[k]) {
           // P is symmetric here: B' P as a 4 x 9 product (its columns vectorise, those of the
@@ -170,11 +190,9 @@ class Condenser {
           // P_k = Q_k + A_k' (P A_k) on its upper blocks.
           Bt_ = B[k].transpose();
           BtP_.noalias() = Bt_.lazyProduct(P_);
-          if (form_hessian) {
-            Hb_ = quad[k].R;
-            Hb_.noalias() += BtP_.lazyProduct(B[k]);
-            H.block<NU, NU>(NU * k, NU * k) = 0.5 * (Hb_ + Hb_.transpose());
-          }
+          Hb_ = quad[k].R;
+          Hb_.noalias() += BtP_.lazyProduct(B[k]);
+          H.block<NU, NU>(NU * k, NU * k) = 0.5 * (Hb_ + Hb_.transpose());
           times_a(BtP_, A[k], M_[k]);
           M_[k] += quad[k].S;
           if (k > 0) {
@@ -184,12 +202,10 @@ class Condenser {
           continue;
         }
       }
-      if (form_hessian) {
-        PB_.noalias() = P_.lazyProduct(B[k]);
-        Hb_ = quad[k].R;
-        Hb_.noalias() += B[k].transpose().lazyProduct(PB_);
-        H.block<NU, NU>(NU * k, NU * k) = 0.5 * (Hb_ + Hb_.transpose());
-      }
+      PB_.noalias() = P_.lazyProduct(B[k]);
+      Hb_ = quad[k].R;
+      Hb_.noalias() += B[k].transpose().lazyProduct(PB_);
+      H.block<NU, NU>(NU * k, NU * k) = 0.5 * (Hb_ + Hb_.transpose());
       PA_.noalias() = P_.lazyProduct(A[k]);
       M_[k] = quad[k].S;
       M_[k].noalias() += B[k].transpose().lazyProduct(PA_);
@@ -208,6 +224,7 @@ class Condenser {
       }
       for (int i = 0; i < nU_; ++i) H(i, i) += levenberg_marquardt;
     }
+    factor_ok_ = false;
     if (form_factor) factor_hessian();
     // Gradient and its x0 part: nu_k = Q_k c_k + q_k + A_k' nu_{k+1} with c_k = abar_k (+ Phi_k dx0).
     lam_[N].noalias() = quad[N].Q * abar_[N];
@@ -217,12 +234,7 @@ class Condenser {
       gk = quad[k].r;
       gk.noalias() += quad[k].S * abar_[k];
       gk.noalias() += B[k].transpose() * lam_[k + 1];
-      if (phi_kin_[k]) {
-        times_a(M_[k], Phi_[k], Mphi_);
-        F.block<NU, NX>(NU * k, 0) = Mphi_;
-      } else {
-        F.block<NU, NX>(NU * k, 0).noalias() = M_[k].lazyProduct(Phi_[k]);
-      }
+      if (form_hessian) times_phi(M_[k], k, F.block<NU, NX>(NU * k, 0));
       if (k > 0) {
         lam_[k].noalias() = quad[k].Q * abar_[k];
         lam_[k] += quad[k].q;
@@ -250,7 +262,16 @@ class Condenser {
     }
     if (form_hessian)
       for (int c = n_active_; c < n_; ++c) H(c, c) = 1.0;
-    F.bottomRows<NS>().setZero();
+    if (form_hessian) F.bottomRows<NS>().setZero();
+    if (form_factor) {
+      // U's slack columns are zero above the diagonal, so the leading part of ghat0 is also
+      // that of the QP on the variables in use.
+      ghat0 = g0;
+      if (factor_ok_)
+        U.template triangularView<Eigen::Upper>().solveInPlace(ghat0);
+      else
+        ghat0.setConstant(std::numeric_limits<double>::quiet_NaN());
+    }
     // Path rows: lower - g - J abar_k <= J G_k U (+- s) <= upper - g - J abar_k, E = J Phi_k.
     // Every row written below is written in full; rows [m_used_, dirty_rows_) of the last
     // call are cleared at the end, those beyond are clear already (no full-matrix clearing).
@@ -314,9 +335,31 @@ class Condenser {
   }
 
   /// g = g0 + F dx0 and the row bounds for this dx0 (into preallocated vectors).
-  void feedback_vectors(const Vector<NX>& dx0, Eigen::VectorXd& g, Eigen::VectorXd& cl, Eigen::VectorXd& cu) const {
+  /// Without H (form_factor alone) g = g0 + U (Fhat dx0); NaN after a factor that failed.
+  void feedback_vectors(const Vector<NX>& dx0, Eigen::VectorXd& g, Eigen::VectorXd& cl, Eigen::VectorXd& cu) {
     g = g0;
-    g.noalias() += F * dx0;
+    if (f_formed_) {
+      g.noalias() += F * dx0;
+    } else if (factor_ok_) {
+      fhat_dx_.noalias() = Fhat * dx0;
+      g.noalias() += U.template triangularView<Eigen::Upper>() * fhat_dx_;
+    } else {
+      g.setConstant(std::numeric_limits<double>::quiet_NaN());
+    }
+    row_bounds(dx0, cl, cu);
+  }
+
+  /// The same with the gradient in the factor's coordinates: ghat = U^-1 g = ghat0 + Fhat dx0
+  /// (form_factor; for DenseQp::solve_factored), without a product with U.
+  void feedback_vectors_factored(const Vector<NX>& dx0, Eigen::VectorXd& ghat, Eigen::VectorXd& cl,
+                                 Eigen::VectorXd& cu) const {
+    ghat = ghat0;
+    ghat.noalias() += Fhat * dx0;
+    row_bounds(dx0, cl, cu);
+  }
+
+  /// cl = cl0 - E dx0, cu = cu0 - E dx0 on the rows in use (absent sides stay absent).
+  void row_bounds(const Vector<NX>& dx0, Eigen::VectorXd& cl, Eigen::VectorXd& cu) const {
     cl = cl0;
     cu = cu0;
     for (int row = 0; row < m_used_; ++row) {
@@ -513,6 +556,7 @@ class Condenser {
       }
       invert_upper(Ur_, Uinv_);
       Wr_[k].noalias() = Uinv_.lazyProduct(Lt_);  // W_k = Ur^-1 L_k
+      times_phi(Wr_[k], k, Fhat.block<NU, NX>(NU * k, 0));
       if (k > 0) {
         if (kin) {
           times_a(Pr_, A[k], PA_);
@@ -526,6 +570,17 @@ class Condenser {
     }
     for (int k = 1; k < N; ++k)
       for (int j = 0; j < k; ++j) U.block<NU, NU>(NU * j, NU * k).noalias() = Gt(k, j).lazyProduct(Wr_[k].transpose());
+  }
+
+  /// out = Y Phi_k, by the double-integrator form where Phi_k has it.
+  template <class Out>
+  void times_phi(const Matrix<NU, NX>& Y, int k, Out&& out) {
+    if (phi_kin_[k]) {
+      times_a(Y, Phi_[k], Yphi_);
+      out = Yphi_;
+    } else {
+      out.noalias() = Y.lazyProduct(Phi_[k]);
+    }
   }
 
   /// 1 + the index of the last non-zero entry of row r of J (0 for a zero row), rounded up
@@ -570,8 +625,10 @@ class Condenser {
   Matrix<NU, NX> Lt_;
   StateMat P_, PA_, Pr_;
   bool factor_ok_ = false;
+  bool f_formed_ = false;  // the last condense() formed F (else feedback_vectors() uses Fhat)
+  Eigen::VectorXd fhat_dx_;  // feedback_vectors() scratch: Fhat dx0
   InputMat PB_;
-  Matrix<NU, NX> Bt_, BtP_, Mphi_;
+  Matrix<NU, NX> Bt_, BtP_, Yphi_;
   std::vector<char> kin_, phi_kin_;  // A_k, Phi_k have the double-integrator form
   Eigen::VectorXi row_node_, row_index_;
 };

@@ -116,6 +116,12 @@ class DenseQp {
   using MatRef = Eigen::Ref<const Eigen::MatrixXd>;
   using VecRef = Eigen::Ref<const Eigen::VectorXd>;
   using IVecRef = Eigen::Ref<const Eigen::VectorXi>;
+  /// The row matrix given by its transpose C' (n x m, column-major), for the set_* overloads
+  /// below: the storage of a row-major C's transpose() (Condenser builds C by rows), which
+  /// they copy as it lies; a column-major C is copied by a strided transposing pass.
+  struct ConstraintsTransposed {
+    MatRef Ct;
+  };
 
   /// Allocates everything for n >= 1 variables and m >= 0 general rows; throws InvalidArgument.
   DenseQp(int n, int m, const DenseQpSettings& settings = {})
@@ -165,14 +171,21 @@ class DenseQp {
   /// Preparation: stores and factorises H = L L' and C, then refactorises the working set the
   /// next solve will start from. solved on success; not_convex when the Cholesky fails;
   /// invalid_input on wrong dimensions (H n x n, C m x n in the active dimensions), non-finite
-  /// entries or asymmetric H. With HessianTriangle::lower only H's lower triangle is read (and
-  /// checked), as LAPACK's uplo = 'L': for a caller that builds H symmetric, it saves the
-  /// symmetry check's strided pass over the upper triangle; the results are bitwise the same.
+  /// entries, a row of C whose squared norm overflows, or asymmetric H. With
+  /// HessianTriangle::lower only H's lower triangle is read (and checked), as LAPACK's
+  /// uplo = 'L': for a caller that builds H symmetric, it saves the symmetry check's strided
+  /// pass over the upper triangle; the results are bitwise the same.
   /// Pass column-major storage (MatrixXd, fixed-size matrices, blocks): anything else makes
-  /// Eigen::Ref build a temporary, which allocates.
+  /// Eigen::Ref build a temporary, which allocates (a row-major C goes in as
+  /// ConstraintsTransposed{C.transpose()}, which does not).
   QpStatus set_matrices(const MatRef& H, const MatRef& C, HessianTriangle part = HessianTriangle::full) {
     const auto t0 = std::chrono::steady_clock::now();
-    return finish_preparation(load_matrices(H, C, part), t0);
+    return finish_preparation(load_matrices(H, C, false, part), t0);
+  }
+  /// The same with C given as C' (ConstraintsTransposed).
+  QpStatus set_matrices(const MatRef& H, const ConstraintsTransposed& C, HessianTriangle part = HessianTriangle::full) {
+    const auto t0 = std::chrono::steady_clock::now();
+    return finish_preparation(load_matrices(H, C.Ct, true, part), t0);
   }
 
   /// Preparation with H given by a factor instead of as a matrix: H = U U' with U upper
@@ -186,14 +199,32 @@ class DenseQp {
   /// Same storage rule as set_matrices().
   QpStatus set_factored_hessian(const MatRef& U, const MatRef& C) {
     const auto t0 = std::chrono::steady_clock::now();
-    return finish_preparation(load_factor(U, C), t0);
+    return finish_preparation(load_factor(U, C, false), t0);
+  }
+  /// The same with C given as C' (ConstraintsTransposed).
+  QpStatus set_factored_hessian(const MatRef& U, const ConstraintsTransposed& C) {
+    const auto t0 = std::chrono::steady_clock::now();
+    return finish_preparation(load_factor(U, C.Ct, true), t0);
   }
 
   /// Feedback: solves with the stored matrices (vectors of the active dimensions). Bounds with |value| >= kInf are absent; a
   /// present lb > ub or cl > cu gives primal_infeasible, a NaN anywhere or an infinite g
   /// invalid_input. The outcome is in results().
   QpStatus solve(const VecRef& g, const VecRef& lb, const VecRef& ub, const VecRef& cl,
-                 const VecRef& cu);
+                 const VecRef& cu) {
+    return solve_with(g, false, lb, ub, cl, cu);
+  }
+
+  /// Feedback with the gradient in the factor's coordinates, ghat = U^-1 g, after
+  /// set_factored_hessian() (invalid_input after set_matrices()): the same problem and results
+  /// as solve(U ghat, ...) to round-off. A caller that has ghat directly (an RTI whose
+  /// condenser gives ghat = ghat0 + Fhat dx0, Condenser::feedback_vectors_factored) saves the
+  /// triangular solve with U that a warm-started solve begins with; g itself is formed (one
+  /// product with U) only when the active set changes. Non-finite ghat: invalid_input.
+  QpStatus solve_factored(const VecRef& ghat, const VecRef& lb, const VecRef& ub, const VecRef& cl,
+                          const VecRef& cu) {
+    return solve_with(ghat, true, lb, ub, cl, cu);
+  }
 
   /// Switches to WarmStart::given with this set (capacity n + m entries in {-1, 0, +1}, bounds
   /// then rows, as in DenseQpResults::active_set) and factorises it now if the matrices are set.
@@ -246,19 +277,24 @@ class DenseQp {
   QpStatus finish_preparation(QpStatus status, std::chrono::steady_clock::time_point t0);
 
   // ---- model ----
-  QpStatus load_matrices(const MatRef& H, const MatRef& C, HessianTriangle part);
+  // C is C (m x n) or, transposed, C' (n x m) as passed.
+  QpStatus load_matrices(const MatRef& H, const MatRef& C, bool transposed, HessianTriangle part);
 
-  // After H_ holds the checked, symmetric H: C (checked finite by the caller), row scales, L.
-  QpStatus load_constraints_and_factor(const MatRef& C) {
-    load_constraints(C);
+  // After H_ holds the checked, symmetric H: C (checked by the caller), row scales, L.
+  QpStatus load_constraints_and_factor(const MatRef& C, bool transposed) {
+    if (!load_constraints(C, transposed)) return QpStatus::invalid_input;
     if (!cholesky()) return QpStatus::not_convex;
     return QpStatus::solved;
   }
 
-  void load_constraints(const MatRef& C);
+  // Dimensions of C (or C'), and C's finiteness (C' is checked as load_constraints copies it).
+  [[nodiscard]] bool constraints_valid(const MatRef& C, bool transposed) const;
+  // C' into Ct_, the row scales; false for a non-finite C' (C was checked before) or a row
+  // whose squared norm overflows.
+  [[nodiscard]] bool load_constraints(const MatRef& C, bool transposed);
 
   // set_factored_hessian(): U's upper triangle into L_'s (checked as copied), C, the pivot test.
-  QpStatus load_factor(const MatRef& U, const MatRef& C);
+  QpStatus load_factor(const MatRef& U, const MatRef& C, bool transposed);
 
   // J0 = L^-T. X = L^-1 (lower) is built in J_'s storage (every set_matrices path rewrites J_
   // afterwards) one column at a time from the last: with L = [l 0; c L2],
@@ -287,8 +323,12 @@ class DenseQp {
       Lm().transpose().template triangularView<Eigen::Upper>().solveInPlace(v);
   }
 
-  QpStatus load_vectors(const VecRef& g, const VecRef& lb, const VecRef& ub, const VecRef& cl,
+  QpStatus solve_with(const VecRef& g, bool factored, const VecRef& lb, const VecRef& ub, const VecRef& cl,
+                      const VecRef& cu);
+  QpStatus load_vectors(const VecRef& g, bool factored, const VecRef& lb, const VecRef& ub, const VecRef& cl,
                         const VecRef& cu);
+  // g_ from ghat = U^-1 g (solve_factored) to g = U ghat, for the steps that need g itself.
+  void form_gradient();
 
   // ---- constraints: k < n is the bound on z_k, k >= n the row k - n. In the GI form every
   // active constraint reads  n_k' z >= b_k  with n_k = -side a_k, b_k = lo (side -1) or -hi (+1).
@@ -394,7 +434,8 @@ class DenseQp {
   Eigen::MatrixXd H_;          // n x n
   Eigen::MatrixXd Ct_;         // C', n x m: rows of C as contiguous columns
   Eigen::VectorXd row_scale_;  // 1 / |C_i|
-  Eigen::VectorXd g_;
+  Eigen::VectorXd g_;         // g, or ghat = U^-1 g while g_factored_ (solve_factored)
+  bool g_factored_ = false;
   Eigen::VectorXd lo_;  // lb then cl, absent sides -inf
   Eigen::VectorXd hi_;  // ub then cu, absent sides +inf
 

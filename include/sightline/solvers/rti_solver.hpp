@@ -307,13 +307,13 @@ class RtiSolver {
     const int na = cond_.num_active_variables(), mu = cond_.rows_used();
     matrix_status_ = qp_.set_dimensions(na, mu);
     // riccati: the condenser's factor U U' = H; dense: H, which the condenser writes symmetric
-    // (only its lower triangle needs reading).
+    // (only its lower triangle needs reading). C is row-major: the QP takes its transpose as it lies.
     if (matrix_status_ == QpStatus::solved) {
+      const DenseQp::ConstraintsTransposed C{cond_.C.topLeftCorner(mu, na).transpose()};
       if (s_.qp_factorization == QpFactorization::riccati)
-        matrix_status_ = qp_.set_factored_hessian(cond_.U.topLeftCorner(na, na), cond_.C.topLeftCorner(mu, na));
+        matrix_status_ = qp_.set_factored_hessian(cond_.U.topLeftCorner(na, na), C);
       else
-        matrix_status_ = qp_.set_matrices(cond_.H.topLeftCorner(na, na), cond_.C.topLeftCorner(mu, na),
-                                          HessianTriangle::lower);
+        matrix_status_ = qp_.set_matrices(cond_.H.topLeftCorner(na, na), C, HessianTriangle::lower);
     }
   }
 
@@ -322,7 +322,12 @@ class RtiSolver {
       sum_.qp_status = matrix_status_;
       return matrix_status_;
     }
-    cond_.feedback_vectors(dx0, g_, cl_, cu_);
+    // riccati: the gradient in the factor's coordinates (no triangular solve in the QP).
+    const bool factored = s_.qp_factorization == QpFactorization::riccati;
+    if (factored)
+      cond_.feedback_vectors_factored(dx0, g_, cl_, cu_);
+    else
+      cond_.feedback_vectors(dx0, g_, cl_, cu_);
     const int nU = cond_.num_inputs();
     for (int k = 0; k < N_; ++k) {
       Input lb, ub;
@@ -333,7 +338,8 @@ class RtiSolver {
     const int na = cond_.num_active_variables(), mu = cond_.rows_used();
     lb_.segment(nU, na - nU).setZero();
     ub_.segment(nU, na - nU).setConstant(kInf);
-    QpStatus qs = qp_.solve(g_.head(na), lb_.head(na), ub_.head(na), cl_.head(mu), cu_.head(mu));
+    QpStatus qs = factored ? qp_.solve_factored(g_.head(na), lb_.head(na), ub_.head(na), cl_.head(mu), cu_.head(mu))
+                           : qp_.solve(g_.head(na), lb_.head(na), ub_.head(na), cl_.head(mu), cu_.head(mu));
     if (forced_qp_failures_ > 0) {  // inject_failures()
       --forced_qp_failures_;
       if (qs == QpStatus::solved) qs = QpStatus::max_iterations;
