@@ -277,6 +277,41 @@ struct QuadrotorAllColumns {
   }
 };
 
+// QuadrotorModel::rk4_step (what Rk4<QuadrotorModel> takes) against the generic propagation of
+// every sensitivity column: the same A and B to round-off, with exactly the same zero and unit
+// entries (the condenser's structure test relies on them), and x_next bitwise the same as
+// the generic path's and the plain integrate()'s, over attitudes up to 1.5 rad and several
+// substeps.
+TEST(Rk4, QuadrotorStepEqualsTheGenericPropagation) {
+  const M m;
+  const QuadrotorAllColumns generic;
+  std::mt19937 rng(15);
+  for (int substeps : {1, 2, 3}) {
+    const Rk4<M> rk(Rk4Settings{substeps});
+    const Rk4<QuadrotorAllColumns> rk_generic(Rk4Settings{substeps});
+    for (int trial = 0; trial < 200; ++trial) {
+      const auto x = random_state(rng, trial % 2 ? 1.5 : 0.5);
+      const auto u = random_input(rng);
+      const double dt = trial % 3 == 0 ? 0.05 : 0.2;
+      M::State xa, xb, xp;
+      M::StateJacobian Aa, Ab;
+      M::InputJacobian Ba, Bb;
+      rk.integrate(m, x, u, dt, xa, Aa, Ba);
+      rk_generic.integrate(generic, x, u, dt, xb, Ab, Bb);
+      rk.integrate(m, x, u, dt, xp);
+      const std::string what = fmt::format("substeps {} trial {}", substeps, trial);
+      EXPECT_EQ(xa, xb) << what;
+      EXPECT_EQ(xa, xp) << what;
+      EXPECT_LE((Aa - Ab).cwiseAbs().maxCoeff(), 1e-14 * (1.0 + Ab.cwiseAbs().maxCoeff())) << what;
+      EXPECT_LE((Ba - Bb).cwiseAbs().maxCoeff(), 1e-14 * (1.0 + Bb.cwiseAbs().maxCoeff())) << what;
+      EXPECT_TRUE(((Aa.array() == 0.0) == (Ab.array() == 0.0)).all()) << what << "\n" << Aa << "\n" << Ab;
+      EXPECT_TRUE(((Ba.array() == 0.0) == (Bb.array() == 0.0)).all()) << what << "\n" << Ba << "\n" << Bb;
+      EXPECT_TRUE(((Aa.array() == 1.0) == (Ab.array() == 1.0)).all()) << what;
+      EXPECT_TRUE((Condenser<9, 4, 3>::has_kinematic_form(Aa))) << what;
+    }
+  }
+}
+
 TEST(Rk4, CurvaturePassSkippingThePositionColumnsMatchesTheFullPass) {
   // The quadrotor's pass skips the position columns (unit vectors in A, zero in H); the
   // general one propagates them. Same x_next, A, B and H to round-off.

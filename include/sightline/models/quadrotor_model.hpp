@@ -156,6 +156,83 @@ class QuadrotorModel {
         g_r, g_p, g_y, 0.0;
   }
 
+  /// One RK4 step of length h with its sensitivities A = dPhi/dx, B = dPhi/du, by the model's
+  /// structure instead of propagating sensitivity columns through the stages (Rk4 takes it when
+  /// a model has it). In every stage the attitude's sensitivities are diagonal (first-order
+  /// roll and pitch, integrated yaw rate: each angle depends on itself and its command only), the
+  /// thrust direction z depends on the attitude alone, and the velocities and positions follow
+  /// linearly. So a stage's Jacobian of the velocity rates is t Z_a diag(.) on the angle and
+  /// command columns and z on the thrust column (Z_a = dz/d(phi, theta, psi)), that of the
+  /// position rates is the previous stage's velocity sensitivity, and the rest is scalars:
+  /// about a third of the arithmetic of the generic propagation, and no 9 x 9 stage Jacobian.
+  /// x_next is bitwise Rk4::integrate's (the same expressions in the same order); A and B are
+  /// the generic propagation's to round-off (tests/models/test_quadrotor_model.cpp).
+  void rk4_step(const State& x, const Input& u, double h, State& x_next, StateJacobian& A, InputJacobian& B) const {
+    const double t = u[kThrust];
+    const double c[4] = {0.0, 0.5 * h, 0.5 * h, h};  // stage j's argument: x + c[j] k_{j-1}
+    const double w[4] = {1.0, 2.0, 2.0, 1.0};
+    // Per angle: rate = d * angle + e * command (d = -1/tau, 0 for yaw; e = k/tau, 1 for yaw).
+    const Vector3 d(-1.0 / p_.tau_roll, -1.0 / p_.tau_pitch, 0.0);
+    const Vector3 e(p_.k_roll / p_.tau_roll, p_.k_pitch / p_.tau_pitch, 1.0);
+    // Stage sensitivities: the angles' d(angle)/d(angle) (alpha) and d(angle)/d(command)
+    // (gamma), diagonal; the velocities' on the columns (phi, theta, psi, t, commands) (Yv). The
+    // velocity columns of every stage are the identity and all other entries zero.
+    Vector3 alpha = Vector3::Ones(), gamma = Vector3::Zero();
+    Matrix<3, 7> Yv = Matrix<3, 7>::Zero();
+    Matrix<3, 7> Sp = Matrix<3, 7>::Zero(), Sv = Matrix<3, 7>::Zero();  // sums of w_j K_j, rows p and v
+    Vector3 Salpha = Vector3::Zero(), Sgamma = Vector3::Zero();         // ... and of the angles' diagonals
+    // Sums start at zero and add w_0 = 1 times the first stage: exactly that stage, as in Rk4.
+    State k = State::Zero(), y = x, sum = State::Zero();
+    Matrix<3, 7> Kv = Matrix<3, 7>::Zero();  // every entry is set per stage (zeroed for -O1's warnings)
+    for (int j = 0; j < 4; ++j) {
+      if (j > 0) y = x + c[j] * k;
+      const Trig s(y);
+      // k = f(y), as dynamics() computes it
+      const double zx = s.cy * s.sp * s.cr + s.sy * s.sr;
+      const double zy = s.sy * s.sp * s.cr - s.cy * s.sr;
+      const double zz = s.cp * s.cr;
+      k.segment<3>(kPx) = y.segment<3>(kVx);
+      k[kVx] = zx * t;
+      k[kVy] = zy * t;
+      k[kVz] = zz * t - p_.gravity;
+      k[kRoll] = (p_.k_roll * u[kRollCmd] - y[kRoll]) / p_.tau_roll;
+      k[kPitch] = (p_.k_pitch * u[kPitchCmd] - y[kPitch]) / p_.tau_pitch;
+      k[kYaw] = u[kYawRateCmd];
+      // t Z_a, entries as dynamics() writes A's velocity-attitude block
+      Matrix<3, 3> tZa;
+      tZa << (-s.cy * s.sp * s.sr + s.sy * s.cr) * t, s.cy * s.cp * s.cr * t, -zy * t,  //
+          (-s.sy * s.sp * s.sr - s.cy * s.cr) * t, s.sy * s.cp * s.cr * t, zx * t,      //
+          -s.cp * s.sr * t, -s.sp * s.cr * t, 0.0;
+      // K_j rows v: t Z_a diag(alpha) | z | t Z_a diag(gamma); rows p: Yv; angles: diagonals.
+      Kv.leftCols<3>() = tZa * alpha.asDiagonal();
+      Kv.col(3) << zx, zy, zz;
+      Kv.rightCols<3>() = tZa * gamma.asDiagonal();
+      const Vector3 Kalpha = d.cwiseProduct(alpha);
+      const Vector3 Kgamma = d.cwiseProduct(gamma) + e;
+      sum += w[j] * k;
+      Sp += w[j] * Yv;
+      Sv += w[j] * Kv;
+      Salpha += w[j] * Kalpha;
+      Sgamma += w[j] * Kgamma;
+      if (j < 3) {  // the next stage's argument sensitivities: Y_{j+1} = [I 0] + c_{j+1} K_j
+        Yv = c[j + 1] * Kv;
+        alpha = Vector3::Ones() + c[j + 1] * Kalpha;
+        gamma = c[j + 1] * Kgamma;
+      }
+    }
+    const double h6 = h / 6.0;
+    x_next = x + h6 * sum;
+    A.setIdentity();
+    B.setZero();
+    A.block<3, 3>(kPx, kVx).diagonal().setConstant(h6 * 6.0);  // sum of w_j times the identity
+    A.block<3, 3>(kPx, kRoll) = h6 * Sp.leftCols<3>();
+    A.block<3, 3>(kVx, kRoll) = h6 * Sv.leftCols<3>();
+    A.block<3, 3>(kRoll, kRoll).diagonal() += h6 * Salpha;
+    B.block<3, 4>(kPx, kThrust) = h6 * Sp.rightCols<4>();
+    B.block<3, 4>(kVx, kThrust) = h6 * Sv.rightCols<4>();
+    B.block<3, 3>(kRoll, kRollCmd).diagonal() = h6 * Sgamma;
+  }
+
   /// out = A X for an A written by dynamics(): uses its structure (p' = v; v' depends on the
   /// attitude only; diagonal roll and pitch; yaw rate from the input), 11 of 81 entries.
   /// Rk4 picks this up instead of a dense product.

@@ -51,6 +51,21 @@ class Rk4 {
 
   void integrate(const Model& m, const State& x, const Input& u, double dt, State& x_next, StateJacobian& A,
                  InputJacobian& B) const {
+    // A model may give one step with its sensitivities itself, by its structure
+    // (QuadrotorModel::rk4_step); substeps compose by the chain rule.
+    if constexpr (requires { m.rk4_step(x, u, dt, x_next, A, B); }) {
+      const double h = dt / s_.substeps;
+      m.rk4_step(x, u, h, x_next, A, B);
+      for (int i = 1; i < s_.substeps; ++i) {
+        const State xs = x_next;
+        StateJacobian Ai;
+        InputJacobian Bi;
+        m.rk4_step(xs, u, h, x_next, Ai, Bi);
+        B = (Ai.lazyProduct(B) + Bi).eval();
+        A = Ai.lazyProduct(A).eval();
+      }
+      return;
+    }
     // A model may declare that its first `ignored_leading_states` states do not enter f (the
     // quadrotor's positions): then A keeps its first columns as unit vectors and only the
     // others are propagated. Checked at every stage (the first columns of the stage Jacobian
