@@ -75,49 +75,22 @@ class QuadrotorModel {
   /// xdot = f(x, u).
   void dynamics(const State& x, const Input& u, State& xdot) const {
     const Trig c(x);
-    const double t = u[kThrust];
-    xdot.segment<3>(kPx) = x.segment<3>(kVx);
-    xdot[kVx] = (c.cy * c.sp * c.cr + c.sy * c.sr) * t;
-    xdot[kVy] = (c.sy * c.sp * c.cr - c.cy * c.sr) * t;
-    xdot[kVz] = c.cp * c.cr * t - p_.gravity;
-    xdot[kRoll] = (p_.k_roll * u[kRollCmd] - x[kRoll]) / p_.tau_roll;
-    xdot[kPitch] = (p_.k_pitch * u[kPitchCmd] - x[kPitch]) / p_.tau_pitch;
-    xdot[kYaw] = u[kYawRateCmd];
+    rates(x, u, thrust_direction(c), xdot);
   }
 
   /// xdot = f(x, u) with A = df/dx and B = df/du (analytic).
   void dynamics(const State& x, const Input& u, State& xdot, StateJacobian& A, InputJacobian& B) const {
     const Trig c(x);
-    const double t = u[kThrust];
-    // Thrust direction R_WB e_z (third column) and its partials.
-    const double zx = c.cy * c.sp * c.cr + c.sy * c.sr;
-    const double zy = c.sy * c.sp * c.cr - c.cy * c.sr;
-    const double zz = c.cp * c.cr;
-    xdot.segment<3>(kPx) = x.segment<3>(kVx);
-    xdot[kVx] = zx * t;
-    xdot[kVy] = zy * t;
-    xdot[kVz] = zz * t - p_.gravity;
-    xdot[kRoll] = (p_.k_roll * u[kRollCmd] - x[kRoll]) / p_.tau_roll;
-    xdot[kPitch] = (p_.k_pitch * u[kPitchCmd] - x[kPitch]) / p_.tau_pitch;
-    xdot[kYaw] = u[kYawRateCmd];
-
+    const Vector3 z = thrust_direction(c);
+    rates(x, u, z, xdot);
     A.setZero();
     A.block<3, 3>(kPx, kVx).setIdentity();
-    A(kVx, kRoll) = (-c.cy * c.sp * c.sr + c.sy * c.cr) * t;
-    A(kVy, kRoll) = (-c.sy * c.sp * c.sr - c.cy * c.cr) * t;
-    A(kVz, kRoll) = -c.cp * c.sr * t;
-    A(kVx, kPitch) = c.cy * c.cp * c.cr * t;
-    A(kVy, kPitch) = c.sy * c.cp * c.cr * t;
-    A(kVz, kPitch) = -c.sp * c.cr * t;
-    A(kVx, kYaw) = -zy * t;
-    A(kVy, kYaw) = zx * t;
+    A.block<3, 3>(kVx, kRoll) = thrust_direction_jacobian(c, z, u[kThrust]);
     A(kRoll, kRoll) = -1.0 / p_.tau_roll;
     A(kPitch, kPitch) = -1.0 / p_.tau_pitch;
 
     B.setZero();
-    B(kVx, kThrust) = zx;
-    B(kVy, kThrust) = zy;
-    B(kVz, kThrust) = zz;
+    B.block<3, 1>(kVx, kThrust) = z;
     B(kRoll, kRollCmd) = p_.k_roll / p_.tau_roll;
     B(kPitch, kPitchCmd) = p_.k_pitch / p_.tau_pitch;
     B(kYaw, kYawRateCmd) = 1.0;
@@ -165,8 +138,9 @@ class QuadrotorModel {
   /// command columns and z on the thrust column (Z_a = dz/d(phi, theta, psi)), that of the
   /// position rates is the previous stage's velocity sensitivity, and the rest is scalars:
   /// about a third of the arithmetic of the generic propagation, and no 9 x 9 stage Jacobian.
-  /// x_next is bitwise Rk4::integrate's (the same expressions in the same order); A and B are
-  /// the generic propagation's to round-off (tests/models/test_quadrotor_model.cpp).
+  /// x_next is bitwise Rk4::integrate's (the stages are dynamics()'s own rates(), summed in
+  /// Rk4's order); A and B are the generic propagation's to round-off
+  /// (tests/models/test_quadrotor_model.cpp).
   void rk4_step(const State& x, const Input& u, double h, State& x_next, StateJacobian& A, InputJacobian& B) const {
     const double t = u[kThrust];
     const double c[4] = {0.0, 0.5 * h, 0.5 * h, h};  // stage j's argument: x + c[j] k_{j-1}
@@ -187,25 +161,12 @@ class QuadrotorModel {
     for (int j = 0; j < 4; ++j) {
       if (j > 0) y = x + c[j] * k;
       const Trig s(y);
-      // k = f(y), as dynamics() computes it
-      const double zx = s.cy * s.sp * s.cr + s.sy * s.sr;
-      const double zy = s.sy * s.sp * s.cr - s.cy * s.sr;
-      const double zz = s.cp * s.cr;
-      k.segment<3>(kPx) = y.segment<3>(kVx);
-      k[kVx] = zx * t;
-      k[kVy] = zy * t;
-      k[kVz] = zz * t - p_.gravity;
-      k[kRoll] = (p_.k_roll * u[kRollCmd] - y[kRoll]) / p_.tau_roll;
-      k[kPitch] = (p_.k_pitch * u[kPitchCmd] - y[kPitch]) / p_.tau_pitch;
-      k[kYaw] = u[kYawRateCmd];
-      // t Z_a, entries as dynamics() writes A's velocity-attitude block
-      Matrix<3, 3> tZa;
-      tZa << (-s.cy * s.sp * s.sr + s.sy * s.cr) * t, s.cy * s.cp * s.cr * t, -zy * t,  //
-          (-s.sy * s.sp * s.sr - s.cy * s.cr) * t, s.sy * s.cp * s.cr * t, zx * t,      //
-          -s.cp * s.sr * t, -s.sp * s.cr * t, 0.0;
+      const Vector3 z = thrust_direction(s);
+      rates(y, u, z, k);  // k = f(y), as dynamics() computes it
+      const Matrix<3, 3> tZa = thrust_direction_jacobian(s, z, t);
       // K_j rows v: t Z_a diag(alpha) | z | t Z_a diag(gamma); rows p: Yv; angles: diagonals.
       Kv.leftCols<3>() = tZa * alpha.asDiagonal();
-      Kv.col(3) << zx, zy, zz;
+      Kv.col(3) = z;
       Kv.rightCols<3>() = tZa * gamma.asDiagonal();
       const Vector3 Kalpha = d.cwiseProduct(alpha);
       const Vector3 Kgamma = d.cwiseProduct(gamma) + e;
@@ -253,6 +214,32 @@ class QuadrotorModel {
           cy(std::cos(x[kYaw])), sy(std::sin(x[kYaw])) {}
     double cr, sr, cp, sp, cy, sy;
   };
+
+  // The thrust direction z = R_WB e_z at an attitude, and t dz/d(phi, theta, psi) (A's
+  // velocity-attitude block), shared by dynamics() and rk4_step().
+  static Vector3 thrust_direction(const Trig& c) {
+    return Vector3(c.cy * c.sp * c.cr + c.sy * c.sr, c.sy * c.sp * c.cr - c.cy * c.sr, c.cp * c.cr);
+  }
+  static Matrix<3, 3> thrust_direction_jacobian(const Trig& c, const Vector3& z, double t) {
+    Matrix<3, 3> J;
+    J << (-c.cy * c.sp * c.sr + c.sy * c.cr) * t, c.cy * c.cp * c.cr * t, -z[1] * t,  //
+        (-c.sy * c.sp * c.sr - c.cy * c.cr) * t, c.sy * c.cp * c.cr * t, z[0] * t,      //
+        -c.cp * c.sr * t, -c.sp * c.cr * t, 0.0;
+    return J;
+  }
+
+  // xdot = f(x, u) with z the thrust direction at x's attitude.
+  void rates(const State& x, const Input& u, const Vector3& z, State& xdot) const {
+    const double t = u[kThrust];
+    xdot.segment<3>(kPx) = x.segment<3>(kVx);
+    xdot[kVx] = z[0] * t;
+    xdot[kVy] = z[1] * t;
+    xdot[kVz] = z[2] * t - p_.gravity;
+    xdot[kRoll] = (p_.k_roll * u[kRollCmd] - x[kRoll]) / p_.tau_roll;
+    xdot[kPitch] = (p_.k_pitch * u[kPitchCmd] - x[kPitch]) / p_.tau_pitch;
+    xdot[kYaw] = u[kYawRateCmd];
+  }
+
   QuadrotorParams p_;
 };
 
