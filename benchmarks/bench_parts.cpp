@@ -235,8 +235,9 @@ void BM_Condense(benchmark::State& st) {
 BENCHMARK(BM_Condense<false>)->Name("Condense")->ArgName("N")->Arg(10)->Arg(20)->Arg(40)->Arg(80)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_Condense<true>)->Name("CondenseRiccatiFactor")->ArgName("N")->Arg(10)->Arg(20)->Arg(40)->Arg(80)->Unit(benchmark::kMicrosecond);
 
-/// g, cl, cu for the measured state: from F (FeedbackVectors, H formed) or, with the factor
-/// alone (RtiSolver's default), from U Fhat (FeedbackVectorsRiccatiFactor).
+/// The QP's vectors for the measured state: g = g0 + F dx0 with H formed (FeedbackVectors), or,
+/// with the factor alone (RtiSolver's default), ghat = ghat0 + Fhat dx0 for
+/// DenseQp::solve_factored (FeedbackVectorsRiccatiFactor); the row bounds either way.
 template <bool kFactor>
 void BM_FeedbackVectors(benchmark::State& st) {
   const FlightPoint& p = point(static_cast<int>(st.range(0)), 3);
@@ -249,7 +250,10 @@ void BM_FeedbackVectors(benchmark::State& st) {
   c.condense(p.u);
   Eigen::VectorXd g = q.g, cl = q.cl, cu = q.cu;
   timed(st, [&] {
-    c.feedback_vectors(q.dx0, g, cl, cu);
+    if constexpr (kFactor)
+      c.feedback_vectors_factored(q.dx0, g, cl, cu);
+    else
+      c.feedback_vectors(q.dx0, g, cl, cu);
     benchmark::DoNotOptimize(g.data());
     benchmark::ClobberMemory();
   });
@@ -378,13 +382,19 @@ void BM_QpSolve(benchmark::State& st) {
   st.counters["m"] = d.m;
 }
 
-/// solve_factored alone after set_factored_hessian: the QP's share of RtiSolver's feedback.
+/// solve alone after set_factored_hessian, with g (QpSolveFactoredHessian) or with
+/// ghat = U^-1 g (QpSolveFactored, what RtiSolver passes). Starts 1 and 2 use WarmStart::given:
+/// J is factorised before the solve and g itself is needed, so ghat costs one product g = U ghat
+/// more (about 0.3 us at N = 10); cold starts come out even. RtiSolver's default,
+/// WarmStart::previous, solves by the prepared check instead, where ghat saves the triangular
+/// solve (RtiFeedback in bench_rti measures that path).
+template <bool kGhat>
 void BM_QpSolveFactored(benchmark::State& st) {
   const int N = static_cast<int>(st.range(0)), start = static_cast<int>(st.range(1));
   const QpData d(point_qp(N, 3), st.range(2) != 0);
   DenseQp qp = make_qp(d, point(N, 3), start);
   if (d.set_factored(qp) != QpStatus::solved) throw std::runtime_error("set_factored_hessian failed");
-  timed(st, [&] { benchmark::DoNotOptimize(d.solve_factored(qp)); });
+  timed(st, [&] { benchmark::DoNotOptimize(kGhat ? d.solve_factored(qp) : d.solve(qp)); });
   report_qp(st, qp);
   st.counters["m"] = d.m;
 }
@@ -402,7 +412,8 @@ BENCHMARK(BM_QpSetMatrices)->Name("QpSetMatrices")->Apply(qp_args);
 BENCHMARK(BM_QpSetFactoredHessian)->Name("QpSetFactoredHessian")->Apply(qp_args);
 BENCHMARK(BM_QpSetAndSolve)->Name("QpSetAndSolve")->Apply(qp_args);
 BENCHMARK(BM_QpSolve)->Name("QpSolve")->Apply(qp_args);
-BENCHMARK(BM_QpSolveFactored)->Name("QpSolveFactored")->Apply(qp_args);
+BENCHMARK(BM_QpSolveFactored<false>)->Name("QpSolveFactoredHessian")->Apply(qp_args);
+BENCHMARK(BM_QpSolveFactored<true>)->Name("QpSolveFactored")->Apply(qp_args);
 
 // ------------------------------------------------------------------ reference points
 /// Not Sightline code: one fixed-size product as the hot loops write it, `C.noalias() = A * B`

@@ -220,7 +220,9 @@ class DenseQp {
   /// as solve(U ghat, ...) to round-off. A caller that has ghat directly (an RTI whose
   /// condenser gives ghat = ghat0 + Fhat dx0, Condenser::feedback_vectors_factored) saves the
   /// triangular solve with U that a warm-started solve begins with; g itself is formed (one
-  /// product with U) only when the active set changes. Non-finite ghat: invalid_input.
+  /// product with U) only when the active set changes, or at once when the working set's
+  /// factorisation is current at the start (WarmStart::given): there a caller that has g
+  /// saves nothing by passing ghat. Non-finite ghat: invalid_input.
   QpStatus solve_factored(const VecRef& ghat, const VecRef& lb, const VecRef& ub, const VecRef& cl,
                           const VecRef& cu) {
     return solve_with(ghat, true, lb, ub, cl, cu);
