@@ -97,10 +97,8 @@ QpStatus DenseQp::finish_preparation(QpStatus status, std::chrono::steady_clock:
 }
 
 bool DenseQp::constraints_valid(const MatRef& C, bool transposed) const {
-  if (C.rows() != (transposed ? n_ : m_) || C.cols() != (transposed ? m_ : n_)) return false;
-  // C' is checked as load_constraints() copies it. C: finiteness by x * 0 (NaN exactly for
-  // inf and NaN), summed.
-  return transposed || C.size() == 0 || !std::isnan((C.array() * 0.0).sum());
+  // Dimensions only: the entries are checked as load_constraints() copies them.
+  return C.rows() == (transposed ? n_ : m_) && C.cols() == (transposed ? m_ : n_);
 }
 
 QpStatus DenseQp::load_matrices(const MatRef& H, const MatRef& C, bool transposed, HessianTriangle part) {
@@ -146,7 +144,8 @@ bool DenseQp::load_constraints(const MatRef& C, bool transposed) {
   factored_ = false;
   listed_ready_ = false;
   // Row scales 1 / |C_i|: violations are ranked by distance, not value. |C_i|^2 must be
-  // finite: a row whose squares overflow (entries near 1e154) is not representable for the
+  // finite, which is also the finiteness check of the entries (NaN or inf for a non-finite
+  // one): a row whose squares overflow (entries near 1e154) is not representable for the
   // method (the products with its normal overflow) and is rejected like a non-finite one,
   // instead of a silent scale 1 / inf = 0 that would hide its violations.
   const auto set_scale = [&](int i, double sq) {
@@ -160,8 +159,7 @@ bool DenseQp::load_constraints(const MatRef& C, bool transposed) {
       if (!set_scale(i, Ctm().col(i).squaredNorm())) return false;
     return true;
   }
-  // C' as it lies: its columns (the rows of C) are copied contiguously, and the sum of squares
-  // is the finiteness check (NaN or inf for a non-finite entry).
+  // C' as it lies: its columns (the rows of C) are copied contiguously.
   for (int i = 0; i < m_; ++i) {
     auto row = Ct_.col(i).head(n_);
     row = C.col(i);

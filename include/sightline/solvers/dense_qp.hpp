@@ -282,17 +282,18 @@ class DenseQp {
   // C is C (m x n) or, transposed, C' (n x m) as passed.
   QpStatus load_matrices(const MatRef& H, const MatRef& C, bool transposed, HessianTriangle part);
 
-  // After H_ holds the checked, symmetric H: C (checked by the caller), row scales, L.
+  // After H_ holds the checked, symmetric H: C (its dimensions checked by the caller), row
+  // scales, L.
   QpStatus load_constraints_and_factor(const MatRef& C, bool transposed) {
     if (!load_constraints(C, transposed)) return QpStatus::invalid_input;
     if (!cholesky()) return QpStatus::not_convex;
     return QpStatus::solved;
   }
 
-  // Dimensions of C (or C'), and C's finiteness (C' is checked as load_constraints copies it).
+  // The dimensions of C (or C').
   [[nodiscard]] bool constraints_valid(const MatRef& C, bool transposed) const;
-  // C' into Ct_, the row scales; false for a non-finite C' (C was checked before) or a row
-  // whose squared norm overflows.
+  // C' into Ct_, the row scales; false for a row with a non-finite entry or whose squared
+  // norm overflows.
   [[nodiscard]] bool load_constraints(const MatRef& C, bool transposed);
 
   // set_factored_hessian(): U's upper triangle into L_'s (checked as copied), C, the pivot test.
