@@ -312,6 +312,52 @@ TEST(Rk4, QuadrotorStepEqualsTheGenericPropagation) {
   }
 }
 
+// QuadrotorModel::rk4_step with lambda (what Rk4<QuadrotorModel> takes for one substep)
+// against the generic second-order adjoint over every column: H to round-off, added to what H
+// held and nowhere outside the (angles, thrust, commands) block; x_next, A and B bitwise the
+// first-order step's. The finite-difference test above checks the same path.
+TEST(Rk4, QuadrotorSecondOrderStepEqualsTheGenericPass) {
+  const M m;
+  const QuadrotorAllColumns generic;
+  const Rk4<M> rk;
+  const Rk4<QuadrotorAllColumns> rk_generic;
+  auto ws = rk_generic.curvature_workspace();
+  auto ws_model = rk.curvature_workspace();
+  std::mt19937 rng(16);
+  std::normal_distribution<double> n(0.0, 20.0);
+  for (int trial = 0; trial < 200; ++trial) {
+    const auto x = random_state(rng, trial % 2 ? 1.5 : 0.5);
+    const auto u = random_input(rng);
+    const double dt = trial % 3 == 0 ? 0.05 : 0.2;
+    M::State lambda;
+    for (int i = 0; i < 9; ++i) lambda[i] = n(rng);
+    Mat13 H0;
+    for (int i = 0; i < 13; ++i)
+      for (int j = 0; j <= i; ++j) H0(i, j) = H0(j, i) = n(rng);
+    M::State xa, xb, xc;
+    M::StateJacobian Aa, Ab, Ac;
+    M::InputJacobian Ba, Bb, Bc;
+    Mat13 Ha = H0, Hb = H0;
+    m.rk4_step(x, u, dt, xa, Aa, Ba, lambda, Ha);
+    rk_generic.integrate(generic, x, u, dt, xb, Ab, Bb, lambda, ws, Hb);
+    m.rk4_step(x, u, dt, xc, Ac, Bc);
+    const std::string what = fmt::format("trial {}", trial);
+    EXPECT_EQ(xa, xc) << what;
+    EXPECT_EQ(Aa, Ac) << what;
+    EXPECT_EQ(Ba, Bc) << what;
+    const double scale = 1.0 + (Hb - H0).cwiseAbs().maxCoeff();
+    EXPECT_LE((Ha - Hb).cwiseAbs().maxCoeff(), 1e-13 * scale) << what << "\n" << (Ha - H0) << "\n\n" << (Hb - H0);
+    EXPECT_TRUE(Ha.topRows<6>() == H0.topRows<6>()) << what;
+    EXPECT_TRUE(Ha.leftCols<6>() == H0.leftCols<6>()) << what;
+    EXPECT_EQ(Ha(9, 9), H0(9, 9)) << what;
+    EXPECT_LE((Ha - Ha.transpose()).cwiseAbs().maxCoeff(), 1e-15 * (1.0 + Ha.cwiseAbs().maxCoeff())) << what;
+    // Rk4 takes this step for one substep.
+    Mat13 Hr = H0;
+    rk.integrate(m, x, u, dt, xb, Ab, Bb, lambda, ws_model, Hr);
+    EXPECT_EQ(Hr, Ha) << what;
+  }
+}
+
 TEST(Rk4, CurvaturePassSkippingThePositionColumnsMatchesTheFullPass) {
   // The quadrotor's pass skips the position columns (unit vectors in A, zero in H); the
   // general one propagates them. Same x_next, A, B and H to round-off.

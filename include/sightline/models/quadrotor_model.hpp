@@ -105,28 +105,7 @@ class QuadrotorModel {
   /// nonlinear: w_v' f_v = t g(phi, theta, psi), g = w_v . R_WB e_z, so H = [t g'' g'; g' 0].
   void dynamics_curvature(const State& x, const Input& u, const State& w, Curvature& H) const {
     const Trig c(x);
-    const double t = u[kThrust];
-    const double wx = w[kVx], wy = w[kVy], wz = w[kVz];
-    // Thrust direction z = R_WB e_z and its partials in (phi, theta, psi).
-    const double zx = c.cy * c.sp * c.cr + c.sy * c.sr;
-    const double zy = c.sy * c.sp * c.cr - c.cy * c.sr;
-    const double zz = c.cp * c.cr;
-    const double zx_r = -c.cy * c.sp * c.sr + c.sy * c.cr, zy_r = -c.sy * c.sp * c.sr - c.cy * c.cr, zz_r = -c.cp * c.sr;
-    const double zx_p = c.cy * c.cp * c.cr, zy_p = c.sy * c.cp * c.cr, zz_p = -c.sp * c.cr;
-    const double zx_y = -zy, zy_y = zx;  // zz does not depend on psi
-    // g and its derivatives: g_a = w . z_a, g_ab = w . z_ab.
-    const auto dot = [&](double ax, double ay, double az) { return wx * ax + wy * ay + wz * az; };
-    const double g_r = dot(zx_r, zy_r, zz_r), g_p = dot(zx_p, zy_p, zz_p), g_y = dot(zx_y, zy_y, 0.0);
-    const double g_rr = -dot(zx, zy, zz);
-    const double g_pp = dot(-c.cy * c.sp * c.cr, -c.sy * c.sp * c.cr, -c.cp * c.cr);
-    const double g_yy = -dot(zx, zy, 0.0);
-    const double g_rp = dot(-c.cy * c.cp * c.sr, -c.sy * c.cp * c.sr, c.sp * c.sr);
-    const double g_ry = dot(-zy_r, zx_r, 0.0);
-    const double g_py = dot(-zy_p, zx_p, 0.0);
-    H << t * g_rr, t * g_rp, t * g_ry, g_r,  //
-        t * g_rp, t * g_pp, t * g_py, g_p,   //
-        t * g_ry, t * g_py, t * g_yy, g_y,   //
-        g_r, g_p, g_y, 0.0;
+    thrust_curvature(c, thrust_direction(c), u[kThrust], w.segment<3>(kVx), H);
   }
 
   /// One RK4 step of length h with its sensitivities A = dPhi/dx, B = dPhi/du, by the model's
@@ -142,9 +121,93 @@ class QuadrotorModel {
   /// Rk4's order); A and B are the generic propagation's to round-off
   /// (tests/models/test_quadrotor_model.cpp).
   void rk4_step(const State& x, const Input& u, double h, State& x_next, StateJacobian& A, InputJacobian& B) const {
+    rk4_stages(x, u, h, x_next, A, B, [](int, const Trig&, const Vector3&, const Vector3&, const Vector3&) {});
+  }
+
+  /// The Hessian over z = (x, u), 13 x 13.
+  using StepHessian = Matrix<nx + nu, nx + nu>;
+
+  /// rk4_step() and H += d^2 (lambda' Phi) / dz^2 in one pass: RK4's second-order adjoint
+  /// (Rk4::curvature) written for the model's structure (Rk4 takes it for one substep). Only
+  /// the velocity rates t z(phi, theta, psi) are nonlinear, and the positions do not enter f, so
+  /// the adjoint of stage j's velocity rates is closed form, h/6 (w_j lambda_v + c_{j+1}
+  /// w_{j+1} lambda_p), with no backward pass; the stage's curvature acts on the angles and the
+  /// thrust, whose sensitivities are rk4_step()'s diagonals. So H gains only its block over
+  /// (phi, theta, psi, t, commands), the last 7 rows and columns, by diagonal scalings of the
+  /// stage's dynamics_curvature(). The trigonometry is the forward stage's. x_next, A and B are
+  /// rk4_step()'s bitwise; H is the generic pass's to round-off
+  /// (tests/models/test_quadrotor_model.cpp).
+  void rk4_step(const State& x, const Input& u, double h, State& x_next, StateJacobian& A, InputJacobian& B,
+                const State& lambda, StepHessian& H) const {
     const double t = u[kThrust];
-    const double c[4] = {0.0, 0.5 * h, 0.5 * h, h};  // stage j's argument: x + c[j] k_{j-1}
-    const double w[4] = {1.0, 2.0, 2.0, 1.0};
+    const double h6 = h / 6.0;
+    const Vector3 lp = lambda.segment<3>(kPx), lv = lambda.segment<3>(kVx);
+    // Sums over the stages: (angle, angle), (angle, command), (command, command) blocks and
+    // the (angle, thrust), (command, thrust) columns; (thrust, thrust) stays zero.
+    Matrix<3, 3> Haa = Matrix<3, 3>::Zero(), Hac = Matrix<3, 3>::Zero(), Hcc = Matrix<3, 3>::Zero();
+    Vector3 hat = Vector3::Zero(), hct = Vector3::Zero();
+    rk4_stages(x, u, h, x_next, A, B,
+               [&](int j, const Trig& s, const Vector3& z, const Vector3& alpha, const Vector3& gamma) {
+                 // The adjoint of k_j's velocity rows: h w_j / 6 lambda_v from the sum, plus
+                 // c_{j+1} times stage j+1's argument adjoint, whose velocity part is that
+                 // stage's position adjoint h w_{j+1} / 6 lambda_p (p' = v; p enters nothing).
+                 Vector3 wv = (h6 * kRk4Weights[j]) * lv;
+                 if (j < 3) wv += (stage_offset(j + 1, h) * h6 * kRk4Weights[j + 1]) * lp;
+                 Curvature C;
+                 thrust_curvature(s, z, t, wv, C);
+                 const Matrix<3, 3> Ma = C.topLeftCorner<3, 3>() * alpha.asDiagonal();
+                 const Matrix<3, 3> Mc = C.topLeftCorner<3, 3>() * gamma.asDiagonal();
+                 Haa.noalias() += alpha.asDiagonal() * Ma;
+                 Hac.noalias() += alpha.asDiagonal() * Mc;
+                 Hcc.noalias() += gamma.asDiagonal() * Mc;
+                 hat += alpha.cwiseProduct(C.col(3).head<3>());
+                 hct += gamma.cwiseProduct(C.col(3).head<3>());
+               });
+    // z = (x, u): angles kRoll.. (6..8), thrust nx (9), commands nx + 1.. (10..12).
+    constexpr int a = kRoll, th = nx + kThrust, cm = nx + kRollCmd;
+    H.block<3, 3>(a, a) += Haa;
+    H.block<3, 3>(a, cm) += Hac;
+    H.block<3, 3>(cm, a) += Hac.transpose();
+    H.block<3, 3>(cm, cm) += Hcc;
+    H.block<3, 1>(a, th) += hat;
+    H.block<1, 3>(th, a) += hat.transpose();
+    H.block<3, 1>(cm, th) += hct;
+    H.block<1, 3>(th, cm) += hct.transpose();
+  }
+
+  /// out = A X for an A written by dynamics(): uses its structure (p' = v; v' depends on the
+  /// attitude only; diagonal roll and pitch; yaw rate from the input), 11 of 81 entries.
+  /// Rk4 picks this up instead of a dense product.
+  template <class In, class Out>
+  static void jacobian_product(const StateJacobian& A, const Eigen::MatrixBase<In>& X, Eigen::MatrixBase<Out>& out) {
+    out.template middleRows<3>(kPx) = X.template middleRows<3>(kVx);
+    out.template middleRows<3>(kVx).noalias() =
+        A.template block<3, 3>(kVx, kRoll).lazyProduct(X.template middleRows<3>(kRoll));
+    out.row(kRoll) = A(kRoll, kRoll) * X.row(kRoll);
+    out.row(kPitch) = A(kPitch, kPitch) * X.row(kPitch);
+    out.row(kYaw).setZero();
+  }
+
+ private:
+  struct Trig {
+    explicit Trig(const State& x)
+        : cr(std::cos(x[kRoll])), sr(std::sin(x[kRoll])), cp(std::cos(x[kPitch])), sp(std::sin(x[kPitch])),
+          cy(std::cos(x[kYaw])), sy(std::sin(x[kYaw])) {}
+    double cr, sr, cp, sp, cy, sy;
+  };
+
+  // RK4's weights (1, 2, 2, 1) and stage j's argument offset: y_j = x + c_j k_{j-1}.
+  static constexpr double kRk4Weights[4] = {1.0, 2.0, 2.0, 1.0};
+  static constexpr double stage_offset(int j, double h) { return j == 0 ? 0.0 : (j == 3 ? h : 0.5 * h); }
+
+  // rk4_step()'s recursion; on_stage(j, trig, z, alpha, gamma) sees each stage's attitude
+  // (its trigonometry and thrust direction) and its argument's attitude sensitivities.
+  template <class OnStage>
+  void rk4_stages(const State& x, const Input& u, double h, State& x_next, StateJacobian& A, InputJacobian& B,
+                  OnStage&& on_stage) const {
+    const double t = u[kThrust];
+    const double c[4] = {stage_offset(0, h), stage_offset(1, h), stage_offset(2, h), stage_offset(3, h)};
+    const auto& w = kRk4Weights;
     // Per angle: rate = d * angle + e * command (d = -1/tau, 0 for yaw; e = k/tau, 1 for yaw).
     const Vector3 d(-1.0 / p_.tau_roll, -1.0 / p_.tau_pitch, 0.0);
     const Vector3 e(p_.k_roll / p_.tau_roll, p_.k_pitch / p_.tau_pitch, 1.0);
@@ -164,6 +227,7 @@ class QuadrotorModel {
       const Vector3 z = thrust_direction(s);
       rates(y, u, z, k);  // k = f(y), as dynamics() computes it
       const Matrix<3, 3> tZa = thrust_direction_jacobian(s, z, t);
+      on_stage(j, s, z, alpha, gamma);
       // K_j rows v: t Z_a diag(alpha) | z | t Z_a diag(gamma); rows p: Yv; angles: diagonals.
       Kv.leftCols<3>() = tZa * alpha.asDiagonal();
       Kv.col(3) = z;
@@ -194,26 +258,29 @@ class QuadrotorModel {
     B.block<3, 3>(kRoll, kRollCmd).diagonal() = h6 * Sgamma;
   }
 
-  /// out = A X for an A written by dynamics(): uses its structure (p' = v; v' depends on the
-  /// attitude only; diagonal roll and pitch; yaw rate from the input), 11 of 81 entries.
-  /// Rk4 picks this up instead of a dense product.
-  template <class In, class Out>
-  static void jacobian_product(const StateJacobian& A, const Eigen::MatrixBase<In>& X, Eigen::MatrixBase<Out>& out) {
-    out.template middleRows<3>(kPx) = X.template middleRows<3>(kVx);
-    out.template middleRows<3>(kVx).noalias() =
-        A.template block<3, 3>(kVx, kRoll).lazyProduct(X.template middleRows<3>(kRoll));
-    out.row(kRoll) = A(kRoll, kRoll) * X.row(kRoll);
-    out.row(kPitch) = A(kPitch, kPitch) * X.row(kPitch);
-    out.row(kYaw).setZero();
+  // dynamics_curvature() at an attitude (its trigonometry c and thrust direction z) for the
+  // velocity rates' weights wv: the Hessian of t wv . z(phi, theta, psi) over (phi, theta, psi, t).
+  static void thrust_curvature(const Trig& c, const Vector3& z, double t, const Vector3& wv, Curvature& H) {
+    const double wx = wv[0], wy = wv[1], wz = wv[2];
+    const double zx = z[0], zy = z[1], zz = z[2];
+    // The partials of z in (phi, theta, psi).
+    const double zx_r = -c.cy * c.sp * c.sr + c.sy * c.cr, zy_r = -c.sy * c.sp * c.sr - c.cy * c.cr, zz_r = -c.cp * c.sr;
+    const double zx_p = c.cy * c.cp * c.cr, zy_p = c.sy * c.cp * c.cr, zz_p = -c.sp * c.cr;
+    const double zx_y = -zy, zy_y = zx;  // zz does not depend on psi
+    // g and its derivatives: g_a = w . z_a, g_ab = w . z_ab.
+    const auto dot = [&](double ax, double ay, double az) { return wx * ax + wy * ay + wz * az; };
+    const double g_r = dot(zx_r, zy_r, zz_r), g_p = dot(zx_p, zy_p, zz_p), g_y = dot(zx_y, zy_y, 0.0);
+    const double g_rr = -dot(zx, zy, zz);
+    const double g_pp = dot(-c.cy * c.sp * c.cr, -c.sy * c.sp * c.cr, -c.cp * c.cr);
+    const double g_yy = -dot(zx, zy, 0.0);
+    const double g_rp = dot(-c.cy * c.cp * c.sr, -c.sy * c.cp * c.sr, c.sp * c.sr);
+    const double g_ry = dot(-zy_r, zx_r, 0.0);
+    const double g_py = dot(-zy_p, zx_p, 0.0);
+    H << t * g_rr, t * g_rp, t * g_ry, g_r,  //
+        t * g_rp, t * g_pp, t * g_py, g_p,   //
+        t * g_ry, t * g_py, t * g_yy, g_y,   //
+        g_r, g_p, g_y, 0.0;
   }
-
- private:
-  struct Trig {
-    explicit Trig(const State& x)
-        : cr(std::cos(x[kRoll])), sr(std::sin(x[kRoll])), cp(std::cos(x[kPitch])), sp(std::sin(x[kPitch])),
-          cy(std::cos(x[kYaw])), sy(std::sin(x[kYaw])) {}
-    double cr, sr, cp, sp, cy, sy;
-  };
 
   // The thrust direction z = R_WB e_z at an attitude, and t dz/d(phi, theta, psi) (A's
   // velocity-attitude block), shared by dynamics() and rk4_step().

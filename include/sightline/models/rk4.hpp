@@ -119,6 +119,15 @@ class Rk4 {
   /// those rows and columns of H are skipped: they are unit vectors and zeros exactly.
   void integrate(const Model& m, const State& x, const Input& u, double dt, State& x_next, StateJacobian& A,
                  InputJacobian& B, const State& lambda, CurvatureWorkspace& ws, Hessian& H) const {
+    // A model may give one step with its sensitivities and curvature itself
+    // (QuadrotorModel::rk4_step with lambda): taken for one substep; with several, the
+    // generic pass below composes them.
+    if constexpr (requires { m.rk4_step(x, u, dt, x_next, A, B, lambda, H); }) {
+      if (s_.substeps == 1) {
+        m.rk4_step(x, u, dt, x_next, A, B, lambda, H);
+        return;
+      }
+    }
     if (ws.stages.size() < 4 * static_cast<std::size_t>(s_.substeps)) ws = curvature_workspace();
     if constexpr (requires { Model::ignored_leading_states; }) {
       constexpr int z = Model::ignored_leading_states;
