@@ -158,27 +158,53 @@ TEST(PerceptionCost, ProjectionCurvatureMatchesFiniteDifferences) {
   EXPECT_GT(declined, 10);
 }
 
-TEST(AvoidanceCost, ResidualCurvatureMatchesFiniteDifferences) {
+// A term's add_cost_curvature(scale) is scale sum_i r_i d^2 r_i: the Jacobian of J(z)' r(x)
+// with r held at x, differenced from the analytic J, and H is added to, not overwritten.
+template <class Term>
+void expect_cost_curvature_matches_finite_differences(unsigned seed, int& closed, int& declined) {
   const PaperOcp ocp = curvature_problem(9, false);
-  const auto& term = ocp.term<AvoidanceCost>();
-  std::mt19937 rng(7);
-  for (int trial = 0; trial < 100; ++trial) {
-    const M::State x = random_state(rng);
-    const NodeContext c = ocp.node(1 + trial % 9);
-    AvoidanceCost::Residual r;
+  const auto& term = ocp.term<Term>();
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> n(0.0, 1.0);
+  for (int trial = 0; trial < 200; ++trial) {
+    M::State x = random_state(rng);
+    if (trial % 2) x[M::kYaw] += 3.0 * n(rng);  // the target also off the image, or behind
+    const NodeContext c = ocp.node(1 + trial % ocp.horizon());
+    typename Term::Residual r;
     term.evaluate(c, ocp.environment(), x, ocp.hover(), r, nullptr, nullptr);
-    Mat13 H = Mat13::Zero();
-    ASSERT_TRUE(term.add_residual_curvature(c, ocp.environment(), x, ocp.hover(), r, H));
+    const double scale = 0.5 + trial % 3;
+    const Mat13 H0 = Mat13::Identity();
+    Mat13 H = H0;
+    if (!term.add_cost_curvature(c, ocp.environment(), x, ocp.hover(), scale, H)) {
+      EXPECT_TRUE(H == H0) << "trial " << trial << ": declined but changed H";
+      ++declined;
+      continue;
+    }
+    ++closed;
     const auto grad = [&](const Vector<9>& z, Vector<9>& g) {
-      AvoidanceCost::Residual rz;
-      AvoidanceCost::JacobianX Jx;
-      AvoidanceCost::JacobianU Ju;
+      typename Term::Residual rz;
+      typename Term::JacobianX Jx;
+      typename Term::JacobianU Ju;
       term.evaluate(c, ocp.environment(), z, ocp.hover(), rz, &Jx, &Ju);
-      g = Jx.transpose() * r;  // rbar fixed at r(x)
+      g = scale * (Jx.transpose() * r);  // r fixed at r(x)
     };
-    const DerivativeReport rep = compare_jacobian<9, 9>(grad, x, Matrix<9, 9>(H.topLeftCorner<9, 9>()));
+    const DerivativeReport rep = compare_jacobian<9, 9>(grad, x, Matrix<9, 9>((H - H0).topLeftCorner<9, 9>()));
     ASSERT_TRUE(rep.ok(1e-6)) << "trial " << trial << ": " << rep.to_string();
+    EXPECT_TRUE((H - H0).rightCols<4>().isZero(0.0)) << "trial " << trial;
   }
+}
+
+TEST(PerceptionCost, CostCurvatureMatchesFiniteDifferences) {
+  int closed = 0, declined = 0;
+  expect_cost_curvature_matches_finite_differences<PerceptionCost>(8, closed, declined);
+  EXPECT_GT(closed, 100);
+  EXPECT_GT(declined, 5);  // beyond the extension angle: Ocp differences the Jacobian there
+}
+
+TEST(AvoidanceCost, CostCurvatureMatchesFiniteDifferences) {
+  int closed = 0, declined = 0;
+  expect_cost_curvature_matches_finite_differences<AvoidanceCost>(7, closed, declined);
+  EXPECT_EQ(declined, 0);
 }
 
 TEST(Ocp, AddCurvatureAddsNothingForLinearTermsAndZeroMultipliers) {

@@ -27,18 +27,19 @@ class AvoidanceCost : public TermBase, public TermTypes<kMaxObstacles, 9, 4> {
 
   [[nodiscard]] bool active_at(const NodeContext& c) const noexcept { return !c.terminal; }
 
-  /// H += sum_i rbar_i d^2 r_i / d(x, u)^2, in closed form: with q = d'Wd + eps and
-  /// r = sqrt(w / q), d^2 r / dp^2 = 3 r/q^2 (W d)(W d)' - r/q W (position block only).
+  /// H += scale sum_i r_i d^2 r_i / d(x, u)^2 at x (cost_term.hpp), in closed form: with
+  /// q = d'Wd + eps and r = sqrt(w / q), d^2 r / dp^2 = 3 r/q^2 (W d)(W d)' - r/q W (position
+  /// block only), so r d^2 r = r^2 / q (3/q (W d)(W d)' - W).
   template <class Hessian>
-  bool add_residual_curvature(const NodeContext& c, const Environment& env, const State& x, const Input&,
-                              const Residual& rbar, Hessian& H) const {
+  bool add_cost_curvature(const NodeContext& c, const Environment& env, const State& x, const Input&, double scale,
+                          Hessian& H) const {
     const ObstacleSet& obs = env.obstacles;
+    auto Hp = H.template block<3, 3>(Model::kPx, Model::kPx);
     for (int i = 0; i < obs.size(); ++i) {
-      if (rbar[i] == 0.0) continue;
       const Row o = row(c, obs, i, x);
-      auto Hp = H.template block<3, 3>(Model::kPx, Model::kPx);
-      Hp.noalias() += (rbar[i] * 3.0 * o.r / (o.q * o.q)) * o.Wd * o.Wd.transpose();
-      Hp.diagonal() -= (rbar[i] * o.r / o.q) * obs.weights(i);
+      const double a = scale * o.r * o.r / o.q;
+      Hp.noalias() += (3.0 * a / o.q) * o.Wd * o.Wd.transpose();
+      Hp.diagonal() -= a * obs.weights(i);
     }
     return true;
   }

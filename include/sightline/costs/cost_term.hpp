@@ -48,6 +48,10 @@ struct NodeQuadratic {
 /// its weights; a Jacobian with known zero columns or unused rows). It must agree with
 /// evaluate(): Ocp then uses it for the quadratic model and evaluate() for everything else
 /// (tests/costs/test_cost_terms.cpp compares the two).
+/// For the exact Hessian (Ocp::add_curvature), optionally `linear_residual = true` (r affine:
+/// nothing beyond Gauss-Newton), or `add_cost_curvature(ctx, env, x, u, scale, H)`: adds
+/// scale sum_i r_i d^2 r_i / d(x, u)^2 at x to the 13 x 13 H, evaluating r itself, or returns
+/// false with H untouched where it has no closed form; Ocp differences the Jacobian otherwise.
 template <class T, class M>
 concept CostTerm = requires(const T& t, const NodeContext& c, const Environment& e, const typename M::State& x,
                             const typename M::Input& u, typename T::Residual& r, typename T::JacobianX* jx,

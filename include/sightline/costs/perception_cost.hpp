@@ -7,6 +7,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <type_traits>
 
 #include <Eigen/Geometry>  // cross()
 
@@ -94,9 +95,13 @@ inline TargetProjection project_target(const CameraParams& cam, const QuadrotorM
 ///   rho.s = phi(P) = (rho_x f_x X + rho_y f_y Y) / Z,  P = R_BC' (b - p_BC),  b = R' (t - p),
 ///   d^2 = Jb' (R_BC phi'' R_BC') Jb + d^2 (beta' b),  beta = R_BC phi',
 /// and beta' b = beta' R' (t - p) is differentiated through R = Rz(psi) Ry(theta) Rx(phi).
-template <class Hessian>
+/// rho_of(s) gives rho from the pinhole image coordinates s at x, for a weight that depends on
+/// them (a cost's residual, PerceptionCost::add_cost_curvature); the overload below takes a
+/// fixed rho (the field-of-view rows' multipliers).
+template <class Hessian, class RhoOf>
+  requires std::is_invocable_r_v<Vector2, RhoOf, const Vector2&>
 bool add_projection_curvature(const CameraParams& cam, const QuadrotorModel::State& x, const Vector3& target,
-                              double extension_angle, const Vector2& rho, Hessian& H) {
+                              double extension_angle, RhoOf&& rho_of, Hessian& H) {
   using M = QuadrotorModel;
   const double cr = std::cos(x[M::kRoll]), sr = std::sin(x[M::kRoll]);
   const double cp = std::cos(x[M::kPitch]), sp = std::sin(x[M::kPitch]);
@@ -112,8 +117,9 @@ bool add_projection_curvature(const CameraParams& cam, const QuadrotorModel::Sta
   const Vector3 P = cam.R_BC.transpose() * (b - cam.p_BC);
   const double X = P.x(), Y = P.y(), Z = P.z();
   if (!(Z > 0.0) || std::atan2(std::hypot(X, Y), Z) > extension_angle) return false;
-  const double ax = rho.x() * cam.fx, ay = rho.y() * cam.fy;
   const double iz = 1.0 / Z;
+  const Vector2 rho = rho_of(Vector2(cam.fx * X * iz, cam.fy * Y * iz));
+  const double ax = rho.x() * cam.fx, ay = rho.y() * cam.fy;
   const double num = ax * X + ay * Y;
   const Vector3 grad(ax * iz, ay * iz, -num * iz * iz);  // d phi / dP
   Matrix3 G = Matrix3::Zero();                            // d^2 phi / dP^2
@@ -165,6 +171,12 @@ bool add_projection_curvature(const CameraParams& cam, const QuadrotorModel::Sta
   return true;
 }
 
+template <class Hessian>
+bool add_projection_curvature(const CameraParams& cam, const QuadrotorModel::State& x, const Vector3& target,
+                              double extension_angle, const Vector2& rho, Hessian& H) {
+  return add_projection_curvature(cam, x, target, extension_angle, [&](const Vector2&) { return rho; }, H);
+}
+
 struct PerceptionParams {
   CameraParams camera{};
   /// h [1/px]: 7.49 makes h/f_c * f_x^2 = 2000, the reference's weight on x/z.
@@ -204,13 +216,17 @@ class PerceptionCost : public TermBase, public TermTypes<2, 9, 4> {
 
   [[nodiscard]] bool active_at(const NodeContext&) const noexcept { return true; }
 
-  /// H += sum_i rbar_i d^2 r_i / d(x, u)^2 in closed form where the projection is the pinhole
-  /// one; false (H untouched) beyond the extension angle.
+  /// H += scale sum_i r_i d^2 r_i / d(x, u)^2 at x (cost_term.hpp) in closed form where the
+  /// projection is the pinhole one, with r = w s from the same projection (no separate
+  /// evaluate()); false (H untouched) beyond the extension angle.
   template <class Hessian>
-  bool add_residual_curvature(const NodeContext& c, const Environment& env, const State& x, const Input&,
-                              const Residual& rbar, Hessian& H) const {
+  bool add_cost_curvature(const NodeContext& c, const Environment& env, const State& x, const Input&, double scale,
+                          Hessian& H) const {
     const Vector2& w = c.terminal ? sqrt_terminal_ : sqrt_stage_;
-    return add_projection_curvature(p_.camera, x, env.target, p_.extension_angle, rbar.cwiseProduct(w), H);
+    const Vector2 ww = scale * w.cwiseProduct(w);  // r_i d^2 r_i = w_i^2 s_i d^2 s_i
+    return add_projection_curvature(
+        p_.camera, x, env.target, p_.extension_angle, [&](const Vector2& s) { return Vector2(ww.cwiseProduct(s)); },
+        H);
   }
 
   void evaluate(const NodeContext& c, const Environment& env, const State& x, const Input&, Residual& r,

@@ -378,7 +378,7 @@ class Ocp {
   /// leaves out, so that Q, S, R plus H is the Hessian of node k's part of the Lagrangian
   ///   cost_weight * sum_terms |r|^2 + lambda' Phi(x_k, u_k) + sum_r y_r g_r(x_k):
   ///  - cost_weight * 2 sum_i r_i d^2 r_i for every term whose residual is not affine
-  ///    (`linear_residual`): closed form when the term has add_residual_curvature(), else
+  ///    (`linear_residual`): closed form when the term has add_cost_curvature(), else
   ///    forward differences of its analytic Jacobian over the columns where it is nonzero;
   ///  - d^2 (lambda' Phi) for k < N (lambda: the multiplier of x_{k+1} = Phi(x_k, u_k)), by
   ///    Rk4::curvature when the model has dynamics_curvature(), else by differences of A, B;
@@ -444,17 +444,13 @@ class Ocp {
       if constexpr (T::linear_residual) return;
     }
     if (!t.enabled() || !t.active_at(c)) return;
-    typename T::Residual r;
     if constexpr (requires(Hessian& Ht) {
-                    { t.add_residual_curvature(c, env_, x, u, r, Ht) } -> std::convertible_to<bool>;
+                    { t.add_cost_curvature(c, env_, x, u, weight, Ht) } -> std::convertible_to<bool>;
                   }) {
-      t.evaluate(c, env_, x, u, r, nullptr, nullptr);
-      Hessian D = Hessian::Zero();
-      if (t.add_residual_curvature(c, env_, x, u, r, D)) {
-        H += (2.0 * weight) * D;
-        return;
-      }
+      // weight |r|^2 has the curvature 2 weight sum_i r_i d^2 r_i (the rest is Gauss-Newton's).
+      if (t.add_cost_curvature(c, env_, x, u, 2.0 * weight, H)) return;
     }
+    typename T::Residual r;
     {  // forward differences of the analytic Jacobian
       typename T::JacobianX Jx, Jxp;
       typename T::JacobianU Ju, Jup;
