@@ -24,4 +24,4 @@ endfunction()
 sightline_add_benchmark(sightline_bench_rti bench_rti.cpp
   "^(RtiStep|RtiFeedback)/N:10/obstacles:3/|^ClosedLoop/|^FullSolve/obstacles:0/|^SteadyClockNow$")
 sightline_add_benchmark(sightline_bench_parts bench_parts.cpp
-  "^(Rk4Sensitivities|Rk4NoSensitivities|Linearize|Condense|CondenseRiccatiFactor|FeedbackVectors|FeedbackVectorsRiccatiFactor|Expand)/N:10$|^(NodeQuadratic|PathRows)/obstacles:3$|^Term/|^Qp[A-Za-z]+/N:10/|^Reference/EigenLlt/N:10/|^Reference/Product/")
+  "^(Rk4Sensitivities|Rk4NoSensitivities|Rk4Curvature|Linearize|Condense|CondenseRiccatiFactor|FeedbackVectors|FeedbackVectorsRiccatiFactor|Expand)/N:10$|^(NodeQuadratic|PathRows|CostCurvature)/obstacles:3$|^Term/|^Qp[A-Za-z]+/N:10/|^Reference/EigenLlt/N:10/|^Reference/Product/")

@@ -147,6 +147,43 @@ void BM_Rk4(benchmark::State& st) {
 }
 BENCHMARK(BM_Rk4)->Name("Rk4NoSensitivities")->ArgName("N")->Arg(10);
 
+/// The exact Hessian's parts over the horizon (RtiSolver::solve with HessianModel::exact):
+/// RK4 with sensitivities and d^2 (lambda' Phi) in one pass (the quadrotor's own step; lambda of
+/// a realistic size, as the multipliers of the defects have), and the cost terms' curvature
+/// (Ocp::add_curvature without multipliers: perception and avoidance in closed form).
+void BM_Rk4Curvature(benchmark::State& st) {
+  const FlightPoint& p = point(10, 3);
+  const int N = p.ocp.horizon();
+  std::vector<M::StateJacobian> A(static_cast<std::size_t>(N));
+  std::vector<M::InputJacobian> B(static_cast<std::size_t>(N));
+  std::vector<M::State> xn(static_cast<std::size_t>(N));
+  std::vector<PaperOcp::Hessian> H(static_cast<std::size_t>(N), PaperOcp::Hessian::Zero());
+  auto ws = p.ocp.curvature_workspace();
+  const M::State lambda = M::State::LinSpaced(-40.0, 60.0);
+  timed(st, [&] {
+    for (int k = 0; k < N; ++k) p.ocp.integrate(p.x[k], p.u[k], xn[k], A[k], B[k], lambda, ws, H[k]);
+    benchmark::DoNotOptimize(H.data());
+    benchmark::ClobberMemory();
+  }, N);
+}
+BENCHMARK(BM_Rk4Curvature)->Name("Rk4Curvature")->ArgName("N")->Arg(10);
+
+void BM_CostCurvature(benchmark::State& st) {
+  const FlightPoint& p = point(10, static_cast<int>(st.range(0)));
+  const int N = p.ocp.horizon();
+  std::vector<PaperOcp::Hessian> H(static_cast<std::size_t>(N + 1), PaperOcp::Hessian::Zero());
+  auto ws = p.ocp.curvature_workspace();
+  const M::State zero = M::State::Zero();
+  const PaperOcp::RowMultipliers no_rows{};
+  timed(st, [&] {
+    for (int k = 0; k <= N; ++k)
+      p.ocp.add_curvature(k, p.x[k], p.u[std::min(k, N - 1)], 1.0, zero, no_rows, ws, H[static_cast<std::size_t>(k)]);
+    benchmark::DoNotOptimize(H.data());
+    benchmark::ClobberMemory();
+  }, N + 1);
+}
+BENCHMARK(BM_CostCurvature)->Name("CostCurvature")->ArgName("obstacles")->Arg(0)->Arg(3);
+
 /// Ocp::node_quadratic over the N + 1 nodes: all four residuals, their Jacobians and 2 J'J.
 void BM_NodeQuadratic(benchmark::State& st) {
   const FlightPoint& p = point(10, static_cast<int>(st.range(0)));
