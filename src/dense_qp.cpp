@@ -292,7 +292,7 @@ QpStatus DenseQp::load_vectors(const VecRef& g, bool factored, const VecRef& lb,
 void DenseQp::form_gradient() {
   if (!g_factored_) return;
   auto t = v_.head(n_);
-  t.noalias() = Lm().template triangularView<Eigen::Upper>() * g_.head(n_);
+  upper_triangular::times(Lm(), g_.head(n_), t);
   g_.head(n_) = t;
   g_factored_ = false;
 }
@@ -472,7 +472,7 @@ void DenseQp::prepare_listed_normals() {
         v[k] /= L(k, k);  // U^-1 e_k = e_k / U(k,k) (a slack: nothing couples it to earlier variables)
       } else {
         // U^-1 e_k is zero below k.
-        L.topLeftCorner(k + 1, k + 1).template triangularView<Eigen::Upper>().solveInPlace(v.head(k + 1));
+        upper_triangular::solve_in_place(L.topLeftCorner(k + 1, k + 1), v.head(k + 1));
       }
     } else {
       v = sign * Ctm().col(k - n_);
@@ -520,10 +520,10 @@ void DenseQp::recompute_primal_dual() {
   if (q > 0) {
     for (int j = 0; j < q; ++j) v_[j] = rhs(act_idx_[j], act_side_[j]);
     const auto R1 = R_.topLeftCorner(q, q);
-    R1.transpose().triangularView<Eigen::Lower>().solveInPlace(v_.head(q));
+    upper_triangular::transposed_solve_in_place(R1, v_.head(q));
     z.noalias() = Jm().leftCols(q) * v_.head(q);
     u_.head(q) = v_.head(q) + w_.head(q);
-    R1.triangularView<Eigen::Upper>().solveInPlace(u_.head(q));
+    upper_triangular::solve_in_place(R1, u_.head(q));
   } else {
     z.setZero();
   }
@@ -625,7 +625,7 @@ QpStatus DenseQp::run() {
       const double free_sq = free_part_sq();
       if (q > 0) {
         r_.head(q) = d_.head(q);  // dual direction r = R^-1 d1
-        R_.topLeftCorner(q, q).triangularView<Eigen::Upper>().solveInPlace(r_.head(q));
+        upper_triangular::solve_in_place(R_.topLeftCorner(q, q), r_.head(q));
       }
       int block = -1;  // first inequality whose multiplier reaches zero along the step
       double t1 = inf;
@@ -678,15 +678,15 @@ void DenseQp::extract_results(QpStatus status) {
   res.active_set.setZero();
   if (g_factored_) {  // with t = U' z: z'Hz = t't, g'z = ghat't, H z + g = U (t + ghat)
     auto t = v_.head(n_);
-    t.noalias() = Lm().transpose().template triangularView<Eigen::Lower>() * z;
+    upper_triangular::transposed_times(Lm(), z, t);
     res.objective = 0.5 * t.squaredNorm() + g_.head(n_).dot(t);
     t += g_.head(n_);
-    hz.noalias() = Lm().template triangularView<Eigen::Upper>() * t;
+    upper_triangular::times(Lm(), t, hz);
   } else {
     if (upper_factor_) {  // H z = U (U' z)
       auto t = v_.head(n_);
-      t.noalias() = Lm().transpose().template triangularView<Eigen::Lower>() * z;
-      hz.noalias() = Lm().template triangularView<Eigen::Upper>() * t;
+      upper_triangular::transposed_times(Lm(), z, t);
+      upper_triangular::times(Lm(), t, hz);
     } else {
       hz.noalias() = Hm() * z;
     }

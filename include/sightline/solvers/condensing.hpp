@@ -43,6 +43,7 @@
 #include <Eigen/Core>
 
 #include "sightline/ocp/ocp.hpp"
+#include "sightline/solvers/upper_triangular.hpp"
 
 namespace sightline {
 
@@ -268,7 +269,7 @@ class Condenser {
       // that of the QP on the variables in use.
       ghat0 = g0;
       if (factor_ok_)
-        U.template triangularView<Eigen::Upper>().solveInPlace(ghat0);
+        upper_triangular::solve_in_place(U, ghat0);
       else
         ghat0.setConstant(std::numeric_limits<double>::quiet_NaN());
     }

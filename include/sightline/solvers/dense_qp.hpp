@@ -24,6 +24,7 @@
 
 #include "sightline/core/error.hpp"
 #include "sightline/solvers/nlp_problem.hpp"
+#include "sightline/solvers/upper_triangular.hpp"
 
 namespace sightline {
 
@@ -314,14 +315,14 @@ class DenseQp {
   template <class V>
   void solve_factor(V&& v) {
     if (upper_factor_)
-      Lm().template triangularView<Eigen::Upper>().solveInPlace(v);
+      upper_triangular::solve_in_place(Lm(), v);
     else
       Lm().template triangularView<Eigen::Lower>().solveInPlace(v);
   }
   template <class V>
   void solve_factor_transposed(V&& v) {
     if (upper_factor_)
-      Lm().transpose().template triangularView<Eigen::Lower>().solveInPlace(v);
+      upper_triangular::transposed_solve_in_place(Lm(), v);
     else
       Lm().transpose().template triangularView<Eigen::Upper>().solveInPlace(v);
   }
