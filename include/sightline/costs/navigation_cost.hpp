@@ -83,15 +83,16 @@ class NavigationCost : public TermBase, public TermTypes<9, 9, 4> {
     const Weight& S = c.terminal ? SN_ : S_;
     const GaussNewtonHessian& G = c.terminal ? terminal_ : stage_;
     Residual r;
-    r.noalias() = S * (x - reference(c.k));
-    out.cost += r.squaredNorm();
-    if (G.diagonal) {
+    if (G.diagonal) {  // S diagonal too: S d is its diagonal times d (the zeros add nothing)
+      r = S.diagonal().cwiseProduct(x - reference(c.k));
       out.Q.diagonal() += G.H.diagonal();
       out.q += 2.0 * S.diagonal().cwiseProduct(r);
     } else {
+      r.noalias() = S.lazyProduct(x - reference(c.k));
       out.Q += G.H;
-      out.q.noalias() += 2.0 * S.transpose() * r;
+      out.q.noalias() += 2.0 * S.transpose().lazyProduct(r);
     }
+    out.cost += r.squaredNorm();
   }
 
  private:

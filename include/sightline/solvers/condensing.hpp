@@ -174,7 +174,7 @@ class Condenser {
     for (int k = 0; k < N; ++k) {
       mul_a(A[k], kin_[k], Phi_[k], Phi_[k + 1]);
       phi_kin_[k + 1] = exploit_structure && is_kinematic(Phi_[k + 1]);
-      abar_[k + 1].noalias() = A[k] * abar_[k];
+      abar_[k + 1].noalias() = A[k].lazyProduct(abar_[k]);
       abar_[k + 1] += d[k];
       Gt(k + 1, k) = B[k].transpose();
       for (int j = 0; j < k; ++j) times_at(Gt(k, j), A[k], kin_[k], Gt(k + 1, j));
@@ -228,18 +228,18 @@ class Condenser {
     factor_ok_ = false;
     if (form_factor) factor_hessian();
     // Gradient and its x0 part: nu_k = Q_k c_k + q_k + A_k' nu_{k+1} with c_k = abar_k (+ Phi_k dx0).
-    lam_[N].noalias() = quad[N].Q * abar_[N];
+    lam_[N].noalias() = quad[N].Q.lazyProduct(abar_[N]);
     lam_[N] += quad[N].q;
     for (int k = N - 1; k >= 0; --k) {
       auto gk = g0.segment<NU>(NU * k);
       gk = quad[k].r;
-      gk.noalias() += quad[k].S * abar_[k];
-      gk.noalias() += B[k].transpose() * lam_[k + 1];
+      gk.noalias() += quad[k].S.lazyProduct(abar_[k]);
+      gk.noalias() += B[k].transpose().lazyProduct(lam_[k + 1]);
       if (form_hessian) times_phi(M_[k], k, F.block<NU, NX>(NU * k, 0));
       if (k > 0) {
-        lam_[k].noalias() = quad[k].Q * abar_[k];
+        lam_[k].noalias() = quad[k].Q.lazyProduct(abar_[k]);
         lam_[k] += quad[k].q;
-        lam_[k].noalias() += A[k].transpose() * lam_[k + 1];
+        lam_[k].noalias() += A[k].transpose().lazyProduct(lam_[k + 1]);
       }
     }
     // Slacks in use, compacted after the inputs: 1/2 (2 rho2) s^2 + rho1 s.
@@ -375,8 +375,8 @@ class Condenser {
   void expand(const Vector<NX>& dx0, const Eigen::VectorXd& z, StepSeq& dx) const {
     dx[0] = dx0;
     for (int k = 0; k < N_; ++k) {
-      dx[k + 1].noalias() = A[k] * dx[k];
-      dx[k + 1].noalias() += B[k] * z.segment<NU>(NU * k);
+      dx[k + 1].noalias() = A[k].lazyProduct(dx[k]);
+      dx[k + 1].noalias() += B[k].lazyProduct(z.template segment<NU>(NU * k));
       dx[k + 1] += d[k];
     }
   }

@@ -497,13 +497,14 @@ class RtiSolver {
     for (int row = 0; row < cond_.rows_used(); ++row)
       if (const int k = cond_.row_node(row); k >= 0)
         yrow_[static_cast<std::size_t>(k)][static_cast<std::size_t>(cond_.row_index(row))] += r.y_row[row];
-    State lam = cond_.quad[N_].Q * dx_[N_] + cond_.quad[N_].q;
+    State lam = cond_.quad[N_].Q.lazyProduct(dx_[N_]) + cond_.quad[N_].q;
     add_row_multipliers(N_, lam);
     lam_[N_] = lam;
     double m = lam.cwiseAbs().maxCoeff();
     for (int k = N_ - 1; k >= 1; --k) {
-      State next = cond_.quad[k].Q * dx_[k] + cond_.quad[k].S.transpose() * z_.template segment<nu>(nu * k) +
-                   cond_.quad[k].q + cond_.A[k].transpose() * lam;
+      State next = cond_.quad[k].Q.lazyProduct(dx_[k]) +
+                   cond_.quad[k].S.transpose().lazyProduct(z_.template segment<nu>(nu * k)) + cond_.quad[k].q +
+                   cond_.A[k].transpose().lazyProduct(lam);
       add_row_multipliers(k, next);
       lam = next;
       lam_[k] = lam;
