@@ -750,6 +750,64 @@ TEST(Condenser, RiccatiFactorTimesItsTransposeIsTheHessian) {
   }
 }
 
+// Without the initial state's part (form_initial_state_part = false, RtiSolver::solve) the
+// QP for dx0 = 0 is bitwise the one with it: H, U, g0, ghat0, C and the bounds; the feedback
+// functions give the same vectors for dx0 = 0 and NaN for any other dx0 (never a QP that
+// silently ignores it). Switching the part back on forms F, Fhat and E again.
+TEST(Condenser, WithoutTheInitialStatePartTheZeroStepQpIsTheSame) {
+  std::mt19937 rng(23);
+  const int N = 7;
+  for (const bool factor : {false, true}) {
+    CondenserCase<9, 4, 3> c(N);
+    c.fill(rng, N, true, true);
+    auto& with = c.structured;
+    auto& without = c.dense;  // re-used: structured like `with`, differing in the flag only
+    without.exploit_structure = true;
+    for (auto* cd : {&with, &without}) {
+      cd->form_hessian = !factor;
+      cd->form_factor = factor;
+    }
+    without.form_initial_state_part = false;
+    with.condense(c.u);
+    without.condense(c.u);
+    const std::string what = factor ? "factor" : "hessian";
+    if (factor) {
+      EXPECT_TRUE(without.U == with.U) << what;
+      EXPECT_TRUE(without.ghat0 == with.ghat0) << what;
+    } else {
+      EXPECT_TRUE(without.H == with.H) << what;
+    }
+    EXPECT_TRUE(without.g0 == with.g0) << what;
+    EXPECT_TRUE(without.C == with.C) << what;
+    EXPECT_TRUE(without.cl0 == with.cl0 && without.cu0 == with.cu0) << what;
+    const Vector<9> zero = Vector<9>::Zero();
+    Eigen::VectorXd g1, cl1, cu1, g2, cl2, cu2;
+    const auto feedback = [&](auto& cd, const Vector<9>& dx0, Eigen::VectorXd& g, Eigen::VectorXd& cl,
+                              Eigen::VectorXd& cu) {
+      if (factor)
+        cd.feedback_vectors_factored(dx0, g, cl, cu);
+      else
+        cd.feedback_vectors(dx0, g, cl, cu);
+    };
+    feedback(with, zero, g1, cl1, cu1);
+    feedback(without, zero, g2, cl2, cu2);
+    EXPECT_TRUE(g1 == g2 && cl1 == cl2 && cu1 == cu2) << what;
+    Vector<9> dx0 = Vector<9>::Zero();
+    dx0[4] = 1e-3;
+    feedback(without, dx0, g2, cl2, cu2);
+    EXPECT_TRUE(g2.array().isNaN().all()) << what;
+    EXPECT_TRUE(cl2.head(without.rows_used()).array().isNaN().all()) << what;
+    EXPECT_TRUE(cu2.head(without.rows_used()).array().isNaN().all()) << what;
+    // On again: the dx0 products are back and match.
+    without.form_initial_state_part = true;
+    without.condense(c.u);
+    feedback(with, dx0, g1, cl1, cu1);
+    feedback(without, dx0, g2, cl2, cu2);
+    EXPECT_TRUE(g1 == g2 && cl1 == cl2 && cu1 == cu2) << what;
+    EXPECT_TRUE(g2.allFinite()) << what;
+  }
+}
+
 // fit_storage() keeps only the matrix that is formed (RtiSolver's default: U alone), and a
 // flag switched on afterwards still works: condense() sizes that matrix on first use.
 TEST(Condenser, FitStorageKeepsOnlyTheFormedMatrix) {

@@ -168,6 +168,30 @@ TEST(RtiSolver, WarmStartFromItsOwnSolutionChangesNoActiveConstraint) {
   EXPECT_EQ(again.active_set_changes, 0);
 }
 
+// solve() condenses without the initial state's part (x_0 is fixed there); the feedback after
+// it must condense again with it, or a state off the plan would give a NaN QP. Two solvers
+// solve the same problem, then one feeds back the solved state and one a perturbed state:
+// both QPs are solved, and the perturbation moves the command.
+TEST(RtiSolver, FeedbackAfterSolveUsesTheNewInitialState) {
+  const Instance in = random_instance(11, 3);
+  RtiSettings rs;
+  rs.tolerance = 1e-9;
+  rs.max_iterations = 1000;
+  Solver a(in.ocp, rs), b(in.ocp, rs);
+  ASSERT_EQ(a.solve(in.x0).status, SolverStatus::solved);
+  ASSERT_EQ(b.solve(in.x0).status, SolverStatus::solved);
+  M::State off = in.x0;
+  off[M::kVx] += 0.3;
+  off[M::kRoll] -= 0.05;
+  const auto& fa = a.feedback(in.x0);
+  const auto& fb = b.feedback(off);
+  ASSERT_EQ(fa.status, SolverStatus::solved) << to_string(fa.status);
+  ASSERT_EQ(fb.status, SolverStatus::solved) << to_string(fb.status);
+  EXPECT_EQ(fb.source, CommandSource::optimal);
+  EXPECT_TRUE(fb.command.allFinite());
+  EXPECT_GT((fb.command - fa.command).cwiseAbs().maxCoeff(), 1e-3);  // dx0 enters the QP
+}
+
 // ------------------------------------------------------------------ the line search's merit
 // solve() takes the merit phi = f + nu |c|_1 at the current point and at the full step from the
 // linearisation there, not from a second evaluation of the model. The iterates stay those of

@@ -121,6 +121,12 @@ class Condenser {
   /// (form_factor; see the top of the file). What is not formed keeps its last contents.
   bool form_hessian = true;
   bool form_factor = false;
+  /// condense() forms the initial state's part of the QP: Phi_k, and from it F (or Fhat) and
+  /// E, the products with dx0 in feedback. An SQP whose x_0 is fixed (RtiSolver::solve) has
+  /// dx0 = 0 and sets this false, which skips them (about a tenth of a condensation); the
+  /// feedback functions then take dx0 = 0 only: any other dx0 gives a NaN gradient and NaN
+  /// row bounds, which the QP rejects (invalid_input), never a silently wrong QP.
+  bool form_initial_state_part = true;
 
   // ---- outputs: the dense QP  min 1/2 z'Hz + g'z, cl <= C z <= cu, with
   //      g = g0 + F dx0 (= g0 + U Fhat dx0), cl = cl0 - E dx0, cu = cu0 - E dx0, on the leading
@@ -167,13 +173,16 @@ class Condenser {
     const int N = N_;
     if ((form_hessian && H.rows() != n_) || (form_factor && U.rows() != n_)) size_formed();
     // Forward: Phi_k, abar_k (defect propagation) and the sensitivity blocks G_kj.
+    x0_formed_ = form_initial_state_part;
     for (int k = 0; k < N; ++k) kin_[k] = exploit_structure && is_kinematic(A[k]);
     Phi_[0].setIdentity();
     phi_kin_[0] = exploit_structure && kMaybeKinematic;
     abar_[0].setZero();
     for (int k = 0; k < N; ++k) {
-      mul_a(A[k], kin_[k], Phi_[k], Phi_[k + 1]);
-      phi_kin_[k + 1] = exploit_structure && is_kinematic(Phi_[k + 1]);
+      if (x0_formed_) {
+        mul_a(A[k], kin_[k], Phi_[k], Phi_[k + 1]);
+        phi_kin_[k + 1] = exploit_structure && is_kinematic(Phi_[k + 1]);
+      }
       abar_[k + 1].noalias() = A[k].lazyProduct(abar_[k]);
       abar_[k + 1] += d[k];
       Gt(k + 1, k) = B[k].transpose();
@@ -181,7 +190,7 @@ class Condenser {
     }
     // Cost-to-go recursion: M_k, the diagonal blocks, then H_kj = M_k G_kj below them. Only H
     // and F need it; the factor has its own recursion (factor_hessian), and Fhat gives F.
-    f_formed_ = form_hessian;
+    f_formed_ = form_hessian && x0_formed_;
     P_ = quad[N].Q;
     for (int k = N - 1; k >= 0 && form_hessian; --k) {
       if constexpr (kMaybeKinematic) {
@@ -235,7 +244,7 @@ class Condenser {
       gk = quad[k].r;
       gk.noalias() += quad[k].S.lazyProduct(abar_[k]);
       gk.noalias() += B[k].transpose().lazyProduct(lam_[k + 1]);
-      if (form_hessian) times_phi(M_[k], k, F.block<NU, NX>(NU * k, 0));
+      if (f_formed_) times_phi(M_[k], k, F.block<NU, NX>(NU * k, 0));
       if (k > 0) {
         lam_[k].noalias() = quad[k].Q.lazyProduct(abar_[k]);
         lam_[k] += quad[k].q;
@@ -263,7 +272,7 @@ class Condenser {
     }
     if (form_hessian)
       for (int c = n_active_; c < n_; ++c) H(c, c) = 1.0;
-    if (form_hessian) F.bottomRows<NS>().setZero();
+    if (f_formed_) F.bottomRows<NS>().setZero();
     if (form_factor) {
       // U's slack columns are zero above the diagonal, so the leading part of ghat0 is also
       // that of the QP on the variables in use.
@@ -290,7 +299,7 @@ class Condenser {
             path_row_products(R.J, r, extent, k, row);
           } else {  // the second copy of a two-sided row: the same coefficients
             C.row(row).head(NU * k) = C.row(row - 1).head(NU * k);
-            E.row(row) = E.row(row - 1);
+            if (x0_formed_) E.row(row) = E.row(row - 1);
           }
           C.row(row).tail(n_ - NU * k).setZero();  // later inputs and the slacks
           const double base = R.g[r] + R.J.row(r).dot(abar_[k]);
@@ -339,7 +348,9 @@ class Condenser {
   /// Without H (form_factor alone) g = g0 + U (Fhat dx0); NaN after a factor that failed.
   void feedback_vectors(const Vector<NX>& dx0, Eigen::VectorXd& g, Eigen::VectorXd& cl, Eigen::VectorXd& cu) {
     g = g0;
-    if (f_formed_) {
+    if (!x0_formed_) {
+      if (!dx0.isZero(0.0)) g.setConstant(std::numeric_limits<double>::quiet_NaN());
+    } else if (f_formed_) {
       g.noalias() += F * dx0;
     } else if (factor_ok_) {
       fhat_dx_.noalias() = Fhat * dx0;
@@ -355,7 +366,11 @@ class Condenser {
   void feedback_vectors_factored(const Vector<NX>& dx0, Eigen::VectorXd& ghat, Eigen::VectorXd& cl,
                                  Eigen::VectorXd& cu) const {
     ghat = ghat0;
-    ghat.noalias() += Fhat * dx0;
+    if (!x0_formed_) {
+      if (!dx0.isZero(0.0)) ghat.setConstant(std::numeric_limits<double>::quiet_NaN());
+    } else {
+      ghat.noalias() += Fhat * dx0;
+    }
     row_bounds(dx0, cl, cu);
   }
 
@@ -363,6 +378,13 @@ class Condenser {
   void row_bounds(const Vector<NX>& dx0, Eigen::VectorXd& cl, Eigen::VectorXd& cu) const {
     cl = cl0;
     cu = cu0;
+    if (!x0_formed_) {  // E not formed: only dx0 = 0 is answerable
+      if (!dx0.isZero(0.0)) {
+        cl.head(m_used_).setConstant(std::numeric_limits<double>::quiet_NaN());
+        cu.head(m_used_).setConstant(std::numeric_limits<double>::quiet_NaN());
+      }
+      return;
+    }
     for (int row = 0; row < m_used_; ++row) {
       const double e = E.row(row).dot(dx0);
       if (cl[row] > -kInf) cl[row] -= e;
@@ -557,7 +579,7 @@ class Condenser {
       }
       invert_upper(Ur_, Uinv_);
       Wr_[k].noalias() = Uinv_.lazyProduct(Lt_);  // W_k = Ur^-1 L_k
-      times_phi(Wr_[k], k, Fhat.block<NU, NX>(NU * k, 0));
+      if (x0_formed_) times_phi(Wr_[k], k, Fhat.block<NU, NX>(NU * k, 0));
       if (k > 0) {
         if (kin) {
           times_a(Pr_, A[k], PA_);
@@ -611,7 +633,7 @@ class Condenser {
       const Vector<NU> v = Gt(k, j).template leftCols<W>().lazyProduct(jr.transpose());
       Crow.template segment<NU>(NU * j) = v.transpose();
     }
-    E.row(row).noalias() = jr.lazyProduct(Phi_[k].template topRows<W>());
+    if (x0_formed_) E.row(row).noalias() = jr.lazyProduct(Phi_[k].template topRows<W>());
   }
 
   int N_, nU_, n_, m_, m_used_ = 0, n_active_ = 0;
@@ -627,6 +649,7 @@ class Condenser {
   StateMat P_, PA_, Pr_;
   bool factor_ok_ = false;
   bool f_formed_ = false;  // the last condense() formed F (else feedback_vectors() uses Fhat)
+  bool x0_formed_ = true;  // the last condense() formed Phi_k, F or Fhat, and E
   Eigen::VectorXd fhat_dx_;  // feedback_vectors() scratch: Fhat dx0
   InputMat PB_;
   Matrix<NU, NX> Bt_, BtP_, Yphi_;

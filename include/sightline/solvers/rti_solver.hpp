@@ -876,6 +876,9 @@ auto RtiSolver<OcpT>::solve(const State& x0) -> const Summary& {
   const State zero = State::Zero();
   bool have_multipliers = false;
   bool linearized = false;  // by the line search, at its accepted full step
+  // x_0 is fixed here, so dx0 = 0 in every QP: no condensation needs the initial state's part
+  // (restored below; feedback() after solve() condenses again: prepared_ is false).
+  cond_.form_initial_state_part = false;
   for (int it = 0;; ++it) {
     if (!linearized) linearize(sum_.timing);
     condense(sum_.timing);
@@ -913,6 +916,7 @@ auto RtiSolver<OcpT>::solve(const State& x0) -> const Summary& {
     // The line search's linearisation is the next iteration's: counted in linearize_us only.
     sum_.timing.expand_us += us_since(te) - (sum_.timing.linearize_us - linearize_us);
   }
+  cond_.form_initial_state_part = true;
   prepared_ = false;
   exact_hessian_ = false;
   finish_solve();
