@@ -183,7 +183,7 @@ class Condenser {
         mul_a(A[k], kin_[k], Phi_[k], Phi_[k + 1]);
         phi_kin_[k + 1] = exploit_structure && is_kinematic(Phi_[k + 1]);
       }
-      abar_[k + 1].noalias() = A[k].lazyProduct(abar_[k]);
+      mul_a(A[k], kin_[k], abar_[k], abar_[k + 1]);
       abar_[k + 1] += d[k];
       Gt(k + 1, k) = B[k].transpose();
       for (int j = 0; j < k; ++j) times_at(Gt(k, j), A[k], kin_[k], Gt(k + 1, j));
@@ -248,7 +248,14 @@ class Condenser {
       if (k > 0) {
         lam_[k].noalias() = quad[k].Q.lazyProduct(abar_[k]);
         lam_[k] += quad[k].q;
-        lam_[k].noalias() += A[k].transpose().lazyProduct(lam_[k + 1]);
+        if (kin_[k]) {  // A_k' lam = (lam' A_k)', by the double-integrator form
+          const Matrix<1, NX> lt = lam_[k + 1].transpose();
+          Matrix<1, NX> ltA;
+          times_a(lt, A[k], ltA);
+          lam_[k] += ltA.transpose();
+        } else {
+          lam_[k].noalias() += A[k].transpose().lazyProduct(lam_[k + 1]);
+        }
       }
     }
     // Slacks in use, compacted after the inputs: 1/2 (2 rho2) s^2 + rho1 s.
@@ -392,12 +399,13 @@ class Condenser {
     }
   }
 
-  /// State steps from the input steps: dx_0 = dx0, dx_{k+1} = A_k dx_k + B_k du_k + d_k.
+  /// State steps from the input steps: dx_0 = dx0, dx_{k+1} = A_k dx_k + B_k du_k + d_k
+  /// (with the structure the last condense() found in A_k: A must not have changed since).
   template <class StepSeq>
   void expand(const Vector<NX>& dx0, const Eigen::VectorXd& z, StepSeq& dx) const {
     dx[0] = dx0;
     for (int k = 0; k < N_; ++k) {
-      dx[k + 1].noalias() = A[k].lazyProduct(dx[k]);
+      mul_a(A[k], kin_[k] != 0, dx[k], dx[k + 1]);
       dx[k + 1].noalias() += B[k].lazyProduct(z.template segment<NU>(NU * k));
       dx[k + 1] += d[k];
     }

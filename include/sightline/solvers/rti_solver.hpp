@@ -529,7 +529,11 @@ class RtiSolver {
     const int nU = cond_.num_inputs(), na = cond_.num_active_variables(), mu = cond_.rows_used();
     auto res = resid_.head(na);
     res = cond_.g0.head(na);
-    res.noalias() += cond_.C.topLeftCorner(mu, na).transpose() * r.y_row.head(mu);
+    // C' y over the rows with a multiplier (the active ones, a few of the 30 to 40): C is
+    // row-major, so each is a contiguous row (the dense product cost 3 k instructions per RTI
+    // step for mostly zero y).
+    for (int row = 0; row < mu; ++row)
+      if (const double y = r.y_row[row]; y != 0.0) res.noalias() += y * cond_.C.row(row).head(na).transpose();
     res.head(nU) += yb_.head(nU);
     double out = 0.0;
     for (int s = 0; s < ns; ++s) {
