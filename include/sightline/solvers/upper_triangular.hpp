@@ -4,15 +4,16 @@
 // hundred). Eigen's triangular kernels split U into panels of 8 columns and hand each panel's
 // rectangle to its general matrix-vector kernel, whose set-up dominates at these sizes: at
 // n = 43 (the RTI step's QP) its solve took 6.4 instructions per multiply-add and its two
-// products 4.9 (callgrind; docs/performance.md, step 22). These loops take four columns per
-// pass over the vector (one load and store of it per four columns) and leave the
-// vectorisation of the inner loop to the compiler.
+// products 4.9 (callgrind; docs/performance.md, step 22). Here U^-1 x and U x take four
+// columns per pass over the vector (one load and store of it per four columns) and leave the
+// vectorisation of the inner loop to the compiler; U'^-1 x and U'x are a dot product with each
+// column (Eigen's, vectorised: four columns per pass did not beat it).
 // Only U's upper triangle and diagonal are read. Entries are combined in another order than
 // Eigen's, so results agree with its triangularView() to round-off, not bitwise.
 
-#include <Eigen/Core>
-
 #include <type_traits>
+
+#include <Eigen/Core>
 
 namespace sightline::upper_triangular {
 
