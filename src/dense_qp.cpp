@@ -192,6 +192,7 @@ QpStatus DenseQp::load_factor(const MatRef& U, const MatRef& C, bool transposed)
   const double tol = settings_.pivot_tolerance * dmax;
   for (int j = 0; j < n_; ++j)
     if (!(F(j, j) > 0.0 && F(j, j) * F(j, j) > tol)) return QpStatus::not_convex;
+  dinv_.head(n_) = F.diagonal().cwiseInverse();
   return QpStatus::solved;
 }
 
@@ -472,7 +473,7 @@ void DenseQp::prepare_listed_normals() {
         v[k] /= L(k, k);  // U^-1 e_k = e_k / U(k,k) (a slack: nothing couples it to earlier variables)
       } else {
         // U^-1 e_k is zero below k.
-        upper_triangular::solve_in_place(L.topLeftCorner(k + 1, k + 1), v.head(k + 1));
+        upper_triangular::solve_in_place(L.topLeftCorner(k + 1, k + 1), dinv_.head(k + 1), v.head(k + 1));
       }
     } else {
       v = sign * Ctm().col(k - n_);

@@ -1,6 +1,7 @@
 // upper_triangular.hpp against Eigen's triangularView on the same data: every size from 0 to
 // 50 (so each remainder of the four-column passes), U a block of a larger matrix (outer
-// stride > n), and NaN below the diagonal, which the kernels must never read.
+// stride > n), and NaN below the diagonal, which the kernels must never read; the solves
+// with and without the diagonal's reciprocals.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -45,6 +46,14 @@ TEST(UpperTriangular, AgreesWithEigenAtEverySize) {
     upper_triangular::transposed_solve_in_place(U, y);
     const Eigen::VectorXd y_ref = Uclean.transpose().triangularView<Eigen::Lower>().solve(b);
     EXPECT_LE((y - y_ref).lpNorm<Eigen::Infinity>(), tol * (1.0 + y_ref.lpNorm<Eigen::Infinity>())) << "n " << n;
+
+    // With the diagonal's reciprocals given: the same solves, each x_k by a product.
+    const Eigen::VectorXd dinv = Uclean.diagonal().cwiseInverse();
+    Eigen::VectorXd xd = b, yd = b;
+    upper_triangular::solve_in_place(U, dinv, xd);
+    upper_triangular::transposed_solve_in_place(U, dinv, yd);
+    EXPECT_LE((xd - x_ref).lpNorm<Eigen::Infinity>(), tol * (1.0 + x_ref.lpNorm<Eigen::Infinity>())) << "n " << n;
+    EXPECT_LE((yd - y_ref).lpNorm<Eigen::Infinity>(), tol * (1.0 + y_ref.lpNorm<Eigen::Infinity>())) << "n " << n;
 
     Eigen::VectorXd p(n), q(n);
     upper_triangular::times(U, b, p);

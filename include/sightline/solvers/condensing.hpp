@@ -82,6 +82,7 @@ class Condenser {
     F.setZero(n_, NX);
     Fhat.setZero(n_, NX);  // its slack rows stay zero
     ghat0.setZero(n_);
+    udinv_.setOnes(n_);
     fhat_dx_.setZero(n_);
     C.setZero(m_, n_);
     cl0.setZero(m_);
@@ -268,13 +269,16 @@ class Condenser {
     g0.tail<NS>().setZero();
     // U's slack block is diagonal (its other entries stay zero from the constructor on).
     if (form_factor)
-      for (int c = nU_; c < n_; ++c) U(c, c) = 1.0;
+      for (int c = nU_; c < n_; ++c) U(c, c) = udinv_[c] = 1.0;
     for (int s = 0; s < NS; ++s) {
       if (slack_col_[s] < 0) continue;
       const int c = nU_ + slack_col_[s];
       const double h = 2.0 * slack_l2[s];
       if (form_hessian) H(c, c) = h;
-      if (form_factor) U(c, c) = h > 0.0 ? std::sqrt(h) : (std::isnan(h) ? h : 0.0);
+      if (form_factor) {
+        U(c, c) = h > 0.0 ? std::sqrt(h) : (std::isnan(h) ? h : 0.0);
+        udinv_[c] = 1.0 / U(c, c);
+      }
       g0[c] = slack_l1[s];
     }
     if (form_hessian)
@@ -285,7 +289,7 @@ class Condenser {
       // that of the QP on the variables in use.
       ghat0 = g0;
       if (factor_ok_)
-        upper_triangular::solve_in_place(U, ghat0);
+        upper_triangular::solve_in_place(U, udinv_, ghat0);
       else
         ghat0.setConstant(std::numeric_limits<double>::quiet_NaN());
     }
@@ -524,9 +528,11 @@ class Condenser {
     }
   }
 
-  /// Re = Ur Ur' with Ur upper triangular (the Cholesky factorisation from the last pivot);
-  /// false, with the pivot as Ur's diagonal entry (0, or NaN), where Re is not positive definite.
-  static bool reverse_cholesky(const Matrix<NU, NU>& Re, Matrix<NU, NU>& Ur) {
+  /// Re = Ur Ur' with Ur upper triangular (the Cholesky factorisation from the last pivot),
+  /// and dinv the reciprocals of Ur's diagonal; false, with the pivot as Ur's diagonal entry
+  /// (0, or NaN), where Re is not positive definite. One division per pivot: they sit on the
+  /// Riccati recursion's serial chain, where each costs its full latency.
+  static bool reverse_cholesky(const Matrix<NU, NU>& Re, Matrix<NU, NU>& Ur, Vector<NU>& dinv) {
     Ur.setZero();
     for (int j = NU - 1; j >= 0; --j) {
       const double piv = Re(j, j) - Ur.row(j).tail(NU - 1 - j).squaredNorm();
@@ -535,22 +541,25 @@ class Condenser {
         return false;
       }
       const double ujj = std::sqrt(piv);
+      const double inv = 1.0 / ujj;
       Ur(j, j) = ujj;
+      dinv[j] = inv;
       for (int i = 0; i < j; ++i)
-        Ur(i, j) = (Re(i, j) - Ur.row(i).tail(NU - 1 - j).dot(Ur.row(j).tail(NU - 1 - j))) / ujj;
+        Ur(i, j) = (Re(i, j) - Ur.row(i).tail(NU - 1 - j).dot(Ur.row(j).tail(NU - 1 - j))) * inv;
     }
     return true;
   }
 
-  /// X = U^-1 for an upper triangular U with a non-zero diagonal (X upper triangular).
-  static void invert_upper(const Matrix<NU, NU>& U, Matrix<NU, NU>& X) {
+  /// X = U^-1 for an upper triangular U given with the reciprocals of its diagonal, dinv
+  /// (non-zero; X upper triangular).
+  static void invert_upper(const Matrix<NU, NU>& U, const Vector<NU>& dinv, Matrix<NU, NU>& X) {
     X.setZero();
     for (int j = 0; j < NU; ++j) {
-      X(j, j) = 1.0 / U(j, j);
+      X(j, j) = dinv[j];
       for (int i = j - 1; i >= 0; --i) {
         double sum = 0.0;
         for (int l = i + 1; l <= j; ++l) sum += U(i, l) * X(l, j);
-        X(i, j) = -sum / U(i, i);
+        X(i, j) = -sum * dinv[i];
       }
     }
   }
@@ -579,13 +588,14 @@ class Condenser {
       Lt_ += quad[k].S;
       Re_ = 0.5 * (Hb_ + Hb_.transpose());
       Re_.diagonal().array() += levenberg_marquardt;
-      const bool ok = reverse_cholesky(Re_, Ur_);
+      const bool ok = reverse_cholesky(Re_, Ur_, dinv_);
       U.block<NU, NU>(NU * k, NU * k) = Ur_;
+      udinv_.segment<NU>(NU * k) = dinv_;
       if (!ok) {
         factor_ok_ = false;
         return;
       }
-      invert_upper(Ur_, Uinv_);
+      invert_upper(Ur_, dinv_, Uinv_);
       Wr_[k].noalias() = Uinv_.lazyProduct(Lt_);  // W_k = Ur^-1 L_k
       if (x0_formed_) times_phi(Wr_[k], k, Fhat.block<NU, NX>(NU * k, 0));
       if (k > 0) {
@@ -653,6 +663,8 @@ class Condenser {
   std::vector<Matrix<NU, NX>> M_;
   std::vector<Matrix<NU, NX>> Wr_;  // W_k of the Riccati recursion (form_factor)
   Matrix<NU, NU> Hb_, Re_, Ur_, Uinv_;
+  Vector<NU> dinv_;  // 1 / diag(Ur_)
+  Eigen::VectorXd udinv_;  // form_factor: 1 / diag(U), for ghat0's substitution
   Matrix<NU, NX> Lt_;
   StateMat P_, PA_, Pr_;
   bool factor_ok_ = false;

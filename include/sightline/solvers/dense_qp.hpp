@@ -138,6 +138,7 @@ class DenseQp {
     lo_.setZero(nc);
     hi_.setZero(nc);
     L_.setZero(n, n);
+    dinv_.setZero(n);
     J0_.setZero(n, n);
     J_.setZero(n, n);
     R_.setZero(n, n);
@@ -315,14 +316,14 @@ class DenseQp {
   template <class V>
   void solve_factor(V&& v) {
     if (upper_factor_)
-      upper_triangular::solve_in_place(Lm(), v);
+      upper_triangular::solve_in_place(Lm(), dinv_.head(n_), v);
     else
       Lm().template triangularView<Eigen::Lower>().solveInPlace(v);
   }
   template <class V>
   void solve_factor_transposed(V&& v) {
     if (upper_factor_)
-      upper_triangular::transposed_solve_in_place(Lm(), v);
+      upper_triangular::transposed_solve_in_place(Lm(), dinv_.head(n_), v);
     else
       Lm().transpose().template triangularView<Eigen::Upper>().solveInPlace(v);
   }
@@ -445,6 +446,7 @@ class DenseQp {
 
   // workspace
   Eigen::MatrixXd L_;   // factor of H: Cholesky L (lower, H = L L'), or U (upper, H = U U')
+  Eigen::VectorXd dinv_;  // set_factored_hessian(): 1 / U(j, j), for the substitutions with U
   Eigen::MatrixXd J0_;  // L^-T (U^-T)
   Eigen::MatrixXd J_;   // L^-T Q; its first q columns span the active normals
   Eigen::MatrixXd R_;   // J1' N = R, upper triangular q x q

@@ -12,6 +12,7 @@
 // Eigen's, so results agree with its triangularView() to round-off, not bitwise.
 
 #include <type_traits>
+#include <utility>
 
 #include <Eigen/Core>
 
@@ -28,9 +29,16 @@ constexpr void check_layout() {
   static_assert(std::is_same_v<typename M::Scalar, double> && std::is_same_v<typename V::Scalar, double>);
 }
 
-/// x <- U^-1 x (back substitution by columns).
+namespace detail {
+// x_k = rest / U(k, k): by the division, or (dinv non-null) the product with dinv[k] = 1 / U(k, k).
+// A substitution is a serial chain of these; a division's latency is several multiplies', and
+// the reciprocals, all independent of each other, can be formed off the chain beforehand.
+inline double over_diagonal(double rest, double ukk, const double* dinv, Eigen::Index k) {
+  return dinv ? rest * dinv[k] : rest / ukk;
+}
+
 template <class Mat, class Vec>
-void solve_in_place(const Mat& U, Vec&& x) {
+void solve_in_place(const Mat& U, const double* dinv, Vec&& x) {
   check_layout<Mat, Vec>();
   const Eigen::Index n = x.size(), ld = U.outerStride();
   const double* u = U.data();
@@ -41,10 +49,10 @@ void solve_in_place(const Mat& U, Vec&& x) {
     const double* __restrict c1 = c0 - ld;
     const double* __restrict c2 = c1 - ld;
     const double* __restrict c3 = c2 - ld;
-    const double a = v[k] / c0[k];
-    const double b = (v[k - 1] - c0[k - 1] * a) / c1[k - 1];
-    const double c = (v[k - 2] - c0[k - 2] * a - c1[k - 2] * b) / c2[k - 2];
-    const double d = (v[k - 3] - c0[k - 3] * a - c1[k - 3] * b - c2[k - 3] * c) / c3[k - 3];
+    const double a = over_diagonal(v[k], c0[k], dinv, k);
+    const double b = over_diagonal(v[k - 1] - c0[k - 1] * a, c1[k - 1], dinv, k - 1);
+    const double c = over_diagonal(v[k - 2] - c0[k - 2] * a - c1[k - 2] * b, c2[k - 2], dinv, k - 2);
+    const double d = over_diagonal(v[k - 3] - c0[k - 3] * a - c1[k - 3] * b - c2[k - 3] * c, c3[k - 3], dinv, k - 3);
     v[k] = a;
     v[k - 1] = b;
     v[k - 2] = c;
@@ -53,18 +61,43 @@ void solve_in_place(const Mat& U, Vec&& x) {
   }
   for (; k >= 0; --k) {
     const double* __restrict c0 = u + k * ld;
-    const double a = v[k] / c0[k];
+    const double a = over_diagonal(v[k], c0[k], dinv, k);
     v[k] = a;
     for (Eigen::Index i = 0; i < k; ++i) v[i] -= c0[i] * a;
   }
 }
 
+template <class Mat, class Vec>
+void transposed_solve_in_place(const Mat& U, const double* dinv, Vec&& x) {
+  const Eigen::Index n = x.size();
+  for (Eigen::Index k = 0; k < n; ++k)
+    x.coeffRef(k) = over_diagonal(x.coeff(k) - U.col(k).head(k).dot(x.head(k)), U.coeff(k, k), dinv, k);
+}
+}  // namespace detail
+
+/// x <- U^-1 x (back substitution by columns).
+template <class Mat, class Vec>
+void solve_in_place(const Mat& U, Vec&& x) {
+  detail::solve_in_place(U, nullptr, std::forward<Vec>(x));
+}
+/// The same with dinv = the reciprocals of U's diagonal (a vector of at least x's length),
+/// formed beforehand: no division on the substitution's chain.
+template <class Mat, class D, class Vec>
+void solve_in_place(const Mat& U, const D& dinv, Vec&& x) {
+  eigen_assert(dinv.size() >= x.size());
+  detail::solve_in_place(U, dinv.data(), std::forward<Vec>(x));
+}
+
 /// x <- U'^-1 x (forward substitution: a dot product with each column).
 template <class Mat, class Vec>
 void transposed_solve_in_place(const Mat& U, Vec&& x) {
-  const Eigen::Index n = x.size();
-  for (Eigen::Index k = 0; k < n; ++k)
-    x.coeffRef(k) = (x.coeff(k) - U.col(k).head(k).dot(x.head(k))) / U.coeff(k, k);
+  detail::transposed_solve_in_place(U, nullptr, std::forward<Vec>(x));
+}
+/// The same with dinv = the reciprocals of U's diagonal.
+template <class Mat, class D, class Vec>
+void transposed_solve_in_place(const Mat& U, const D& dinv, Vec&& x) {
+  eigen_assert(dinv.size() >= x.size());
+  detail::transposed_solve_in_place(U, dinv.data(), std::forward<Vec>(x));
 }
 
 /// out = U x (out must not be x): a sum of U's columns weighted by x.
