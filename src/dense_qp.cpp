@@ -225,7 +225,7 @@ void DenseQp::invert_factor() {
         const double* __restrict xj = X.col(j).data();
         for (int i = 0; i <= j; ++i) xk[i] += a * xj[i];
       }
-      const double inv = 1.0 / uk[k];
+      const double inv = dinv_[k];  // 1 / U(k, k), formed by load_factor()
       for (int i = 0; i < k; ++i) xk[i] *= -inv;
       xk[k] = inv;
     }
