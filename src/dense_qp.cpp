@@ -508,7 +508,7 @@ void DenseQp::factor_given() {
 bool DenseQp::try_add(int k, int side) {
   compute_d(k, side);
   if (!independent(free_part_sq())) return false;
-  add_active(k, side, 0.0, false);
+  add_active(k, side, 0.0, is_equality(k));
   return true;
 }
 
