@@ -43,6 +43,7 @@ QpStatus DenseQp::solve_with(const VecRef& g, bool factored, const VecRef& lb, c
   const auto t0 = std::chrono::steady_clock::now();
   results_.iterations = 0;
   results_.active_set_changes = 0;
+  results_.orthogonal_form = false;
   QpStatus status = load_vectors(g, factored, lb, ub, cl, cu);
   if (status == QpStatus::solved) {
     switch (settings_.warm_start) {
@@ -424,75 +425,253 @@ bool DenseQp::solved_without_factor() {
     if (state_[k] == 0 && is_equality(k)) return false;  // step 2 of run() would add it
   if (!listed_ready_) prepare_listed_normals();
   if (!listed_independent_) return false;
-  const int q = q_;
-  auto y = w_.head(n_);
-  y = g_.head(n_);
-  if (!g_factored_) solve_factor(y);  // y = F^-1 g (ghat already is)
-  const auto V = J_.topLeftCorner(n_, q);
-  const auto W = R_.topLeftCorner(q, q);
-  for (int j = 0; j < q; ++j) u_[j] = rhs(act_idx_[j], act_side_[j]) + V.col(j).dot(y);
-  if (q > 0) {
-    const auto Wl = W.template triangularView<Eigen::Lower>();
-    Wl.solveInPlace(u_.head(q));
-    Wl.transpose().solveInPlace(u_.head(q));
-  }
-  for (int j = 0; j < q; ++j)
+  listed_primal_dual();  // the same arithmetic as the listed form's: a repeated solve is bitwise
+  for (int j = 0; j < q_; ++j)
     if (act_eq_[j] == 0 && u_[j] < -settings_.dual_tolerance) return false;
-  auto z = z_.head(n_);
-  if (q > 0) {
-    z.noalias() = V * u_.head(q);
-    z -= y;
-  } else {
-    z = -y;
-  }
-  solve_factor_transposed(z);
   clamp_multipliers();
   int p = -1;
   int side = 0;
   return !most_violated(p, side);
 }
 
+void DenseQp::listed_normal(int k, int side, Eigen::Ref<Eigen::VectorXd> v) {
+  const auto L = Lm();
+  const double sign = side < 0 ? 1.0 : -1.0;  // n_k = -side a_k
+  if (k < n_) {
+    v.setZero();
+    v[k] = sign;
+    if (!upper_factor_) {
+      // L^-1 e_k is zero above k: solve with the trailing block only (the RTI's bounds are
+      // mostly the slacks, the last variables).
+      L.bottomRightCorner(n_ - k, n_ - k).template triangularView<Eigen::Lower>().solveInPlace(v.tail(n_ - k));
+    } else if (L.col(k).head(k).isZero(0.0)) {
+      v[k] /= L(k, k);  // U^-1 e_k = e_k / U(k,k) (a slack: nothing couples it to earlier variables)
+    } else {
+      // U^-1 e_k is zero below k.
+      upper_triangular::solve_in_place(L.topLeftCorner(k + 1, k + 1), dinv_.head(k + 1), v.head(k + 1));
+    }
+  } else {
+    v = sign * Ctm().col(k - n_);
+    solve_factor(v);
+  }
+}
+
 void DenseQp::prepare_listed_normals() {
   listed_ready_ = true;
   listed_independent_ = false;
+  listed_well_conditioned_ = false;
   const int q = q_;
-  const auto L = Lm();
   auto V = J_.topLeftCorner(n_, q);
-  for (int j = 0; j < q; ++j) {
-    auto v = V.col(j);
-    const int k = act_idx_[j];
-    const double sign = act_side_[j] < 0 ? 1.0 : -1.0;  // n_k = -side a_k
-    if (k < n_) {
-      v.setZero();
-      v[k] = sign;
-      if (!upper_factor_) {
-        // L^-1 e_k is zero above k: solve with the trailing block only (the RTI's bounds are
-        // mostly the slacks, the last variables).
-        L.bottomRightCorner(n_ - k, n_ - k).template triangularView<Eigen::Lower>().solveInPlace(v.tail(n_ - k));
-      } else if (L.col(k).head(k).isZero(0.0)) {
-        v[k] /= L(k, k);  // U^-1 e_k = e_k / U(k,k) (a slack: nothing couples it to earlier variables)
-      } else {
-        // U^-1 e_k is zero below k.
-        upper_triangular::solve_in_place(L.topLeftCorner(k + 1, k + 1), dinv_.head(k + 1), v.head(k + 1));
-      }
-    } else {
-      v = sign * Ctm().col(k - n_);
-      solve_factor(v);
-    }
-  }
+  for (int j = 0; j < q; ++j) listed_normal(act_idx_[j], act_side_[j], V.col(j));
   auto W = R_.topLeftCorner(q, q);
   const double tol = settings_.dependence_tolerance;
+  bool well = true;
   for (int j = 0; j < q; ++j) {
     const auto vj = V.col(j);
     for (int i = j; i < q; ++i) W(i, j) = V.col(i).dot(vj);
     const double size_sq = W(j, j);
     double piv = size_sq - W.row(j).head(j).squaredNorm();
     if (!(piv > tol * tol * size_sq)) return;
+    well = well && piv >= kListedFreePart * kListedFreePart * size_sq;
     piv = std::sqrt(piv);
     W(j, j) = piv;
     for (int i = j + 1; i < q; ++i) W(i, j) = (W(i, j) - W.row(i).head(j).dot(W.row(j).head(j))) / piv;
   }
   listed_independent_ = true;
+  listed_well_conditioned_ = well;
+}
+
+double DenseQp::project_on_listed() {
+  const int q = q_;
+  const auto d = d_.head(n_);
+  auto w = step_.head(n_);
+  w = d;
+  if (q == 0) return w.squaredNorm();
+  const auto V = J_.topLeftCorner(n_, q);
+  const auto Wl = R_.topLeftCorner(q, q).template triangularView<Eigen::Lower>();
+  auto rho = v_.head(q);
+  auto r = r_.head(q);
+  auto e = e_.head(q);
+  // Classical Gram-Schmidt against V through W, twice (the second pass removes what rounding
+  // left in the span): rho = W^-1 V'd, r = W^-T rho, w = d - V r.
+  for (int j = 0; j < q; ++j) rho[j] = V.col(j).dot(d);
+  Wl.solveInPlace(rho);
+  r = rho;
+  Wl.transpose().solveInPlace(r);
+  for (int j = 0; j < q; ++j) w -= r[j] * V.col(j);
+  for (int j = 0; j < q; ++j) e[j] = V.col(j).dot(w);
+  Wl.solveInPlace(e);
+  rho += e;
+  Wl.transpose().solveInPlace(e);
+  r += e;
+  for (int j = 0; j < q; ++j) w -= e[j] * V.col(j);
+  return w.squaredNorm();
+}
+
+void DenseQp::listed_primal_dual() {
+  const int q = q_;
+  auto y = w_.head(n_);
+  y = g_.head(n_);
+  if (!g_factored_) solve_factor(y);  // y = F^-1 g (ghat already is)
+  const auto V = J_.topLeftCorner(n_, q);
+  for (int j = 0; j < q; ++j) u_[j] = rhs(act_idx_[j], act_side_[j]) + V.col(j).dot(y);
+  auto z = z_.head(n_);
+  z = -y;
+  if (q > 0) {
+    const auto Wl = R_.topLeftCorner(q, q).template triangularView<Eigen::Lower>();
+    Wl.solveInPlace(u_.head(q));
+    Wl.transpose().solveInPlace(u_.head(q));
+    for (int j = 0; j < q; ++j) z += u_[j] * V.col(j);
+  }
+  solve_factor_transposed(z);
+}
+
+void DenseQp::add_listed(int k, int side, double multiplier, bool equality, double free_sq) {
+  const int q = q_;
+  J_.col(q).head(n_) = d_.head(n_);
+  R_.row(q).head(q) = v_.head(q).transpose();
+  R_(q, q) = std::sqrt(free_sq);
+  act_idx_[q] = k;
+  act_side_[q] = side;
+  act_eq_[q] = equality ? 1 : 0;
+  u_[q] = multiplier;
+  state_[k] = side;
+  ++q_;
+}
+
+void DenseQp::drop_listed_normal(int l) {
+  const int q = q_;
+  state_[act_idx_[l]] = 0;
+  for (int j = l; j < q - 1; ++j) {
+    act_idx_[j] = act_idx_[j + 1];
+    act_side_[j] = act_side_[j + 1];
+    act_eq_[j] = act_eq_[j + 1];
+    u_[j] = u_[j + 1];
+    J_.col(j).head(n_) = J_.col(j + 1).head(n_);
+  }
+  // V'V loses row and column l: W (lower, W W' = V'V) loses row l, after which rows l.. have
+  // one entry right of the diagonal; rotating columns (j, j+1) zeroes it and keeps W W'.
+  for (int i = l; i < q - 1; ++i) R_.row(i).head(i + 2) = R_.row(i + 1).head(i + 2);
+  double c = 1.0;
+  double s = 0.0;
+  double h = 0.0;
+  for (int j = l; j < q - 1; ++j) {
+    if (R_(j, j + 1) == 0.0) continue;
+    givens(R_(j, j), R_(j, j + 1), c, s, h);
+    R_(j, j) = h;
+    R_(j, j + 1) = 0.0;
+    for (int i = j + 1; i < q - 1; ++i) {
+      const double x = R_(i, j);
+      const double y = R_(i, j + 1);
+      R_(i, j) = c * x + s * y;
+      R_(i, j + 1) = c * y - s * x;
+    }
+  }
+  --q_;
+}
+
+bool DenseQp::run_listed(QpStatus& status) {
+  int& iterations = results_.iterations;
+  int& changes = results_.active_set_changes;
+  if (!settings_.listed_form) return false;
+  if (!listed_ready_) prepare_listed_normals();
+  if (!listed_independent_ || !listed_well_conditioned_) return false;
+  // 2. Equalities join (as in run()).
+  for (int k = 0; k < n_ + m_; ++k) {
+    if (state_[k] != 0 || !is_equality(k)) continue;
+    listed_normal(k, -1, d_.head(n_));
+    const double free_sq = project_on_listed();
+    if (!independent(free_sq)) continue;
+    if (!well_conditioned(free_sq)) return false;
+    add_listed(k, -1, 0.0, true, free_sq);
+    ++changes;
+  }
+  // 3. The set as equalities; the most negative inequality multiplier leaves while one is.
+  for (;;) {
+    listed_primal_dual();
+    int worst = -1;
+    double lowest = -settings_.dual_tolerance;
+    for (int j = 0; j < q_; ++j) {
+      if (act_eq_[j] == 0 && u_[j] < lowest) {
+        lowest = u_[j];
+        worst = j;
+      }
+    }
+    if (worst < 0) break;
+    drop_listed_normal(worst);
+    ++changes;
+    ++iterations;
+  }
+  clamp_multipliers();
+  // 4. Dual steps, as in run() with the directions from V and W.
+  const double inf = std::numeric_limits<double>::infinity();
+  bool fresh = true;
+  for (;;) {
+    int p = -1;
+    int side = 0;
+    if (!most_violated(p, side)) {
+      if (fresh) {
+        status = QpStatus::solved;
+        return true;
+      }
+      listed_primal_dual();
+      clamp_multipliers();
+      fresh = true;
+      continue;
+    }
+    fresh = false;
+    double up = 0.0;
+    for (;;) {
+      if (iterations >= max_iterations_) {
+        status = QpStatus::max_iterations;
+        return true;
+      }
+      ++iterations;
+      listed_normal(p, side, d_.head(n_));
+      const double free_sq = project_on_listed();
+      const int q = q_;
+      int block = -1;
+      double t1 = inf;
+      for (int j = 0; j < q; ++j) {
+        if (act_eq_[j] == 0 && r_[j] > 0.0) {
+          const double t = std::max(u_[j], 0.0) / r_[j];
+          if (t < t1) {
+            t1 = t;
+            block = j;
+          }
+        }
+      }
+      if (!independent(free_sq)) {
+        if (block < 0) {
+          status = QpStatus::primal_infeasible;
+          return true;
+        }
+        u_.head(q) -= t1 * r_.head(q);
+        up += t1;
+        drop_listed_normal(block);
+        ++changes;
+        continue;
+      }
+      if (!well_conditioned(free_sq)) {
+        --iterations;  // no step taken: the J form starts over from the list (step 3)
+        return false;
+      }
+      const double slack = side < 0 ? value(p) - lo_[p] : hi_[p] - value(p);
+      const double t2 = std::max(-slack / free_sq, 0.0);
+      const double t = std::min(t1, t2);
+      solve_factor_transposed(step_.head(n_));  // the primal direction L^-T (d - V r)
+      z_.head(n_) += t * step_.head(n_);
+      if (q > 0) u_.head(q) -= t * r_.head(q);
+      up += t;
+      if (t2 <= t1) {
+        add_listed(p, side, up, is_equality(p), free_sq);
+        ++changes;
+        break;
+      }
+      drop_listed_normal(block);
+      ++changes;
+    }
+  }
 }
 
 void DenseQp::factor_given() {
@@ -572,7 +751,12 @@ QpStatus DenseQp::run() {
       act_eq_[j] = is_equality(k) ? 1 : 0;
     }
   }
-  if (!factored_ && solved_without_factor()) return QpStatus::solved;
+  if (!factored_) {
+    if (solved_without_factor()) return QpStatus::solved;
+    QpStatus status = QpStatus::solved;
+    if (run_listed(status)) return status;
+  }
+  results_.orthogonal_form = true;
   ensure_factor();
   // 2. Equalities join it (a dependent one is left to the dual steps, which prove it
   //    consistent or the QP infeasible).

@@ -284,16 +284,32 @@ TEST_F(DenseQpTest, RandomQpsSatisfyKkt) {
   const std::vector<std::pair<int, int>> sizes = {{1, 0},  {1, 3},   {2, 2},   {5, 0},   {5, 12},
                                                   {10, 5}, {20, 40}, {44, 30}, {40, 200}, {80, 120}};
   int with_active = 0;
+  int listed = 0;
+  DenseQpSettings os;
+  os.listed_form = false;
   for (const auto& [n, m] : sizes) {
     for (unsigned seed = 0; seed < 8; ++seed) {
       const Qp p = random_qp(n, m, 1000 * static_cast<unsigned>(n + m) + seed);
+      const std::string what = fmt::format("n={} m={} seed={}", n, m, seed);
       DenseQp qp(n, m);
       prepare_and_solve(qp, p);
-      expect_kkt(p, qp.results(), fmt::format("n={} m={} seed={}", n, m, seed));
+      expect_kkt(p, qp.results(), what);
       if (count_active(qp.results()) > 0) ++with_active;
+      // The orthogonal form alone solves the same QP: the two forms agree to rounding.
+      DenseQp orth(n, m, os);
+      prepare_and_solve(orth, p);
+      expect_kkt(p, orth.results(), what + " orthogonal");
+      const double scale = std::max(1.0, orth.results().z.lpNorm<Eigen::Infinity>());
+      EXPECT_LE(max_abs_diff(qp.results().z, orth.results().z), 1e-8 * scale) << what;
+      EXPECT_EQ(qp.results().active_set.cwiseAbs(), orth.results().active_set.cwiseAbs()) << what;
+      if (qp.results().iterations > 0 && !qp.results().orthogonal_form) ++listed;
+      if (orth.results().iterations > 0) {
+        EXPECT_TRUE(orth.results().orthogonal_form) << what;
+      }
     }
   }
   EXPECT_GT(with_active, 70);  // the generator does exercise the constraints
+  EXPECT_GT(listed, 50);       // and most solves with steps ran in the listed form
 }
 
 TEST_F(DenseQpTest, AbsentSidesAsInfinityOrBeyondKInf) {
@@ -425,6 +441,58 @@ TEST_F(DenseQpTest, LinearlyDependentActiveConstraints) {
     expect_kkt(p, qp.results(), fmt::format("dependent seed={}", seed));
     EXPECT_LE(max_abs_diff(qp.results().z, pl.z), 1e-8);
   }
+}
+
+// The dual steps run on the listed normals V = L^-1 N and chol(V'V) while the set is well
+// conditioned, and on J = L^-T Q from the first normal that is nearly in the active span.
+TEST_F(DenseQpTest, WellConditionedSetsSolveInTheListedForm) {
+  int listed = 0;
+  for (unsigned seed = 0; seed < 8; ++seed) {
+    const Planted pl = planted_qp(30, 20, 1700 + seed, 8, 6);
+    DenseQp qp(30, 20);
+    ASSERT_EQ(prepare_and_solve(qp, pl.qp), QpStatus::solved);
+    expect_kkt(pl.qp, qp.results(), fmt::format("listed seed={}", seed));
+    EXPECT_LE(max_abs_diff(qp.results().z, pl.z), 1e-8) << seed;
+    EXPECT_EQ(qp.results().active_set, pl.active) << seed;
+    EXPECT_GT(qp.results().iterations, 0) << seed;
+    if (!qp.results().orthogonal_form) ++listed;
+  }
+  EXPECT_GE(listed, 6);  // random normals: few steps ever meet a nearly dependent one
+}
+
+TEST_F(DenseQpTest, NearlyParallelRowsHandOverToTheOrthogonalForm) {
+  int handed_over = 0;
+  for (unsigned seed = 0; seed < 6; ++seed) {
+    Planted pl = planted_qp(20, 10, 1800 + seed, 4, 4);
+    Qp& p = pl.qp;
+    // Twins of the active rows, 1e-6 apart in direction and active at z* as well (zero
+    // multiplier): once a row is in the set, its twin is violated by about 1e-6 and has a
+    // part outside the active span of that order, far below kListedFreePart.
+    Rng rng(1900 + seed);
+    const int m0 = p.m();
+    std::vector<int> twins;
+    for (int i = 0; i < m0; ++i)
+      if (pl.active[p.n() + i] != 0) twins.push_back(i);
+    const int extra = static_cast<int>(twins.size());
+    p.C.conservativeResize(m0 + extra, Eigen::NoChange);
+    p.cl.conservativeResize(m0 + extra);
+    p.cu.conservativeResize(m0 + extra);
+    for (int e = 0; e < extra; ++e) {
+      const int i = twins[static_cast<std::size_t>(e)];
+      p.C.row(m0 + e) = p.C.row(i) + 1e-6 * p.C.row(i).norm() * rng.normal_vec(p.n()).transpose();
+      const double at = p.C.row(m0 + e).dot(pl.z);
+      p.cl[m0 + e] = pl.active[p.n() + i] < 0 ? at : -kInf;
+      p.cu[m0 + e] = pl.active[p.n() + i] > 0 ? at : kInf;
+    }
+    DenseQp qp(p.n(), p.m());
+    ASSERT_EQ(prepare_and_solve(qp, p), QpStatus::solved) << seed;
+    expect_kkt(p, qp.results(), fmt::format("twins seed={}", seed));
+    // z along the twins' difference is fixed only to primal_tolerance / 1e-6: 1e-3 (the J form
+    // alone gives the same z here).
+    EXPECT_LE(max_abs_diff(qp.results().z, pl.z), 1e-3) << seed;
+    if (qp.results().orthogonal_form) ++handed_over;
+  }
+  EXPECT_GE(handed_over, 2);
 }
 
 TEST_F(DenseQpTest, WeaklyActiveConstraints) {

@@ -1,7 +1,10 @@
 #pragma once
 // DenseQp: a dense, strictly convex QP solved by the dual active-set method of Goldfarb and
-// Idnani, with the factorisation J = L^-T Q, R updated by Givens rotations. The maths, the
-// warm start, the degeneracy handling and the sign conventions are in docs/qp.md.
+// Idnani. The dual steps run on the active normals in the factor's coordinates, V = L^-1 N,
+// and the Cholesky factor of V'V (O(n^2 + nq) per step) while that set is well conditioned,
+// and otherwise on the orthogonal form J = L^-T Q, R updated by Givens rotations. The maths,
+// the two forms, the warm start, the degeneracy handling and the sign conventions are in
+// docs/qp.md.
 //
 //   min 1/2 z'Hz + g'z   s.t.   lb <= z <= ub,   cl <= C z <= cu
 //
@@ -78,6 +81,8 @@ struct DenseQpSettings {
                                         //   x its size counts as linearly dependent [-]
   double symmetry_tolerance = 1e-10;    // largest |H - H'| accepted, relative to max |H| [-]
   WarmStart warm_start = WarmStart::previous;  // the working set each solve starts from
+  bool listed_form = true;  // dual steps on V = L^-1 N while it is well conditioned (docs/qp.md,
+                            //   "Two forms"); false: always on the orthogonal form J = L^-T Q
 
   void validate() const {
     check::non_negative("DenseQpSettings.max_iterations", static_cast<double>(max_iterations));
@@ -105,6 +110,7 @@ struct DenseQpResults {
   QpStatus status = QpStatus::invalid_input;
   int iterations = 0;          // dual steps (each adds or drops one constraint) [-]
   int active_set_changes = 0;  // constraints added to or dropped from the starting set [-]
+  bool orthogonal_form = false;  // the dual steps needed J = L^-T Q (docs/qp.md, "Two forms")
   double objective = std::numeric_limits<double>::quiet_NaN();     // 1/2 z'Hz + g'z
   double primal_residual = std::numeric_limits<double>::infinity();  // max bound/row violation
   double dual_residual = std::numeric_limits<double>::infinity();    // |H z + g + y_b + C'y_r|_inf
@@ -148,6 +154,7 @@ class DenseQp {
     r_.setZero(n);
     w_.setZero(n);
     v_.setZero(n);
+    e_.setZero(n);
     step_.setZero(n);
     hz_.setZero(n);
     cz_.setZero(m);
@@ -397,6 +404,32 @@ class DenseQp {
   // the span of the earlier ones: the same independence test as try_add. Sets
   // listed_independent_ (false: the listed normals are dependent, the full method decides).
   void prepare_listed_normals();
+  // v = L^-1 n_k (n_k = -side a_k) into v (length n): sparse for a bound.
+  void listed_normal(int k, int side, Eigen::Ref<Eigen::VectorXd> v);
+
+  // ---- the listed (range-space) form of the dual steps, docs/qp.md "Two forms" ----
+  // Steps 2 to 4 of run() on V = L^-1 N and W = chol(V'V) instead of J: O(n^2 + nq) per dual
+  // step and no L^-1. true: done, with status; false: the working set (consistent: the list,
+  // with its V and W current) is handed to the J form, at the start when the list is not
+  // independent and well conditioned, or where a step would add a normal whose part outside
+  // the active span is below kListedFreePart of its size (normal equations square the
+  // conditioning that J's orthogonal factor keeps).
+  bool run_listed(QpStatus& status);  // false at once without settings().listed_form
+  static constexpr double kListedFreePart = 1e-3;
+  [[nodiscard]] bool well_conditioned(double free_sq) const {
+    return free_sq >= kListedFreePart * kListedFreePart * d_.head(n_).squaredNorm();
+  }
+  // d_ = L^-1 n_p given: v_ = W^-1 V'd (the new row of W), r_ = (V'V)^-1 V'd (the dual
+  // direction), step_ = d - V r (the part outside the active span, reorthogonalised once);
+  // returns |step_|^2.
+  double project_on_listed();
+  // z and u for the listed set held as equalities: y = L^-1 g, (V'V) u = b + V'y,
+  // z = L^-T (V u - y).
+  void listed_primal_dual();
+  // Appends constraint k (d_, v_ and free_sq from project_on_listed) to the list, V and W.
+  void add_listed(int k, int side, double multiplier, bool equality, double free_sq);
+  // Removes entry l from the list, V and W (W's rows restored by Givens rotations of columns).
+  void drop_listed_normal(int l);
 
   void factor_given();
 
@@ -433,6 +466,7 @@ class DenseQp {
   bool factored_ = false;        // J and R are those of the listed working set
   bool listed_ready_ = false;    // V and chol(V'V) of the listed set are in J_ and R_
   bool listed_independent_ = false;  // ... and the listed normals passed the independence test
+  bool listed_well_conditioned_ = false;  // ... and each pivot is at least kListedFreePart of its column
 
   // model
   // Storage has the capacity's size; the active problem is its leading part (Hm(), Ctm(), ...).
@@ -450,7 +484,7 @@ class DenseQp {
   Eigen::MatrixXd J0_;  // L^-T (U^-T)
   Eigen::MatrixXd J_;   // L^-T Q; its first q columns span the active normals
   Eigen::MatrixXd R_;   // J1' N = R, upper triangular q x q
-  Eigen::VectorXd z_, u_, d_, r_, w_, v_, step_, hz_, cz_;
+  Eigen::VectorXd z_, u_, d_, r_, w_, v_, e_, step_, hz_, cz_;
   Eigen::VectorXi act_idx_, act_side_, act_eq_;  // working set, in factorisation order
   Eigen::VectorXi tmp_idx_, tmp_side_;
   Eigen::VectorXi state_;  // per constraint: side if in the working set, else 0
