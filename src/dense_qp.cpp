@@ -421,11 +421,13 @@ void DenseQp::drop_listed(int l) {
 }
 
 bool DenseQp::solved_without_factor() {
+  listed_pd_fresh_ = false;
   for (int k = 0; k < n_ + m_; ++k)
     if (state_[k] == 0 && is_equality(k)) return false;  // step 2 of run() would add it
   if (!listed_ready_) prepare_listed_normals();
   if (!listed_independent_) return false;
   listed_primal_dual();  // the same arithmetic as the listed form's: a repeated solve is bitwise
+  listed_pd_fresh_ = true;  // run_listed() starts from these z, u (clamping changes neither test)
   for (int j = 0; j < q_; ++j)
     if (act_eq_[j] == 0 && u_[j] < -settings_.dual_tolerance) return false;
   clamp_multipliers();
@@ -577,6 +579,8 @@ bool DenseQp::run_listed(QpStatus& status) {
   if (!listed_ready_) prepare_listed_normals();
   if (!listed_independent_ || !listed_well_conditioned_) return false;
   // 2. Equalities join (as in run()).
+  bool fresh_pd = listed_pd_fresh_;  // z, u of the list as it is, from solved_without_factor()
+  listed_pd_fresh_ = false;
   for (int k = 0; k < n_ + m_; ++k) {
     if (state_[k] != 0 || !is_equality(k)) continue;
     listed_normal(k, -1, d_.head(n_));
@@ -584,11 +588,13 @@ bool DenseQp::run_listed(QpStatus& status) {
     if (!independent(free_sq)) continue;
     if (!well_conditioned(free_sq)) return false;
     add_listed(k, -1, 0.0, true, free_sq);
+    fresh_pd = false;
     ++changes;
   }
   // 3. The set as equalities; the most negative inequality multiplier leaves while one is.
   for (;;) {
-    listed_primal_dual();
+    if (!fresh_pd) listed_primal_dual();
+    fresh_pd = false;
     int worst = -1;
     double lowest = -settings_.dual_tolerance;
     for (int j = 0; j < q_; ++j) {

@@ -467,6 +467,7 @@ class DenseQp {
   bool listed_ready_ = false;    // V and chol(V'V) of the listed set are in J_ and R_
   bool listed_independent_ = false;  // ... and the listed normals passed the independence test
   bool listed_well_conditioned_ = false;  // ... and each pivot is at least kListedFreePart of its column
+  bool listed_pd_fresh_ = false;  // z_, u_ are the listed set's, from the solve's solved_without_factor()
 
   // model
   // Storage has the capacity's size; the active problem is its leading part (Hm(), Ctm(), ...).
