@@ -1157,21 +1157,29 @@ TEST_F(DenseQpTest, FactoredHessianSolvesTheSameQpsAsTheMatrix) {
     for (WarmStart mode : {WarmStart::cold, WarmStart::previous, WarmStart::given}) {
       DenseQpSettings st;
       st.warm_start = mode;
-      DenseQp dense(n, m, st), factored(n, m, st);
+      DenseQpSettings so = st;  // the factor's orthogonal form alone, against its listed form
+      so.listed_form = false;
+      DenseQp dense(n, m, st), factored(n, m, st), orth(n, m, so);
       Rng rng(900 + seed);
       for (int step = 0; step < 4; ++step) {  // a drifting g: the warm starts have work to do
         const std::string what = fmt::format("seed {} mode {} step {}", seed, to_string(mode), step);
         if (mode == WarmStart::given && step == 1) {
           ASSERT_EQ(dense.set_warm_start(dense.results().active_set), QpStatus::solved);
           ASSERT_EQ(factored.set_warm_start(dense.results().active_set), QpStatus::solved);
+          ASSERT_EQ(orth.set_warm_start(dense.results().active_set), QpStatus::solved);
         }
         ASSERT_EQ(dense.set_matrices(p.H, p.C), QpStatus::solved) << what;
         ASSERT_EQ(factored.set_factored_hessian(with_lower_garbage(U), p.C), QpStatus::solved) << what;
+        ASSERT_EQ(orth.set_factored_hessian(with_lower_garbage(U), p.C), QpStatus::solved) << what;
         const QpStatus expected = solve(dense, p);
         ASSERT_EQ(solve(factored, p), expected) << what;
+        ASSERT_EQ(solve(orth, p), expected) << what;
         const DenseQpResults& a = dense.results();
         const DenseQpResults& b = factored.results();
         if (expected != QpStatus::solved) continue;
+        EXPECT_LE((orth.results().z - b.z).lpNorm<Eigen::Infinity>(), 1e-8 * std::max(1.0, b.z.lpNorm<Eigen::Infinity>()))
+            << what;
+        EXPECT_TRUE(orth.results().active_set == b.active_set) << what;
         expect_kkt(p, b, what);
         const double zs = std::max(1.0, a.z.lpNorm<Eigen::Infinity>());
         EXPECT_LE((a.z - b.z).lpNorm<Eigen::Infinity>(), 1e-8 * zs) << what;
