@@ -902,6 +902,55 @@ TEST(Condenser, ReuseWithFewerRowsEqualsAFreshCondenser) {
   EXPECT_EQ(fresh.g0, c.structured.g0);
 }
 
+// recondense_quadratic() after new node models on the same linearisation (RtiSolver's
+// Gauss-Newton fallback) gives bitwise what a full condensation of those models gives.
+TEST(Condenser, RecondensingNewNodeModelsEqualsAFullCondensation) {
+  std::mt19937 rng(31);
+  const int N = 7;
+  for (const bool factor : {false, true}) {
+    for (const bool x0_part : {true, false}) {
+      CondenserCase<9, 4, 3> c(N);
+      c.fill(rng, N, true, true);
+      auto& again = c.structured;
+      auto& full = c.dense;  // re-used: structured like `again`
+      full.exploit_structure = true;
+      for (auto* cd : {&again, &full}) {
+        cd->form_hessian = !factor;
+        cd->form_factor = factor;
+        cd->form_initial_state_part = x0_part;
+      }
+      again.condense(c.u);
+      const Eigen::VectorXd g0_first = again.g0;
+      // New node models: another positive definite Hessian and gradient per node.
+      CondenserCase<9, 4, 3> other(N);
+      other.fill(rng, N, true, true);
+      again.quad = other.structured.quad;
+      full.quad = other.structured.quad;
+      again.recondense_quadratic();
+      full.condense(c.u);
+      const std::string what = fmt::format("factor {} x0 part {}", factor, x0_part);
+      if (factor) {
+        EXPECT_TRUE(again.U == full.U) << what;
+        EXPECT_TRUE(again.ghat0 == full.ghat0) << what;
+        if (x0_part) {
+          EXPECT_TRUE(again.Fhat == full.Fhat) << what;
+        }
+      } else {
+        EXPECT_TRUE(again.H == full.H) << what;
+        if (x0_part) {
+          EXPECT_TRUE(again.F == full.F) << what;
+        }
+      }
+      EXPECT_TRUE(again.g0 == full.g0) << what;
+      ASSERT_EQ(again.rows_used(), full.rows_used()) << what;
+      EXPECT_TRUE(again.C == full.C) << what;
+      EXPECT_TRUE(again.E == full.E) << what;
+      EXPECT_TRUE(again.cl0 == full.cl0 && again.cu0 == full.cu0) << what;
+      EXPECT_FALSE(again.g0 == g0_first) << what;  // the models did change
+    }
+  }
+}
+
 TEST(Condenser, DoesNotAllocate) {
   std::mt19937 rng(8);
   CondenserCase<9, 4, 3> c(10);

@@ -171,9 +171,26 @@ class Condenser {
   /// matrices are sized (fit_storage(), or the first call).
   template <class InputSeq>
   void condense(const InputSeq& u) {
-    const int N = N_;
     if ((form_hessian && H.rows() != n_) || (form_factor && U.rows() != n_)) size_formed();
-    // Forward: Phi_k, abar_k (defect propagation) and the sensitivity blocks G_kj.
+    forward();
+    quadratic_part();
+    row_part(u);
+  }
+
+  /// condense() again after only `quad` has changed since the last one (the same A, B, d,
+  /// rows, slacks, du_max, inputs and flags): re-forms what depends on the node models (H and/or
+  /// U, F or Fhat, g0, ghat0) and keeps the sensitivities, C, E, cl0 and cu0, which do not.
+  /// Bitwise what condense() gives. For a second Hessian model on the same linearisation
+  /// (RtiSolver's Gauss-Newton fallback after an exact Hessian that is not convex).
+  void recondense_quadratic() {
+    if ((form_hessian && H.rows() != n_) || (form_factor && U.rows() != n_)) size_formed();
+    quadratic_part();
+  }
+
+ private:
+  // condense(), part 1: Phi_k, abar_k (defect propagation) and the sensitivity blocks G_kj.
+  void forward() {
+    const int N = N_;
     x0_formed_ = form_initial_state_part;
     for (int k = 0; k < N; ++k) kin_[k] = exploit_structure && is_kinematic(A[k]);
     Phi_[0].setIdentity();
@@ -189,6 +206,11 @@ class Condenser {
       Gt(k + 1, k) = B[k].transpose();
       for (int j = 0; j < k; ++j) times_at(Gt(k, j), A[k], kin_[k], Gt(k + 1, j));
     }
+  }
+
+  // condense(), part 2: what depends on the node models, from the sensitivities of part 1.
+  void quadratic_part() {
+    const int N = N_;
     // Cost-to-go recursion: M_k, the diagonal blocks, then H_kj = M_k G_kj below them. Only H
     // and F need it; the factor has its own recursion (factor_hessian), and Fhat gives F.
     f_formed_ = form_hessian && x0_formed_;
@@ -293,6 +315,12 @@ class Condenser {
       else
         ghat0.setConstant(std::numeric_limits<double>::quiet_NaN());
     }
+  }
+
+  // condense(), part 3: the path and rate rows (the slacks' columns from part 2).
+  template <class InputSeq>
+  void row_part(const InputSeq& u) {
+    const int N = N_;
     // Path rows: lower - g - J abar_k <= J G_k U (+- s) <= upper - g - J abar_k, E = J Phi_k.
     // Every row written below is written in full; rows [m_used_, dirty_rows_) of the last
     // call are cleared at the end, those beyond are clear already (no full-matrix clearing).
@@ -355,6 +383,7 @@ class Condenser {
     dirty_rows_ = m_used_;
   }
 
+ public:
   /// g = g0 + F dx0 and the row bounds for this dx0 (into preallocated vectors).
   /// Without H (form_factor alone) g = g0 + U (Fhat dx0); NaN after a factor that failed.
   void feedback_vectors(const Vector<NX>& dx0, Eigen::VectorXd& g, Eigen::VectorXd& cl, Eigen::VectorXd& cu) {

@@ -293,16 +293,23 @@ class RtiSolver {
     const auto t1 = Clock::now();
     condense_once();
     if (matrix_status_ == QpStatus::not_convex && curvature_added_) {
+      // The same linearisation with the Gauss-Newton models: only what depends on them is
+      // condensed again (the sensitivities and the rows stay).
       for (int k = 0; k <= N_; ++k) cond_.quad[k] = gn_[k];
       curvature_added_ = false;
       ++sum_.gauss_newton_fallbacks;
-      condense_once();
+      cond_.recondense_quadratic();
+      load_qp();
     }
     tm.condense_us += us_since(t1);
   }
 
   void condense_once() {
     cond_.condense(u_);
+    load_qp();
+  }
+
+  void load_qp() {
     // The QP gets only the slacks and rows in use (the condenser compacts them to the front).
     const int na = cond_.num_active_variables(), mu = cond_.rows_used();
     matrix_status_ = qp_.set_dimensions(na, mu);
