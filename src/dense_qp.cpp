@@ -345,6 +345,10 @@ void DenseQp::add_active(int k, int side, double multiplier, bool equality) {
   }
   R_.col(q_).head(q_ + 1) = d_.head(q_ + 1);
   listed_ready_ = false;
+  append_entry(k, side, multiplier, equality);
+}
+
+void DenseQp::append_entry(int k, int side, double multiplier, bool equality) {
   act_idx_[q_] = k;
   act_side_[q_] = side;
   act_eq_[q_] = equality ? 1 : 0;
@@ -353,17 +357,21 @@ void DenseQp::add_active(int k, int side, double multiplier, bool equality) {
   ++q_;
 }
 
-void DenseQp::drop_active(int l) {
-  const int q = q_;
+void DenseQp::erase_entry(int l) {
   state_[act_idx_[l]] = 0;
-  listed_ready_ = false;
-  for (int j = l; j < q - 1; ++j) {
+  for (int j = l; j < q_ - 1; ++j) {
     act_idx_[j] = act_idx_[j + 1];
     act_side_[j] = act_side_[j + 1];
     act_eq_[j] = act_eq_[j + 1];
     u_[j] = u_[j + 1];
-    R_.col(j).head(j + 2) = R_.col(j + 1).head(j + 2);
   }
+}
+
+void DenseQp::drop_active(int l) {
+  const int q = q_;
+  listed_ready_ = false;
+  erase_entry(l);
+  for (int j = l; j < q - 1; ++j) R_.col(j).head(j + 2) = R_.col(j + 1).head(j + 2);
   double c = 1.0;
   double s = 0.0;
   double h = 0.0;
@@ -409,14 +417,8 @@ void DenseQp::ensure_factor() {
 }
 
 void DenseQp::drop_listed(int l) {
-  state_[act_idx_[l]] = 0;
+  erase_entry(l);
   listed_ready_ = false;
-  for (int j = l; j < q_ - 1; ++j) {
-    act_idx_[j] = act_idx_[j + 1];
-    act_side_[j] = act_side_[j + 1];
-    act_eq_[j] = act_eq_[j + 1];
-    u_[j] = u_[j + 1];
-  }
   --q_;
 }
 
@@ -533,24 +535,13 @@ void DenseQp::add_listed(int k, int side, double multiplier, bool equality, doub
   J_.col(q).head(n_) = d_.head(n_);
   R_.row(q).head(q) = v_.head(q).transpose();
   R_(q, q) = std::sqrt(free_sq);
-  act_idx_[q] = k;
-  act_side_[q] = side;
-  act_eq_[q] = equality ? 1 : 0;
-  u_[q] = multiplier;
-  state_[k] = side;
-  ++q_;
+  append_entry(k, side, multiplier, equality);
 }
 
 void DenseQp::drop_listed_normal(int l) {
   const int q = q_;
-  state_[act_idx_[l]] = 0;
-  for (int j = l; j < q - 1; ++j) {
-    act_idx_[j] = act_idx_[j + 1];
-    act_side_[j] = act_side_[j + 1];
-    act_eq_[j] = act_eq_[j + 1];
-    u_[j] = u_[j + 1];
-    J_.col(j).head(n_) = J_.col(j + 1).head(n_);
-  }
+  erase_entry(l);
+  for (int j = l; j < q - 1; ++j) J_.col(j).head(n_) = J_.col(j + 1).head(n_);
   // V'V loses row and column l: W (lower, W W' = V'V) loses row l, after which rows l.. have
   // one entry right of the diagonal; rotating columns (j, j+1) zeroes it and keeps W W'.
   for (int i = l; i < q - 1; ++i) R_.row(i).head(i + 2) = R_.row(i + 1).head(i + 2);
@@ -570,6 +561,33 @@ void DenseQp::drop_listed_normal(int l) {
     }
   }
   --q_;
+}
+
+int DenseQp::most_negative_multiplier() const {
+  int worst = -1;
+  double lowest = -settings_.dual_tolerance;
+  for (int j = 0; j < q_; ++j) {
+    if (act_eq_[j] == 0 && u_[j] < lowest) {
+      lowest = u_[j];
+      worst = j;
+    }
+  }
+  return worst;
+}
+
+int DenseQp::first_blocking(double& t1) const {
+  int block = -1;
+  t1 = std::numeric_limits<double>::infinity();
+  for (int j = 0; j < q_; ++j) {
+    if (act_eq_[j] == 0 && r_[j] > 0.0) {
+      const double t = std::max(u_[j], 0.0) / r_[j];
+      if (t < t1) {
+        t1 = t;
+        block = j;
+      }
+    }
+  }
+  return block;
 }
 
 bool DenseQp::run_listed(QpStatus& status) {
@@ -595,14 +613,7 @@ bool DenseQp::run_listed(QpStatus& status) {
   for (;;) {
     if (!fresh_pd) listed_primal_dual();
     fresh_pd = false;
-    int worst = -1;
-    double lowest = -settings_.dual_tolerance;
-    for (int j = 0; j < q_; ++j) {
-      if (act_eq_[j] == 0 && u_[j] < lowest) {
-        lowest = u_[j];
-        worst = j;
-      }
-    }
+    const int worst = most_negative_multiplier();
     if (worst < 0) break;
     drop_listed_normal(worst);
     ++changes;
@@ -610,7 +621,6 @@ bool DenseQp::run_listed(QpStatus& status) {
   }
   clamp_multipliers();
   // 4. Dual steps, as in run() with the directions from V and W.
-  const double inf = std::numeric_limits<double>::infinity();
   bool fresh = true;
   for (;;) {
     int p = -1;
@@ -636,17 +646,8 @@ bool DenseQp::run_listed(QpStatus& status) {
       listed_normal(p, side, d_.head(n_));
       const double free_sq = project_on_listed();
       const int q = q_;
-      int block = -1;
-      double t1 = inf;
-      for (int j = 0; j < q; ++j) {
-        if (act_eq_[j] == 0 && r_[j] > 0.0) {
-          const double t = std::max(u_[j], 0.0) / r_[j];
-          if (t < t1) {
-            t1 = t;
-            block = j;
-          }
-        }
-      }
+      double t1 = 0.0;
+      const int block = first_blocking(t1);
       if (!independent(free_sq)) {
         if (block < 0) {
           status = QpStatus::primal_infeasible;
@@ -777,14 +778,7 @@ QpStatus DenseQp::run() {
   //    negative, drop the worst. What remains is dual feasible: a valid start for the method.
   for (;;) {
     recompute_primal_dual();
-    int worst = -1;
-    double lowest = -settings_.dual_tolerance;
-    for (int j = 0; j < q_; ++j) {
-      if (act_eq_[j] == 0 && u_[j] < lowest) {
-        lowest = u_[j];
-        worst = j;
-      }
-    }
+    const int worst = most_negative_multiplier();
     if (worst < 0) break;
     drop_active(worst);
     ++changes;
@@ -793,7 +787,6 @@ QpStatus DenseQp::run() {
   clamp_multipliers();
 
   // 4. Dual steps: add the most violated constraint p, dropping blocking ones on the way.
-  const double inf = std::numeric_limits<double>::infinity();
   bool fresh = true;  // z, u recomputed from the factorisation since the last step
   for (;;) {
     int p = -1;
@@ -818,17 +811,8 @@ QpStatus DenseQp::run() {
         r_.head(q) = d_.head(q);  // dual direction r = R^-1 d1
         upper_triangular::solve_in_place(R_.topLeftCorner(q, q), r_.head(q));
       }
-      int block = -1;  // first inequality whose multiplier reaches zero along the step
-      double t1 = inf;
-      for (int j = 0; j < q; ++j) {
-        if (act_eq_[j] == 0 && r_[j] > 0.0) {
-          const double t = std::max(u_[j], 0.0) / r_[j];
-          if (t < t1) {
-            t1 = t;
-            block = j;
-          }
-        }
-      }
+      double t1 = 0.0;
+      const int block = first_blocking(t1);
       if (!independent(free_sq)) {
         // No primal direction: p is a combination of active normals. Only a dual step
         // remains; if nothing can block it, p can never be satisfied.

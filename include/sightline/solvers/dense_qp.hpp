@@ -368,6 +368,11 @@ class DenseQp {
   // (x, y) <- (c x + s y, c y - s x) on columns a and b of J.
   void rotate_j(int a, int b, double c, double s);
 
+  // The working set's list alone: entry q_ becomes constraint k (++q_); entry l is removed and
+  // the later ones move up (q_ unchanged: the caller updates its factors, then q_).
+  void append_entry(int k, int side, double multiplier, bool equality);
+  void erase_entry(int l);
+
   // Appends constraint k (d_ = J' n_k must be current and independent) to the working set.
   void add_active(int k, int side, double multiplier, bool equality);
 
@@ -449,6 +454,12 @@ class DenseQp {
 
   // ---- the dual active-set method ----
   QpStatus run();
+  // The working-set entry with the most negative inequality multiplier below -dual_tolerance
+  // (-1: none), which step 3 drops.
+  [[nodiscard]] int most_negative_multiplier() const;
+  // The first active inequality whose multiplier reaches zero along the dual direction r_, and
+  // that step length t1 (-1 and infinity: none).
+  int first_blocking(double& t1) const;
 
   void extract_results(QpStatus status);
 
