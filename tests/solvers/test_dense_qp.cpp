@@ -1177,8 +1177,8 @@ TEST_F(DenseQpTest, FactoredHessianSolvesTheSameQpsAsTheMatrix) {
         const DenseQpResults& a = dense.results();
         const DenseQpResults& b = factored.results();
         if (expected != QpStatus::solved) continue;
-        EXPECT_LE((orth.results().z - b.z).lpNorm<Eigen::Infinity>(), 1e-8 * std::max(1.0, b.z.lpNorm<Eigen::Infinity>()))
-            << what;
+        const double bs = std::max(1.0, b.z.lpNorm<Eigen::Infinity>());
+        EXPECT_LE((orth.results().z - b.z).lpNorm<Eigen::Infinity>(), 1e-8 * bs) << what;
         EXPECT_TRUE(orth.results().active_set == b.active_set) << what;
         expect_kkt(p, b, what);
         const double zs = std::max(1.0, a.z.lpNorm<Eigen::Infinity>());
