@@ -422,14 +422,14 @@ void DenseQp::drop_listed(int l) {
   --q_;
 }
 
-bool DenseQp::solved_without_factor() {
-  listed_pd_fresh_ = false;
+bool DenseQp::solved_without_factor(bool& pd_fresh) {
+  pd_fresh = false;
   for (int k = 0; k < n_ + m_; ++k)
     if (state_[k] == 0 && is_equality(k)) return false;  // step 2 of run() would add it
   if (!listed_ready_) prepare_listed_normals();
   if (!listed_independent_) return false;
   listed_primal_dual();  // the same arithmetic as the listed form's: a repeated solve is bitwise
-  listed_pd_fresh_ = true;  // run_listed() starts from these z, u (clamping changes neither test)
+  pd_fresh = true;  // run_listed() may start from these z, u (clamping changes neither test)
   for (int j = 0; j < q_; ++j)
     if (act_eq_[j] == 0 && u_[j] < -settings_.dual_tolerance) return false;
   clamp_multipliers();
@@ -590,15 +590,14 @@ int DenseQp::first_blocking(double& t1) const {
   return block;
 }
 
-bool DenseQp::run_listed(QpStatus& status) {
+bool DenseQp::run_listed(QpStatus& status, bool pd_fresh) {
   int& iterations = results_.iterations;
   int& changes = results_.active_set_changes;
   if (!settings_.listed_form) return false;
   if (!listed_ready_) prepare_listed_normals();
   if (!listed_independent_ || !listed_well_conditioned_) return false;
   // 2. Equalities join (as in run()).
-  bool fresh_pd = listed_pd_fresh_;  // z, u of the list as it is, from solved_without_factor()
-  listed_pd_fresh_ = false;
+  bool fresh_pd = pd_fresh;  // z, u of the list as it is, from solved_without_factor()
   for (int k = 0; k < n_ + m_; ++k) {
     if (state_[k] != 0 || !is_equality(k)) continue;
     listed_normal(k, -1, d_.head(n_));
@@ -759,9 +758,10 @@ QpStatus DenseQp::run() {
     }
   }
   if (!factored_) {
-    if (solved_without_factor()) return QpStatus::solved;
+    bool pd_fresh = false;
+    if (solved_without_factor(pd_fresh)) return QpStatus::solved;
     QpStatus status = QpStatus::solved;
-    if (run_listed(status)) return status;
+    if (run_listed(status, pd_fresh)) return status;
   }
   results_.orthogonal_form = true;
   ensure_factor();

@@ -399,10 +399,11 @@ class DenseQp {
   // the QP in it, independent) held as equalities, through the Cholesky factor alone,
   //   V = L^-1 N, y = L^-1 g, (V'V) u = b + V'y, z = L^-T (V u - y),
   // is already optimal: no multiplier clearly negative, no constraint violated. false leaves the
-  // decision to the full method (which needs J). Costs O(n^2 q) instead of O(n^3), of which
+  // decision to the dual steps (run_listed(), or the J form). Costs O(n^2 q) instead of O(n^3), of which
   // V and the Cholesky factor of V'V do not depend on g: prepare_listed_normals() builds them
   // in set_matrices(), and they stay valid until the list, L or J's storage changes.
-  bool solved_without_factor();
+  // pd_fresh: whether it left z_, u_ computed for the list as it stands (for run_listed()).
+  bool solved_without_factor(bool& pd_fresh);
 
   // V = L^-1 N for the listed (not factorised) working set, in J's storage (J is not current),
   // and the Cholesky factor of W = V'V in R's (lower). The pivot is the part of v_j outside
@@ -419,7 +420,8 @@ class DenseQp {
   // independent and well conditioned, or where a step would add a normal whose part outside
   // the active span is below kListedFreePart of its size (normal equations square the
   // conditioning that J's orthogonal factor keeps).
-  bool run_listed(QpStatus& status);  // false at once without settings().listed_form
+  // pd_fresh: z_, u_ are already the list's (solved_without_factor() just computed them).
+  bool run_listed(QpStatus& status, bool pd_fresh);  // false at once without settings().listed_form
   static constexpr double kListedFreePart = 1e-3;
   [[nodiscard]] bool well_conditioned(double free_sq) const {
     return free_sq >= kListedFreePart * kListedFreePart * d_.head(n_).squaredNorm();
@@ -478,7 +480,6 @@ class DenseQp {
   bool listed_ready_ = false;    // V and chol(V'V) of the listed set are in J_ and R_
   bool listed_independent_ = false;  // ... and the listed normals passed the independence test
   bool listed_well_conditioned_ = false;  // ... and each pivot is at least kListedFreePart of its column
-  bool listed_pd_fresh_ = false;  // z_, u_ are the listed set's, from the solve's solved_without_factor()
 
   // model
   // Storage has the capacity's size; the active problem is its leading part (Hm(), Ctm(), ...).
