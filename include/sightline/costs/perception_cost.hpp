@@ -12,6 +12,7 @@
 #include <Eigen/Geometry>  // cross()
 
 #include "sightline/core/camera.hpp"
+#include "sightline/core/trig.hpp"
 #include "sightline/costs/cost_term.hpp"
 #include "sightline/models/quadrotor_model.hpp"
 
@@ -31,9 +32,9 @@ struct TargetProjection {
 inline TargetProjection project_target(const CameraParams& cam, const QuadrotorModel::State& x, const Vector3& target,
                                        double extension_angle, Matrix<2, 9>* J = nullptr) {
   using M = QuadrotorModel;
-  const double cr = std::cos(x[M::kRoll]), sr = std::sin(x[M::kRoll]);
-  const double cp = std::cos(x[M::kPitch]), sp = std::sin(x[M::kPitch]);
-  const double cy = std::cos(x[M::kYaw]), sy = std::sin(x[M::kYaw]);
+  const auto [sr, cr] = sin_cos(x[M::kRoll]);
+  const auto [sp, cp] = sin_cos(x[M::kPitch]);
+  const auto [sy, cy] = sin_cos(x[M::kYaw]);
   Matrix3 R;  // R_WB = Rz(psi) Ry(theta) Rx(phi)
   R << cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr,  //
       sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr,   //
@@ -103,9 +104,9 @@ template <class Hessian, class RhoOf>
 bool add_projection_curvature(const CameraParams& cam, const QuadrotorModel::State& x, const Vector3& target,
                               double extension_angle, RhoOf&& rho_of, Hessian& H) {
   using M = QuadrotorModel;
-  const double cr = std::cos(x[M::kRoll]), sr = std::sin(x[M::kRoll]);
-  const double cp = std::cos(x[M::kPitch]), sp = std::sin(x[M::kPitch]);
-  const double cy = std::cos(x[M::kYaw]), sy = std::sin(x[M::kYaw]);
+  const auto [sr, cr] = sin_cos(x[M::kRoll]);
+  const auto [sp, cp] = sin_cos(x[M::kPitch]);
+  const auto [sy, cy] = sin_cos(x[M::kYaw]);
   Matrix3 Rx, Ry, Rz;
   Rx << 1, 0, 0, 0, cr, -sr, 0, sr, cr;
   Ry << cp, 0, sp, 0, 1, 0, -sp, 0, cp;

@@ -6,6 +6,7 @@
 #include <cmath>
 
 #include "sightline/core/error.hpp"
+#include "sightline/core/trig.hpp"
 #include "sightline/core/types.hpp"
 
 namespace sightline {
@@ -190,9 +191,10 @@ class QuadrotorModel {
 
  private:
   struct Trig {
-    explicit Trig(const State& x)
-        : cr(std::cos(x[kRoll])), sr(std::sin(x[kRoll])), cp(std::cos(x[kPitch])), sp(std::sin(x[kPitch])),
-          cy(std::cos(x[kYaw])), sy(std::sin(x[kYaw])) {}
+    explicit Trig(const State& x) : Trig(x, sin_cos(x[kYaw])) {}
+    Trig(const State& x, SinCos yaw) : Trig(sin_cos(x[kRoll]), sin_cos(x[kPitch]), yaw) {}
+    Trig(SinCos roll, SinCos pitch, SinCos yaw)
+        : cr(roll.cos), sr(roll.sin), cp(pitch.cos), sp(pitch.sin), cy(yaw.cos), sy(yaw.sin) {}
     double cr, sr, cp, sp, cy, sy;
   };
 
@@ -221,9 +223,13 @@ class QuadrotorModel {
     // Sums start at zero and add w_0 = 1 times the first stage: exactly that stage, as in Rk4.
     State k = State::Zero(), y = x, sum = State::Zero();
     Matrix<3, 7> Kv = Matrix<3, 7>::Zero();  // every entry is set per stage (zeroed for -O1's warnings)
+    SinCos yaw{};
     for (int j = 0; j < 4; ++j) {
       if (j > 0) y = x + c[j] * k;
-      const Trig s(y);
+      // The yaw rate is the input in every stage, so the two midpoint stages' yaw is the same
+      // double, x_psi + (h/2) u_psi: its trigonometry is computed once.
+      if (j != 2) yaw = sin_cos(y[kYaw]);
+      const Trig s(y, yaw);
       const Vector3 z = thrust_direction(s);
       rates(y, u, z, k);  // k = f(y), as dynamics() computes it
       const Matrix<3, 3> tZa = thrust_direction_jacobian(s, z, t);
