@@ -951,6 +951,64 @@ TEST(Condenser, RecondensingNewNodeModelsEqualsAFullCondensation) {
   }
 }
 
+// multiplier_gradient() on a new linearisation, before condensing it: g0 + C' y of the QP that
+// condense() then forms, with y the multipliers of the last condense()'s rows (RtiSolver::solve's
+// convergence test). With and without rate rows and a slack out of use; a node that lost a
+// row with a multiplier gives +inf (the layout no longer fits y).
+TEST(Condenser, MultiplierGradientEqualsTheCondensedOne) {
+  std::mt19937 rng(41);
+  const int N = 7;
+  for (const bool rates : {true, false}) {
+    for (const bool all_slacks : {true, false}) {
+      CondenserCase<9, 4, 3> c(N), next(N);
+      c.fill(rng, N, true, true);
+      next.fill(rng, N, true, true);
+      auto& cd = c.structured;
+      cd.form_hessian = false;
+      cd.form_factor = true;
+      if (!rates) cd.du_max.setConstant(kInf);
+      if (!all_slacks) cd.slack_used[1] = false;
+      cd.condense(c.u);
+      std::uniform_real_distribution<double> ud(-1.0, 1.0);
+      Eigen::VectorXd y = Eigen::VectorXd::Zero(cd.num_rows());
+      for (int row = 0; row < cd.rows_used(); ++row)
+        if (row % 3 != 1) y[row] = ud(rng);  // some rows inactive
+      // The next linearisation: new sensitivities, defects, models and row Jacobians, the
+      // same layout.
+      cd.A = next.structured.A;
+      cd.B = next.structured.B;
+      cd.d = next.structured.d;
+      cd.quad = next.structured.quad;
+      for (int k = 1; k <= N; ++k) {
+        cd.rows[k].J = next.structured.rows[k].J;
+        cd.rows[k].g = next.structured.rows[k].g;
+      }
+      Eigen::VectorXd adjoint(cd.num_variables());
+      cd.multiplier_gradient(y, adjoint);
+      cd.condense(c.u);
+      const int na = cd.num_active_variables();
+      const Eigen::VectorXd condensed =
+          cd.g0.head(na) + cd.C.topLeftCorner(cd.rows_used(), na).transpose() * y.head(cd.rows_used());
+      const std::string what = fmt::format("rates {} all slacks {}", rates, all_slacks);
+      ASSERT_EQ(na, all_slacks ? 4 * N + 3 : 4 * N + 2) << what;
+      const double scale = condensed.cwiseAbs().maxCoeff();
+      EXPECT_LE((adjoint.head(na) - condensed).cwiseAbs().maxCoeff(), 1e-12 * scale) << what;
+      EXPECT_GT(scale, 1.0) << what;
+      // The rows' share is in: without y the result is g0 alone.
+      EXPECT_GT((condensed - cd.g0.head(na)).cwiseAbs().maxCoeff(), 1e-3 * scale) << what;
+      // Allocation-free.
+      sightline_test::AllocationCounter counter;
+      cd.multiplier_gradient(y, adjoint);
+      counter.stop();
+      EXPECT_EQ(counter.all(), 0) << what;
+      // A node with fewer rows than the multipliers': +inf, not a sum over the wrong rows.
+      cd.rows[N].count = 0;
+      cd.multiplier_gradient(y, adjoint);
+      EXPECT_TRUE((adjoint.head(na).array() == kInf).all()) << what;
+    }
+  }
+}
+
 TEST(Condenser, DoesNotAllocate) {
   std::mt19937 rng(8);
   CondenserCase<9, 4, 3> c(10);

@@ -73,6 +73,8 @@ class Condenser {
     abar_.resize(N + 1);
     G_.resize(static_cast<std::size_t>(N) * N);
     lam_.resize(N + 1);
+    adj_abar_.resize(N + 1);
+    adj_y_.resize(N + 1);
     M_.resize(N);
     kin_.assign(N, 0);
     phi_kin_.assign(N + 1, 0);
@@ -444,6 +446,64 @@ class Condenser {
     }
   }
 
+  /// out = g0 + C' y on the leading num_active_variables() entries, for the QP that condense()
+  /// would form now from the inputs (A, B, d, quad, rows, slacks), without forming it: y are
+  /// multipliers of the rows of the last condense(), whose layout the rows must still have
+  /// (the same row count per node; the same soft rows and slacks in use). O(N) instead of
+  /// condensing's O(N^2): the input entries by the adjoint recursion of the gradient with the
+  /// rows' J' y added node by node, nu_k = Q_k abar_k + q_k + J_k' y_k + A_k' nu_{k+1},
+  /// (g0 + C' y)_k = r_k + S_k abar_k + B_k' nu_{k+1}; the slack columns and the rate rows,
+  /// whose coefficients do not depend on the linearisation, from the last C. A row of y whose
+  /// node has fewer rows now makes out +inf. For a convergence test at a new linearisation
+  /// (RtiSolver::solve condenses only if it fails). Allocation-free; out sized by the caller
+  /// (at least num_active_variables()).
+  void multiplier_gradient(const Eigen::VectorXd& y, Eigen::VectorXd& out) {
+    const int N = N_, na = n_active_, ns = na - nU_;
+    auto res = out.head(na);
+    res.setZero();
+    for (auto& yk : adj_y_) yk.fill(0.0);
+    for (int row = 0; row < m_used_; ++row) {
+      const double yr = y[row];
+      if (yr == 0.0) continue;
+      if (const int k = row_node_[row]; k < 0) {
+        res.noalias() += yr * C.row(row).head(na).transpose();  // a rate row
+      } else if (const int r = row_index_[row]; r < rows[k].count) {
+        adj_y_[k][r] += yr;  // both copies of a soft two-sided row
+        if (ns > 0) res.tail(ns).noalias() += yr * C.row(row).segment(nU_, ns).transpose();
+      } else {
+        res.setConstant(kInf);
+        return;
+      }
+    }
+    for (int s = 0; s < NS; ++s)
+      if (slack_col_[s] >= 0) res[nU_ + slack_col_[s]] += slack_l1[s];
+    adj_abar_[0].setZero();
+    for (int k = 0; k < N; ++k) {
+      adj_abar_[k + 1].noalias() = A[k].lazyProduct(adj_abar_[k]);
+      adj_abar_[k + 1] += d[k];
+    }
+    const auto add_rows = [&](int k, Vector<NX>& nu) {
+      const Rows& R = rows[k];
+      for (int r = 0; r < R.count; ++r)
+        if (adj_y_[k][r] != 0.0) nu.noalias() += adj_y_[k][r] * R.J.row(r).transpose();
+    };
+    Vector<NX> nu = quad[N].q;
+    nu.noalias() += quad[N].Q.lazyProduct(adj_abar_[N]);
+    add_rows(N, nu);
+    for (int k = N - 1; k >= 0; --k) {
+      auto gk = res.template segment<NU>(NU * k);
+      gk += quad[k].r;
+      gk.noalias() += quad[k].S.lazyProduct(adj_abar_[k]);
+      gk.noalias() += B[k].transpose().lazyProduct(nu);
+      if (k == 0) break;
+      Vector<NX> next = quad[k].q;
+      next.noalias() += quad[k].Q.lazyProduct(adj_abar_[k]);
+      next.noalias() += A[k].transpose().lazyProduct(nu);
+      add_rows(k, next);
+      nu = next;
+    }
+  }
+
   /// Node and row of a dense row (node -1 for rate rows).
   [[nodiscard]] int row_node(int row) const { return row_node_[row]; }
   [[nodiscard]] int row_index(int row) const { return row_index_[row]; }
@@ -704,6 +764,9 @@ class Condenser {
   Matrix<NU, NX> Bt_, BtP_, Yphi_;
   std::vector<char> kin_, phi_kin_;  // A_k, Phi_k have the double-integrator form
   Eigen::VectorXi row_node_, row_index_;
+  // multiplier_gradient(): abar_k of the current inputs, and y gathered by node and path row.
+  std::vector<Vector<NX>> adj_abar_;
+  std::vector<std::array<double, Rows::capacity>> adj_y_;
 };
 
 }  // namespace sightline

@@ -533,7 +533,7 @@ class RtiSolver {
   double stationarity() {
     const DenseQpResults& r = qp_.results();
     if (r.y_row.size() != cond_.C.rows()) return kInf;
-    const int nU = cond_.num_inputs(), na = cond_.num_active_variables(), mu = cond_.rows_used();
+    const int na = cond_.num_active_variables(), mu = cond_.rows_used();
     auto res = resid_.head(na);
     res = cond_.g0.head(na);
     // C' y over the rows with a multiplier (the active ones, a few of the 30 to 40): C is
@@ -541,6 +541,24 @@ class RtiSolver {
     // step for mostly zero y).
     for (int row = 0; row < mu; ++row)
       if (const double y = r.y_row[row]; y != 0.0) res.noalias() += y * cond_.C.row(row).head(na).transpose();
+    return stationarity_from_resid();
+  }
+
+  /// stationarity() at a linearisation not yet condensed (the inputs of cond_ are new, its
+  /// QP the last one's): g0 + C' y by the condenser's adjoint recursion, O(N) instead of a
+  /// condensation. The same value to rounding (Condenser.MultiplierGradientEqualsTheCondensedOne).
+  double stationarity_before_condensing() {
+    const DenseQpResults& r = qp_.results();
+    if (r.y_row.size() != cond_.C.rows()) return kInf;
+    cond_.multiplier_gradient(r.y_row, resid_);
+    return stationarity_from_resid();
+  }
+
+  /// The rest of stationarity() once resid_ holds g0 + C' y: the bound multipliers and the
+  /// slacks' quadratic term.
+  double stationarity_from_resid() {
+    const int nU = cond_.num_inputs(), na = cond_.num_active_variables();
+    auto res = resid_.head(na);
     res.head(nU) += yb_.head(nU);
     double out = 0.0;
     for (int s = 0; s < ns; ++s) {
@@ -557,8 +575,9 @@ class RtiSolver {
     double objective = 0.0, stationarity = 0.0, defect = 0.0, constraint_violation = 0.0;
   };
 
-  /// KKT figures at the current linearisation, from the condenser's data (no re-evaluation).
-  void kkt_at_linearization(Kkt& out) {
+  /// KKT figures at the current linearisation, from the condenser's data (no re-evaluation);
+  /// `condensed`: the linearisation's QP is condensed (else stationarity_before_condensing()).
+  void kkt_at_linearization(Kkt& out, bool condensed = true) {
     out.defect = 0.0;
     for (int k = 0; k < N_; ++k) out.defect = std::max(out.defect, cond_.d[k].cwiseAbs().maxCoeff());
     out.objective = ocp_.slack_cost(sl_);
@@ -572,13 +591,14 @@ class RtiSolver {
             std::max({out.constraint_violation, R.lower[r] - sv - R.g[r], R.g[r] - R.upper[r] - sv});
       }
     }
-    out.stationarity = stationarity();
+    out.stationarity = condensed ? stationarity() : stationarity_before_condensing();
   }
 
-  /// Final KKT figures of solve(), at the last linearisation (the returned trajectory).
+  /// Final KKT figures of solve(), at the last linearisation (the returned trajectory), which
+  /// solve() leaves uncondensed.
   void finish_solve() {
     Kkt k;
-    kkt_at_linearization(k);
+    kkt_at_linearization(k, false);
     sum_.objective = objective_at_linearization();  // summed as objective() is: the same double
     sum_.stationarity = k.stationarity;
     sum_.defect = k.defect;
@@ -892,17 +912,24 @@ auto RtiSolver<OcpT>::solve(const State& x0) -> const Summary& {
   cond_.form_initial_state_part = false;
   for (int it = 0;; ++it) {
     if (!linearized) linearize(sum_.timing);
-    condense(sum_.timing);
-    // Converged when the new point is feasible and stationary with the last multipliers.
-    if (have_multipliers && infeasibility_at_linearization() <= s_.tolerance && stationarity() <= s_.tolerance) {
-      sum_.status = SolverStatus::solved;
-      break;
+    // Converged when the new point is feasible and stationary with the last multipliers. The
+    // test needs no condensation (stationarity_before_condensing), so the last linearisation,
+    // and one that max_iterations or the time budget ends at, is never condensed.
+    if (have_multipliers && infeasibility_at_linearization() <= s_.tolerance) {
+      const auto tc = Clock::now();
+      const double stat = stationarity_before_condensing();
+      sum_.timing.condense_us += us_since(tc);
+      if (stat <= s_.tolerance) {
+        sum_.status = SolverStatus::solved;
+        break;
+      }
     }
     if (it == s_.max_iterations) break;
     if (s_.time_budget_us > 0.0 && us_since(t0) > s_.time_budget_us) {
       sum_.status = SolverStatus::time_budget;
       break;
     }
+    condense(sum_.timing);
     const auto tq = Clock::now();
     const QpStatus qs = solve_qp(zero);
     sum_.timing.qp_us += us_since(tq);
