@@ -269,8 +269,8 @@ TEST(PerceptionCost, JacobiansMatchFiniteDifferencesEverywhere) {
     // Near the C^1 seam the second derivative jumps; central differences straddling it err by
     // O(h * jump), so the tolerance there is 1e-4. Straight behind, the direction of s is
     // undefined (a critical point of any smooth bearing cost): skip within 1e-3 rad of it.
-    if (std::numbers::pi - pr.bearing < 1e-3) continue;
-    const double tol = std::abs(pr.bearing - a0) < 1e-3 ? 1e-4 : kTol;
+    if (std::numbers::pi - pr.bearing() < 1e-3) continue;
+    const double tol = std::abs(pr.bearing() - a0) < 1e-3 ? 1e-4 : kTol;
     expect_jacobians_ok(sc.term, c, sc.env, x, s.input(), tol);
   }
   // The hard places, explicitly: image border, camera plane, just behind it.
