@@ -105,7 +105,8 @@ inline TargetProjection project_target(const CameraParams& cam, const QuadrotorM
 ///   d^2 = Jb' (R_BC phi'' R_BC') Jb + d^2 (beta' b),  beta = R_BC phi',
 /// and beta' b = beta' R' (t - p) is differentiated through R = Rz(psi) Ry(theta) Rx(phi).
 /// phi'' = u e_z' + e_z u' has rank two, so the first part is m n' + n m' with m = Jb' R_BC u
-/// and n = Jb' R_BC e_z; the second part's terms t' (d^2 R) beta are taken in the body frame.
+/// and n = Jb' R_BC e_z; the second part's terms (t - p)' (d^2 R) beta are dot products in the
+/// body frame.
 /// rho_of(s) gives rho from the pinhole image coordinates s at x, for a weight that depends on
 /// them (a cost's residual, PerceptionCost::add_cost_curvature); the overload below takes a
 /// fixed rho (the field-of-view rows' multipliers).
@@ -114,9 +115,10 @@ template <class Hessian, class RhoOf>
 bool add_projection_curvature(const CameraParams& cam, const QuadrotorModel::State& x, const Vector3& target,
                               double extension_angle, RhoOf&& rho_of, Hessian& H) {
   using M = QuadrotorModel;
-  const auto [sr, cr] = sin_cos(x[M::kRoll]);
-  const auto [sp, cp] = sin_cos(x[M::kPitch]);
-  const auto [sy, cy] = sin_cos(x[M::kYaw]);
+  // Named doubles, not structured bindings: a lambda below captures them, which Clang 14 (the
+  // fuzzers' compiler) does not support.
+  const SinCos roll = sin_cos(x[M::kRoll]), pitch = sin_cos(x[M::kPitch]), yaw = sin_cos(x[M::kYaw]);
+  const double sr = roll.sin, cr = roll.cos, sp = pitch.sin, cp = pitch.cos, sy = yaw.sin, cy = yaw.cos;
   Matrix3 R;  // R_WB = Rz(psi) Ry(theta) Rx(phi), as in project_target
   R << cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr,  //
       sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr,   //
@@ -136,14 +138,14 @@ bool add_projection_curvature(const CameraParams& cam, const QuadrotorModel::Sta
   const Vector3 beta = cam.R_BC * grad;  // d phi / db
   // Jb' w for Jb = db/d(p, phi, theta, psi) = [-R', b x e_x, b x Rx' e_y, b x R' e_z]:
   // (-R w, e_x . (w x b), Rx' e_y . (w x b), R' e_z . (w x b)).
-  const Vector3 ay_pitch(0.0, cr, -sr), az_yaw = R.row(2).transpose();
+  const Vector3 pitch_axis(0.0, cr, -sr), yaw_axis = R.row(2).transpose();
   const auto jb_transposed = [&](const Vector3& w) {
     Vector<6> out;
     out.head<3>().noalias() = -(R * w);
     const Vector3 wb = w.cross(b);
     out[3] = wb.x();
-    out[4] = ay_pitch.dot(wb);
-    out[5] = az_yaw.dot(wb);
+    out[4] = pitch_axis.dot(wb);
+    out[5] = yaw_axis.dot(wb);
     return out;
   };
   const Vector<6> m = jb_transposed(cam.R_BC * u), n = jb_transposed(cam.R_BC.col(2));
@@ -160,19 +162,19 @@ bool add_projection_curvature(const CameraParams& cam, const QuadrotorModel::Sta
   const auto ex_cross = [](const Vector3& v) { return Vector3(0.0, -v.z(), v.y()); };
   const auto ey_cross = [](const Vector3& v) { return Vector3(v.z(), 0.0, -v.x()); };
   const auto ez_cross = [](const Vector3& v) { return Vector3(-v.y(), v.x(), 0.0); };
-  const Vector3 ex_b = ex_cross(beta);            // [e_x]x beta
-  const Vector3 ey_bx = ey_cross(rot_x(beta));    // [e_y]x Rx beta
-  const Vector3 dR_r = R * ex_b;                  // dR/dphi beta
-  const Vector3 dR_p = Rzy * ey_bx;               // dR/dtheta beta
-  const Vector3 dR_y = ez_cross(R * beta);        // dR/dpsi beta
+  const Vector3 ex_b = ex_cross(beta);          // [e_x]x beta
+  const Vector3 ey_bx = ey_cross(rot_x(beta));  // [e_y]x Rx beta
+  const Vector3 dR_r = R * ex_b;                // dR/dphi beta
+  const Vector3 dR_p = Rzy * ey_bx;             // dR/dtheta beta
+  const Vector3 dR_y = ez_cross(R * beta);      // dR/dpsi beta
   Hv.block<3, 1>(0, 3) -= dR_r;
   Hv.block<3, 1>(0, 4) -= dR_p;
   Hv.block<3, 1>(0, 5) -= dR_y;
   Hv.block<1, 3>(3, 0) -= dR_r.transpose();
   Hv.block<1, 3>(4, 0) -= dR_p.transpose();
   Hv.block<1, 3>(5, 0) -= dR_y.transpose();
-  const Vector3 rx_b = rot_x(b);                // Rz Ry' d
-  const Vector3 dz(d.y(), -d.x(), 0.0);        // d x e_z
+  const Vector3 rx_b = rot_x(b);         // (Rz Ry)' d
+  const Vector3 dz(d.y(), -d.x(), 0.0);  // d x e_z
   const double rr = b.dot(ex_cross(ex_b));
   const double rp = rx_b.dot(ey_cross(rot_x(ex_b)));
   const double pp = rx_b.dot(ey_cross(ey_bx));
