@@ -597,7 +597,6 @@ bool DenseQp::run_listed(QpStatus& status, bool pd_fresh) {
   if (!listed_ready_) prepare_listed_normals();
   if (!listed_independent_ || !listed_well_conditioned_) return false;
   // 2. Equalities join (as in run()).
-  bool fresh_pd = pd_fresh;  // z, u of the list as it is, from solved_without_factor()
   for (int k = 0; k < n_ + m_; ++k) {
     if (state_[k] != 0 || !is_equality(k)) continue;
     listed_normal(k, -1, d_.head(n_));
@@ -605,13 +604,13 @@ bool DenseQp::run_listed(QpStatus& status, bool pd_fresh) {
     if (!independent(free_sq)) continue;
     if (!well_conditioned(free_sq)) return false;
     add_listed(k, -1, 0.0, true, free_sq);
-    fresh_pd = false;
+    pd_fresh = false;  // the list changed: z, u from solved_without_factor() are stale
     ++changes;
   }
   // 3. The set as equalities; the most negative inequality multiplier leaves while one is.
   for (;;) {
-    if (!fresh_pd) listed_primal_dual();
-    fresh_pd = false;
+    if (!pd_fresh) listed_primal_dual();
+    pd_fresh = false;
     const int worst = most_negative_multiplier();
     if (worst < 0) break;
     drop_listed_normal(worst);
