@@ -83,6 +83,23 @@ class CpuShare {
   double cpu0_;
 };
 
+/// Evicts the caches' contents (code and data): reads one byte of every 64-byte line of a
+/// buffer larger than any last-level cache (256 MB, allocated and written once). For the runs
+/// measured from cold caches.
+class CacheEvictor {
+ public:
+  CacheEvictor() : buf_(kBytes, 1) {}
+  void operator()() const {
+    unsigned sum = 0;
+    for (std::size_t i = 0; i < buf_.size(); i += 64) sum += buf_[i];
+    benchmark::DoNotOptimize(sum);
+  }
+
+ private:
+  static constexpr std::size_t kBytes = std::size_t{256} << 20;
+  std::vector<unsigned char> buf_;
+};
+
 /// Counts heap allocations (Eigen's and operator new's) between start() and stop().
 class AllocationCounter {
  public:

@@ -156,9 +156,17 @@ BENCHMARK(BM_ClosedLoop)->Name("ClosedLoop")->ArgName("rigid_body")->Arg(0)->Arg
 
 // ------------------------------------------------------------------ full convergence vs Ipopt
 /// RtiSolver::solve to its tolerance (1e-6) from hover at the start, and (with Ipopt) Ipopt on
-/// OcpNlp of the same problem from the same hover start, to the same tolerance, alternating in
-/// one run. Manual time is the SQP's; Ipopt's wall time (OcpNlp construction included) and the
-/// ratio are counters.
+/// OcpNlp of the same problem from the same hover start, to the same tolerance, in one run.
+/// Each iteration times each solver twice:
+/// - warm: right after an untimed run of its own on the same problem (its code and tables in
+///   the caches, as in any repeated benchmark). Manual time and ipopt_over_sqp are these.
+/// - cold: right after the caches are evicted (CacheEvictor): ipopt_over_sqp_cold.
+/// Both solvers see the same cache state in each pair. (Until round 12 the two alternated, so
+/// each SQP solve followed an Ipopt solve, which evicts the SQP's code from every cache level,
+/// while each Ipopt solve followed a 0.1-0.4 ms SQP solve that leaves most of Ipopt's working
+/// set cached: a cold SQP against a warm Ipopt. docs/performance.md, round 13.)
+/// The SQP's timed runs start from a new solver (constructed untimed); Ipopt's include OcpNlp's
+/// construction.
 void BM_FullSolve(benchmark::State& st) {
   const int obstacles = static_cast<int>(st.range(0));
   // Both solvers with the same Hessian: the Lagrangian's (exact) or Gauss-Newton's.
@@ -169,56 +177,77 @@ void BM_FullSolve(benchmark::State& st) {
   rs.solve_hessian = hessian;
   std::optional<Solver> sqp;
   const M::State x0 = start_state();
-  Samples rti_us(st);
+  Samples sqp_us(st), sqp_cold_us(st);
   int sqp_iterations = 0, sqp_gauss_newton_fallbacks = 0;
   double sqp_objective = 0.0;
-  bool sqp_solved = false;
-#if SIGHTLINE_HAS_IPOPT
-  IpoptSettings is;
-  is.tolerance = 1e-6;
-  IpoptSolver ipopt(is);
-  Samples ipopt_us(st), ipopt_inside_us(st);
-  int ipopt_iterations = 0;
-  double ipopt_objective = 0.0;
-  bool ipopt_solved = false;
-#endif
-  const CpuShare share;
-  for (auto _ : st) {
+  bool sqp_solved = true;
+  const auto run_sqp = [&] {
     sqp.emplace(ocp, rs);  // untimed: a new solver, so the solve starts from hover at x0
     const auto t0 = Clock::now();
     const auto& s = sqp->solve(x0);
     const double us = us_between(t0, Clock::now());
-    st.SetIterationTime(1e-6 * us);
-    rti_us.add(us);
     sqp_iterations = s.sqp_iterations;
     sqp_gauss_newton_fallbacks = s.gauss_newton_fallbacks;
     sqp_objective = s.objective;
-    sqp_solved = s.status == SolverStatus::solved;
+    sqp_solved = sqp_solved && s.status == SolverStatus::solved;
+    return us;
+  };
 #if SIGHTLINE_HAS_IPOPT
-    const auto t1 = Clock::now();
+  IpoptSettings is;
+  is.tolerance = 1e-6;
+  IpoptSolver ipopt(is);
+  Samples ipopt_us(st), ipopt_cold_us(st), ipopt_inside_us(st);
+  int ipopt_iterations = 0;
+  double ipopt_objective = 0.0;
+  bool ipopt_solved = true;
+  const auto run_ipopt = [&] {
+    const auto t0 = Clock::now();
     OcpNlp<PaperOcp> nlp(ocp, x0);
     nlp.set_hessian(hessian);
     const IpoptResult r = ipopt.solve(nlp);
-    ipopt_us.add(us_between(t1, Clock::now()));
-    ipopt_inside_us.add(r.solve_time_us);
+    const double us = us_between(t0, Clock::now());
     ipopt_iterations = r.iterations;
     ipopt_objective = r.objective;
-    ipopt_solved = r.converged();
+    ipopt_solved = ipopt_solved && r.converged();
+    return std::pair{us, r.solve_time_us};
+  };
+#endif
+  const CacheEvictor evict;
+  const CpuShare share;
+  for (auto _ : st) {
+    run_sqp();
+    const double us = run_sqp();
+    st.SetIterationTime(1e-6 * us);
+    sqp_us.add(us);
+#if SIGHTLINE_HAS_IPOPT
+    run_ipopt();
+    const auto [ipopt_wall, ipopt_inside] = run_ipopt();
+    ipopt_us.add(ipopt_wall);
+    ipopt_inside_us.add(ipopt_inside);
+#endif
+    evict();
+    sqp_cold_us.add(run_sqp());
+#if SIGHTLINE_HAS_IPOPT
+    evict();
+    ipopt_cold_us.add(run_ipopt().first);
 #endif
   }
   share.report(st);
-  st.counters["sqp_median_us"] = median(rti_us.v);
+  st.counters["sqp_median_us"] = median(sqp_us.v);
+  st.counters["sqp_cold_median_us"] = median(sqp_cold_us.v);
   st.counters["sqp_iterations"] = sqp_iterations;
   st.counters["sqp_gauss_newton_fallbacks"] = sqp_gauss_newton_fallbacks;
   st.counters["sqp_solved"] = sqp_solved;
   st.counters["sqp_objective"] = sqp_objective;
 #if SIGHTLINE_HAS_IPOPT
   st.counters["ipopt_median_us"] = median(ipopt_us.v);
+  st.counters["ipopt_cold_median_us"] = median(ipopt_cold_us.v);
   st.counters["ipopt_solve_time_us"] = median(ipopt_inside_us.v);  // IpoptResult's own figure
   st.counters["ipopt_iterations"] = ipopt_iterations;
   st.counters["ipopt_solved"] = ipopt_solved;
   st.counters["ipopt_objective"] = ipopt_objective;
-  st.counters["ipopt_over_sqp"] = median(ipopt_us.v) / median(rti_us.v);
+  st.counters["ipopt_over_sqp"] = median(ipopt_us.v) / median(sqp_us.v);
+  st.counters["ipopt_over_sqp_cold"] = median(ipopt_cold_us.v) / median(sqp_cold_us.v);
 #endif
 }
 BENCHMARK(BM_FullSolve)

@@ -80,15 +80,18 @@ def parts_table(rows):
 
 
 def other_tables(rows):
-    print("| full convergence | SQP median [ms] | SQP iterations | Ipopt median [ms] | Ipopt iterations | "
-          "Ipopt / SQP | objectives (SQP, Ipopt) |")
+    # warm: each solver right after a run of its own; cold: after the caches were evicted.
+    print("| full convergence | SQP median [ms] warm / cold | SQP iterations | "
+          "Ipopt median [ms] warm / cold | Ipopt iterations | Ipopt / SQP warm / cold | objectives (SQP, Ipopt) |")
     print("|---|---|---|---|---|---|---|")
+    nan = float("nan")
     for name, b in rows.items():
         if name.startswith("FullSolve/"):
-            print(f"| {name} | {b['sqp_median_us'] / 1e3:.2f} | {b['sqp_iterations']:g} | "
-                  f"{b.get('ipopt_median_us', float('nan')) / 1e3:.2f} | {b.get('ipopt_iterations', 0):g} | "
-                  f"{b.get('ipopt_over_sqp', float('nan')):.1f} | "
-                  f"{b['sqp_objective']:.4f}, {b.get('ipopt_objective', float('nan')):.4f} |")
+            print(f"| {name} | {b['sqp_median_us'] / 1e3:.3f} / {b.get('sqp_cold_median_us', nan) / 1e3:.3f} | "
+                  f"{b['sqp_iterations']:g} | {b.get('ipopt_median_us', nan) / 1e3:.2f} / "
+                  f"{b.get('ipopt_cold_median_us', nan) / 1e3:.2f} | {b.get('ipopt_iterations', 0):g} | "
+                  f"{b.get('ipopt_over_sqp', nan):.1f} / {b.get('ipopt_over_sqp_cold', nan):.1f} | "
+                  f"{b['sqp_objective']:.4f}, {b.get('ipopt_objective', nan):.4f} |")
     print()
     print("| closed loop (6 s flight) | wall per flight [ms] | per step [us] | simulated s per wall s | miss [m] |")
     print("|---|---|---|---|---|")
