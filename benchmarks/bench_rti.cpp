@@ -74,6 +74,52 @@ void BM_Rti(benchmark::State& st) {
   if (f.non_solved > 0 || f.miss > 0.5) st.SkipWithError("the recorded flight did not solve every step or missed the goal");
 }
 
+/// The same replay with the caches evicted before every kColdStride-th step, and only those
+/// steps timed: what a control step costs when other work ran on the core since the last one
+/// (its code and data no longer cached). One pass of the flight (100 timed steps of 600).
+constexpr int kColdStride = 6;
+
+void BM_RtiCold(benchmark::State& st) {
+  const int N = static_cast<int>(st.range(0));
+  const int obstacles = static_cast<int>(st.range(1));
+  const Flight& f = flight(N, obstacles, QpFactorization::riccati);
+  std::optional<Solver> solver;
+  f.prime(solver);
+  const CacheEvictor evict;
+  Samples step(st), fb(st);
+  long mismatches = 0;
+  std::size_t i = 0;
+  const CpuShare share;
+  for (auto _ : st) {
+    for (int k = 0; k < kColdStride; ++k, ++i) {
+      if (i == f.states.size()) {
+        f.prime(solver);
+        i = 0;
+      }
+      const bool timed = k == kColdStride - 1;
+      if (timed) evict();
+      const auto t0 = Clock::now();
+      const bool same = solver->feedback(f.states[i]).command == f.commands[i];
+      const auto t1 = Clock::now();
+      solver->prepare();
+      const auto t2 = Clock::now();
+      mismatches += !same;
+      if (timed) {
+        st.SetIterationTime(1e-6 * us_between(t0, t2));
+        step.add(us_between(t0, t2));
+        fb.add(us_between(t0, t1));
+      }
+    }
+  }
+  share.report(st);
+  report_latency(st, step.v);
+  st.counters["feedback_median_us"] = median(fb.v);
+  st.counters["replay_mismatch"] = static_cast<double>(mismatches);
+  report_flight(st, f);
+  if (mismatches > 0) st.SkipWithError("the replay left the recorded flight: the timings are not of that flight");
+  if (f.non_solved > 0 || f.miss > 0.5) st.SkipWithError("the recorded flight did not solve every step or missed the goal");
+}
+
 /// Every run replays whole flights (600 steps each), so the statistics cover the whole
 /// flight, not its first steps: passes per horizon keep a run between 0.5 and 5 s.
 int passes(int N) { return N <= 10 ? 10 : N <= 20 ? 4 : N <= 40 ? 2 : 1; }
@@ -100,6 +146,12 @@ void register_rti() {
     b->ArgNames({"N", "obstacles"})->Args({N, 3});
     b->Iterations(passes(N) * kFlightSteps)->UseManualTime()->Unit(benchmark::kMicrosecond);
   }
+  benchmark::RegisterBenchmark("RtiStepCold", BM_RtiCold)
+      ->ArgNames({"N", "obstacles"})
+      ->Args({10, 3})
+      ->Iterations(kFlightSteps / kColdStride)
+      ->UseManualTime()
+      ->Unit(benchmark::kMicrosecond);
 }
 
 // ------------------------------------------------------------------ closed-loop throughput

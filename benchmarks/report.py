@@ -93,6 +93,10 @@ def other_tables(rows):
                   f"{b.get('ipopt_over_sqp', nan):.1f} / {b.get('ipopt_over_sqp_cold', nan):.1f} | "
                   f"{b['sqp_objective']:.4f}, {b.get('ipopt_objective', nan):.4f} |")
     print()
+    for name, b in rows.items():
+        if name.startswith("RtiStepCold/"):
+            print(f"{name}, caches evicted before each timed step: RTI step median {fmt(b['median_us'])} us, "
+                  f"p99 {fmt(b['p99_us'])} us, feedback median {fmt(b['feedback_median_us'])} us\n")
     print("| closed loop (6 s flight) | wall per flight [ms] | per step [us] | simulated s per wall s | miss [m] |")
     print("|---|---|---|---|---|")
     for name, b in rows.items():
