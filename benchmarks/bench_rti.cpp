@@ -300,6 +300,13 @@ void BM_FullSolve(benchmark::State& st) {
   st.counters["ipopt_objective"] = ipopt_objective;
   st.counters["ipopt_over_sqp"] = median(ipopt_us.v) / median(sqp_us.v);
   st.counters["ipopt_over_sqp_cold"] = median(ipopt_cold_us.v) / median(sqp_cold_us.v);
+  // The ratio compares two solutions of one NLP only if both converged to the same one.
+  if (!sqp_solved || !ipopt_solved)
+    st.SkipWithError("a solve did not converge: the ratio is not of two solutions");
+  else if (std::abs(sqp_objective - ipopt_objective) > 1e-6 * std::max(1.0, std::abs(ipopt_objective)))
+    st.SkipWithError("the SQP and Ipopt reached different objectives: the ratio compares different solutions");
+#else
+  if (!sqp_solved) st.SkipWithError("a solve did not converge");
 #endif
 }
 BENCHMARK(BM_FullSolve)
