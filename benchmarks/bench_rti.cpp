@@ -14,6 +14,15 @@ using namespace sightline_bench;
 /// (kStep) or the feedback call alone (kFeedback); the other phases are counters.
 enum class Timed { step, feedback };
 
+/// The replay's own checks: the flight's figures, and an error unless every replayed command
+/// was the recorded one and the recorded flight solved every step and reached the goal.
+void finish_replay(benchmark::State& st, const Flight& f, long mismatches) {
+  st.counters["replay_mismatch"] = static_cast<double>(mismatches);
+  report_flight(st, f);
+  if (mismatches > 0) st.SkipWithError("the replay left the recorded flight: the timings are not of that flight");
+  if (f.non_solved > 0 || f.miss > 0.5) st.SkipWithError("the recorded flight did not solve every step or missed the goal");
+}
+
 template <Timed kTimed, QpFactorization kFactorization = QpFactorization::riccati>
 void BM_Rti(benchmark::State& st) {
   const int N = static_cast<int>(st.range(0));
@@ -68,10 +77,7 @@ void BM_Rti(benchmark::State& st) {
   st.counters["expand_us"] = median(expand.v);
   st.counters["allocs_per_step"] = static_cast<double>(allocations) / static_cast<double>(std::max(1L, steps));
   st.counters["qp_iters_mean"] = static_cast<double>(qp_iterations) / static_cast<double>(std::max(1L, steps));
-  st.counters["replay_mismatch"] = static_cast<double>(mismatches);
-  report_flight(st, f);
-  if (mismatches > 0) st.SkipWithError("the replay left the recorded flight: the timings are not of that flight");
-  if (f.non_solved > 0 || f.miss > 0.5) st.SkipWithError("the recorded flight did not solve every step or missed the goal");
+  finish_replay(st, f, mismatches);
 }
 
 /// The same replay with the caches evicted before every kColdStride-th step, and only those
@@ -114,10 +120,7 @@ void BM_RtiCold(benchmark::State& st) {
   share.report(st);
   report_latency(st, step.v);
   st.counters["feedback_median_us"] = median(fb.v);
-  st.counters["replay_mismatch"] = static_cast<double>(mismatches);
-  report_flight(st, f);
-  if (mismatches > 0) st.SkipWithError("the replay left the recorded flight: the timings are not of that flight");
-  if (f.non_solved > 0 || f.miss > 0.5) st.SkipWithError("the recorded flight did not solve every step or missed the goal");
+  finish_replay(st, f, mismatches);
 }
 
 /// Every run replays whole flights (600 steps each), so the statistics cover the whole
