@@ -850,6 +850,16 @@ void DenseQp::extract_results(QpStatus status) {
   res.y_bound.setZero();
   res.y_row.setZero();
   res.active_set.setZero();
+  if (!settings_.report_residuals) {
+    for (int j = 0; j < q_; ++j) {
+      const int k = act_idx_[j];
+      const double y = act_side_[j] * u_[j];
+      (k < n_ ? res.y_bound[k] : res.y_row[k - n_]) = y;
+      res.active_set[k < n_ ? k : ncap_ + (k - n_)] = active_sign(j, y);
+    }
+    res.objective = res.primal_residual = res.dual_residual = std::numeric_limits<double>::quiet_NaN();
+    return;
+  }
   if (g_factored_) {  // with t = U' z: z'Hz = t't, g'z = ghat't, H z + g = U (t + ghat)
     auto t = v_.head(n_);
     upper_triangular::transposed_times(Lm(), z, t);
@@ -877,7 +887,7 @@ void DenseQp::extract_results(QpStatus status) {
       res.y_row[k - n_] = y;
       hz += y * Ctm().col(k - n_);
     }
-    res.active_set[k < n_ ? k : ncap_ + (k - n_)] = act_eq_[j] != 0 ? (y > 0.0 ? 1 : -1) : act_side_[j];
+    res.active_set[k < n_ ? k : ncap_ + (k - n_)] = active_sign(j, y);
   }
   res.dual_residual = hz.lpNorm<Eigen::Infinity>();
   // A solved run ends on a violation check of this very z, which left C z in cz_.

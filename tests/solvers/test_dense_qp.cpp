@@ -1240,6 +1240,62 @@ TEST_F(DenseQpTest, FactoredGradientSolvesTheSameQpsAsTheGradient) {
   EXPECT_GT(without_changes, 20);
 }
 
+// report_residuals off (RtiSolver's default) changes what a solve reports, not what it solves:
+// bitwise the same z, multipliers, active set and counts, on every path (H or its factor, g or
+// ghat, warm and cold, solved or not), and NaN for the three figures it skips.
+TEST_F(DenseQpTest, WithoutResidualsTheSolutionIsBitwiseTheSame) {
+  int solved = 0, unsolved = 0;
+  for (unsigned seed = 1; seed <= 20; ++seed) {
+    const int n = 10, m = 8;
+    Qp p = random_qp(n, m, 2300 + seed);
+    const MatrixXd U = reverse_cholesky_factor(p.H);
+    for (const bool factor : {false, true}) {
+      for (const WarmStart mode : {WarmStart::cold, WarmStart::previous}) {
+        DenseQpSettings with_st;
+        with_st.warm_start = mode;
+        with_st.max_iterations = seed % 5 == 0 ? 2 : 0;  // some solves stop at the cap
+        DenseQpSettings without_st = with_st;
+        without_st.report_residuals = false;
+        DenseQp with(n, m, with_st), without(n, m, without_st);
+        Rng rng(2600 + seed);
+        Qp q = p;
+        for (int step = 0; step < 4; ++step) {
+          const std::string what = fmt::format("seed {} factor {} mode {} step {}", seed, factor, to_string(mode), step);
+          QpStatus a, b;
+          if (factor) {
+            ASSERT_EQ(with.set_factored_hessian(U, q.C), QpStatus::solved) << what;
+            ASSERT_EQ(without.set_factored_hessian(U, q.C), QpStatus::solved) << what;
+            const VectorXd ghat = U.triangularView<Eigen::Upper>().solve(q.g);
+            a = with.solve_factored(ghat, q.lb, q.ub, q.cl, q.cu);
+            b = without.solve_factored(ghat, q.lb, q.ub, q.cl, q.cu);
+          } else {
+            a = prepare_and_solve(with, q);
+            b = prepare_and_solve(without, q);
+          }
+          ASSERT_EQ(a, b) << what;
+          (a == QpStatus::solved ? solved : unsolved) += 1;
+          const DenseQpResults& ra = with.results();
+          const DenseQpResults& rb = without.results();
+          EXPECT_TRUE(ra.z == rb.z) << what;
+          EXPECT_TRUE(ra.y_bound == rb.y_bound) << what;
+          EXPECT_TRUE(ra.y_row == rb.y_row) << what;
+          EXPECT_TRUE(ra.active_set == rb.active_set) << what;
+          EXPECT_EQ(ra.iterations, rb.iterations) << what;
+          EXPECT_EQ(ra.active_set_changes, rb.active_set_changes) << what;
+          EXPECT_TRUE(std::isnan(rb.objective) && std::isnan(rb.primal_residual) && std::isnan(rb.dual_residual))
+              << what;
+          if (a == QpStatus::solved) {
+            EXPECT_TRUE(std::isfinite(ra.objective) && std::isfinite(ra.dual_residual)) << what;
+          }
+          q.g += 0.3 * rng.normal_vec(n);
+        }
+      }
+    }
+  }
+  EXPECT_GT(solved, 100);
+  EXPECT_GT(unsolved, 5);
+}
+
 // C given as C' (ConstraintsTransposed, from a row-major C as the condenser stores it): the
 // same QPs as with C, for both preparations.
 TEST_F(DenseQpTest, TransposedRowsGiveTheSameQpsAsTheRows) {

@@ -83,6 +83,10 @@ struct DenseQpSettings {
   WarmStart warm_start = WarmStart::previous;  // the working set each solve starts from
   bool listed_form = true;  // dual steps on V = L^-1 N while it is well conditioned (docs/qp.md,
                             //   "Two forms"); false: always on the orthogonal form J = L^-T Q
+  bool report_residuals = true;  // results' objective, primal_residual and dual_residual; false:
+                                 //   all three NaN, the solution and multipliers unchanged (saves
+                                 //   H z: two triangular products with a given factor). RtiSolver
+                                 //   reads none of them and turns it off (RtiSettings::qp)
 
   void validate() const {
     check::non_negative("DenseQpSettings.max_iterations", static_cast<double>(max_iterations));
@@ -111,6 +115,7 @@ struct DenseQpResults {
   int iterations = 0;          // dual steps (each adds or drops one constraint) [-]
   int active_set_changes = 0;  // constraints added to or dropped from the starting set [-]
   bool orthogonal_form = false;  // the dual steps needed J = L^-T Q (docs/qp.md, "Two forms")
+  // The solution's figures (NaN after a solve with DenseQpSettings::report_residuals off).
   double objective = std::numeric_limits<double>::quiet_NaN();     // 1/2 z'Hz + g'z
   double primal_residual = std::numeric_limits<double>::infinity();  // max bound/row violation
   double dual_residual = std::numeric_limits<double>::infinity();    // |H z + g + y_b + C'y_r|_inf
@@ -464,6 +469,8 @@ class DenseQp {
   int first_blocking(double& t1) const;
 
   void extract_results(QpStatus status);
+  /// results_.active_set's entry for working-set entry j with signed multiplier y.
+  [[nodiscard]] int active_sign(int j, double y) const { return act_eq_[j] != 0 ? (y > 0.0 ? 1 : -1) : act_side_[j]; }
 
   // sizes and settings
   int ncap_;  // capacity

@@ -46,6 +46,13 @@ enum class QpFactorization {
   return "unknown";
 }
 
+/// DenseQpSettings{} with report_residuals off: RtiSettings::qp's default.
+[[nodiscard]] inline DenseQpSettings rti_qp_defaults() {
+  DenseQpSettings s;
+  s.report_residuals = false;
+  return s;
+}
+
 struct RtiSettings {
   double control_period = 0.01;      ///< time between feedback calls [s]; the warm start shifts by it
   double tolerance = 1e-6;           ///< solve(): bound on infeasibility and on the reduced gradient
@@ -64,7 +71,10 @@ struct RtiSettings {
   double levenberg_marquardt = 1e-8; ///< added to the condensed Hessian's input diagonal [-]
   /// The same H either way, to rounding; riccati is the faster, increasingly so with N.
   QpFactorization qp_factorization = QpFactorization::riccati;
-  DenseQpSettings qp{};              ///< the dense QP's settings
+  /// The dense QP's settings. The default is DenseQpSettings' without the QP's residuals and
+  /// objective (report_residuals off), which the RTI does not read: they would cost about a
+  /// third of the QP's solve in feedback().
+  DenseQpSettings qp = rti_qp_defaults();
   /// Failure policy: try Ipopt on the full NLP when the QP fails (needs a build with Ipopt;
   /// off by default because it allocates and takes milliseconds; the nominal path does not).
   bool ipopt_fallback = false;
