@@ -200,8 +200,12 @@ class Condenser {
     abar_[0].setZero();
     for (int k = 0; k < N; ++k) {
       if (x0_formed_) {
-        mul_a(A[k], kin_[k], Phi_[k], Phi_[k + 1]);
-        phi_kin_[k + 1] = exploit_structure && is_kinematic(Phi_[k + 1]);
+        if (kin_[k] && phi_kin_[k]) {
+          phi_kin_[k + 1] = kinematic_product(A[k], Phi_[k], Phi_[k + 1]);
+        } else {
+          mul_a(A[k], kin_[k], Phi_[k], Phi_[k + 1]);
+          phi_kin_[k + 1] = exploit_structure && is_kinematic(Phi_[k + 1]);
+        }
       }
       mul_a(A[k], kin_[k], abar_[k], abar_[k + 1]);
       abar_[k + 1] += d[k];
@@ -574,6 +578,31 @@ class Condenser {
       }
     }
     out.noalias() = Ak.lazyProduct(X);
+  }
+
+  /// out = A X for a kinematic A and a kinematic X (out must not be X), as Phi_{k+1} = A_k Phi_k:
+  /// with X = [I diag(b) X_p; 0 I X_v; 0 0 X_o], out = [I diag(a + b) X_p + diag(a) X_v + A_po X_o;
+  /// 0 I X_v + A_vo X_o; 0 0 Z X_o], so only the last NX - 6 columns take products (mul_a's
+  /// products with X's last rows run over all NX columns, six of them zero). The same numbers
+  /// as mul_a's where they are finite. Returns whether out is kinematic (a + b finite).
+  static bool kinematic_product(const StateMat& Ak, const StateMat& X, StateMat& out) {
+    if constexpr (kMaybeKinematic) {
+      const Vector<3> ab = Ak.template block<3, 3>(0, 3).diagonal() + X.template block<3, 3>(0, 3).diagonal();
+      out.template leftCols<6>().setIdentity();
+      out.template block<3, 3>(0, 3).diagonal() = ab;
+      const auto Xo = X.template bottomRightCorner<kO, kO>();
+      auto out_pv = out.template topRightCorner<6, kO>();
+      out_pv = X.template topRightCorner<6, kO>();
+      out_pv.template topRows<3>() += Ak.template block<3, 3>(0, 3).diagonal().asDiagonal() * X.template block<3, kO>(3, 6);
+      out_pv.noalias() += Ak.template topRightCorner<6, kO>().lazyProduct(Xo);
+      out.template bottomRightCorner<kO, kO>().noalias() = Ak.template bottomRightCorner<kO, kO>().lazyProduct(Xo);
+      return ab.allFinite();
+    } else {
+      (void)Ak;
+      (void)X;
+      (void)out;
+      return false;
+    }
   }
 
   /// out = Y A for a kinematic A (out must not be Y).
