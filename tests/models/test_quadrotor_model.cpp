@@ -440,8 +440,9 @@ struct CondenserCase {
   explicit CondenserCase(int N) : structured(N), dense(N), u(N) { dense.exploit_structure = false; }
 
   /// Random data; A in the double-integrator form when `kinematic`, dense otherwise; when
-  /// `quadrotor`, A and B are the quadrotor's RK4 linearisation instead.
-  void fill(std::mt19937& rng, int N, bool kinematic, bool quadrotor) {
+  /// `quadrotor`, A and B are the quadrotor's RK4 linearisation instead. `diagonal_z`: the
+  /// kinematic A's Z block diagonal at every node but one (the forms mixed along the horizon).
+  void fill(std::mt19937& rng, int N, bool kinematic, bool quadrotor, bool diagonal_z = false) {
     std::normal_distribution<double> nd(0.0, 1.0);
     auto mat = [&](auto& X, double scale) {
       for (int j = 0; j < X.cols(); ++j)
@@ -465,6 +466,12 @@ struct CondenserCase {
         A[k].leftCols(6).setZero();
         for (int i = 0; i < 6; ++i) A[k](i, i) = 1.0;
         for (int i = 0; i < 3; ++i) A[k](i, i + 3) = 0.2 + 0.01 * nd(rng);
+        if constexpr (NX > 6) {
+          if (diagonal_z && k != N / 2) {
+            const Vector<NX - 6> z = A[k].template bottomRightCorner<NX - 6, NX - 6>().diagonal();
+            A[k].template bottomRightCorner<NX - 6, NX - 6>() = z.asDiagonal();
+          }
+        }
       }
       mat(B[k], 0.5);
     }
@@ -539,11 +546,13 @@ struct CondenserCase {
 TEST(Condenser, StructuredProductsEqualTheDenseOnes) {
   std::mt19937 rng(7);
   for (int N : {1, 2, 5, 10}) {
-    CondenserCase<9, 4, 3> quadrotor(N), kinematic(N), generic(N);
+    CondenserCase<9, 4, 3> quadrotor(N), kinematic(N), diagonal_z(N), generic(N);
     quadrotor.fill(rng, N, true, true);
     quadrotor.compare(fmt::format("quadrotor RK4, N={}", N));
     kinematic.fill(rng, N, true, false);
     kinematic.compare(fmt::format("random double-integrator A, N={}", N));
+    diagonal_z.fill(rng, N, true, false, true);
+    diagonal_z.compare(fmt::format("random double-integrator A, diagonal Z but at N/2, N={}", N));
     generic.fill(rng, N, false, false);  // no structure: the dense path, exactly
     generic.compare(fmt::format("random dense A, N={}", N));
     generic.structured.condense(generic.u);
@@ -594,7 +603,24 @@ TEST(Condenser, DetectsTheDoubleIntegratorFormExactly) {
   for (int trial = 0; trial < 20; ++trial) {
     rk.integrate(model, random_state(rng, 0.6), random_input(rng), 0.2, xn, A, Bq);
     EXPECT_TRUE(C::has_kinematic_form(A)) << "trial " << trial;
+    // Its first-order attitude is decoupled: Z diagonal, which the condenser's products scale by.
+    EXPECT_TRUE(C::has_diagonal_z_form(A)) << "trial " << trial;
   }
+  // Any entry off Z's diagonal, NaN included, makes Z dense; a kinematic A is needed first.
+  for (int r = 6; r < 9; ++r) {
+    for (int c = 6; c < 9; ++c) {
+      if (r == c) continue;
+      for (const double bad : {1e-300, -2.0, std::nan("")}) {
+        Matrix<9, 9> B = A;
+        B(r, c) = bad;
+        EXPECT_TRUE(C::has_kinematic_form(B));
+        EXPECT_FALSE(C::has_diagonal_z_form(B)) << bad << " at (" << r << ", " << c << ")";
+      }
+    }
+  }
+  Matrix<9, 9> D = A;
+  D(3, 0) = 1e-3;
+  EXPECT_FALSE(C::has_diagonal_z_form(D));
 }
 
 // The condensed QP against its definition, built by brute force: the state trajectory as an
@@ -669,9 +695,9 @@ void expect_condensed_qp_matches_definition(Condenser<NX, NU, NS>& c, const std:
 TEST(Condenser, CondensedQpMatchesItsDefinition) {
   std::mt19937 rng(10);
   for (int N : {1, 3, 7}) {
-    for (int kind = 0; kind < 3; ++kind) {
+    for (int kind = 0; kind < 4; ++kind) {  // quadrotor, kinematic, dense, kinematic with diagonal Z
       CondenserCase<9, 4, 3> c(N);
-      c.fill(rng, N, kind != 2, kind == 0);
+      c.fill(rng, N, kind != 2, kind == 0, kind == 3);
       const std::string what = fmt::format("N={} kind={}", N, kind);
       expect_condensed_qp_matches_definition(c.structured, c.u, N, what + " structured");
       expect_condensed_qp_matches_definition(c.dense, c.u, N, what + " dense");
@@ -731,9 +757,9 @@ void expect_factor_of_hessian(Condenser<NX, NU, NS>& c, const std::vector<Vector
 TEST(Condenser, RiccatiFactorTimesItsTransposeIsTheHessian) {
   std::mt19937 rng(11);
   for (int N : {1, 2, 5, 10, 40}) {
-    for (int kind = 0; kind < 3; ++kind) {
+    for (int kind = 0; kind < 4; ++kind) {  // quadrotor, kinematic, dense, kinematic with diagonal Z
       CondenserCase<9, 4, 3> c(N);
-      c.fill(rng, N, kind != 2, kind == 0);
+      c.fill(rng, N, kind != 2, kind == 0, kind == 3);
       for (auto* cd : {&c.structured, &c.dense}) {
         cd->slack_used[1] = false;
         cd->slack_l2[2] = 0.7;

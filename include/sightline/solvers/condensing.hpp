@@ -15,7 +15,9 @@
 //    velocities v, then the others o; the quadrotor's RK4 map has it exactly):
 //        A = [I diag(a) X; 0 I Y; 0 0 Z],
 //    which products with A, A' and Phi_k (a product of such matrices has the same form) use:
-//    about a third of the multiplications of a dense 9x9 product;
+//    about a third of the multiplications of a dense 9x9 product; where Z is diagonal as well
+//    (the other states decoupled from each other: the quadrotor's first-order attitude), the
+//    products with Z are diagonal scalings, and Phi_k's Z part is diagonal too;
 //  - the symmetry of P_k, of which only the upper blocks are formed;
 //  - path rows whose Jacobian ends early (an obstacle's distance row depends on p, or on p
 //    and v when swept): their products with G_kj and Phi_k use only those leading columns.
@@ -157,6 +159,8 @@ class Condenser {
   /// A_k has the double-integrator form of the top of the file (exact zeros and ones in its
   /// first six columns, finite a), for which condense() takes the structured products.
   [[nodiscard]] static bool has_kinematic_form(const StateMat& Ak) { return is_kinematic(Ak); }
+  /// ... and its Z block is diagonal (exact zeros off its diagonal): products with Z scale.
+  [[nodiscard]] static bool has_diagonal_z_form(const StateMat& Ak) { return form_of(Ak) == kDiagonalZ; }
 
   /// Sizes H and U for form_hessian and form_factor as they are now and frees the one not
   /// formed (each is n x n: 0.8 MB at N = 80). For a solver that fixes the two at construction
@@ -194,17 +198,17 @@ class Condenser {
   void forward() {
     const int N = N_;
     x0_formed_ = form_initial_state_part;
-    for (int k = 0; k < N; ++k) kin_[k] = exploit_structure && is_kinematic(A[k]);
+    for (int k = 0; k < N; ++k) kin_[k] = static_cast<char>(exploit_structure ? form_of(A[k]) : kDense);
     Phi_[0].setIdentity();
-    phi_kin_[0] = exploit_structure && kMaybeKinematic;
+    phi_kin_[0] = exploit_structure && kMaybeKinematic ? kDiagonalZ : kDense;
     abar_[0].setZero();
     for (int k = 0; k < N; ++k) {
       if (x0_formed_) {
         if (kin_[k] && phi_kin_[k]) {
-          phi_kin_[k + 1] = kinematic_product(A[k], Phi_[k], Phi_[k + 1]);
+          phi_kin_[k + 1] = static_cast<char>(kinematic_product(A[k], kin_[k], Phi_[k], phi_kin_[k], Phi_[k + 1]));
         } else {
           mul_a(A[k], kin_[k], Phi_[k], Phi_[k + 1]);
-          phi_kin_[k + 1] = exploit_structure && is_kinematic(Phi_[k + 1]);
+          phi_kin_[k + 1] = static_cast<char>(exploit_structure ? form_of(Phi_[k + 1]) : kDense);
         }
       }
       mul_a(A[k], kin_[k], abar_[k], abar_[k + 1]);
@@ -232,11 +236,11 @@ class Condenser {
           Hb_ = quad[k].R;
           Hb_.noalias() += BtP_.lazyProduct(B[k]);
           H.block<NU, NU>(NU * k, NU * k) = 0.5 * (Hb_ + Hb_.transpose());
-          times_a(BtP_, A[k], M_[k]);
+          times_a(BtP_, A[k], kin_[k], M_[k]);
           M_[k] += quad[k].S;
           if (k > 0) {
-            times_a(P_, A[k], PA_);
-            cost_to_go_kinematic(A[k], quad[k].Q, PA_, P_);
+            times_a(P_, A[k], kin_[k], PA_);
+            cost_to_go_kinematic(A[k], kin_[k], quad[k].Q, PA_, P_);
           }
           continue;
         }
@@ -280,7 +284,7 @@ class Condenser {
         if (kin_[k]) {  // A_k' lam = (lam' A_k)', by the double-integrator form
           const Matrix<1, NX> lt = lam_[k + 1].transpose();
           Matrix<1, NX> ltA;
-          times_a(lt, A[k], ltA);
+          times_a(lt, A[k], kin_[k], ltA);
           lam_[k] += ltA.transpose();
         } else {
           lam_[k].noalias() += A[k].transpose().lazyProduct(lam_[k + 1]);
@@ -444,7 +448,7 @@ class Condenser {
   void expand(const Vector<NX>& dx0, const Eigen::VectorXd& z, StepSeq& dx) const {
     dx[0] = dx0;
     for (int k = 0; k < N_; ++k) {
-      mul_a(A[k], kin_[k] != 0, dx[k], dx[k + 1]);
+      mul_a(A[k], kin_[k], dx[k], dx[k + 1]);
       dx[k + 1].noalias() += B[k].lazyProduct(z.template segment<NU>(NU * k));
       dx[k + 1] += d[k];
     }
@@ -527,15 +531,18 @@ class Condenser {
 
   /// out = Y A' (out must not be Y): G'_{k+1,j} = G'_kj A_k'. For a kinematic A, with
   /// A' = [I 0 0; diag(a) I 0; X' Y' Z']: out_pv = Y_pv + Y_o [X; Y]' (+ Y_v diag(a) on p),
-  /// out_o = Y_o Z'.
-  static void times_at(const Matrix<NU, NX>& Y, const StateMat& Ak, bool kinematic, Matrix<NU, NX>& out) {
+  /// out_o = Y_o Z' (a column scaling for a diagonal Z).
+  static void times_at(const Matrix<NU, NX>& Y, const StateMat& Ak, int form, Matrix<NU, NX>& out) {
     if constexpr (kMaybeKinematic) {
-      if (kinematic) {
+      if (form != kDense) {
         const auto Yo = Y.template rightCols<kO>();
         out.template leftCols<6>() = Y.template leftCols<6>();
         out.template leftCols<3>() += Y.template middleCols<3>(3) * Ak.template block<3, 3>(0, 3).diagonal().asDiagonal();
         out.template leftCols<6>().noalias() += Yo.lazyProduct(Ak.template block<6, kO>(0, 6).transpose());
-        out.template rightCols<kO>().noalias() = Yo.lazyProduct(Ak.template block<kO, kO>(6, 6).transpose());
+        if (form == kDiagonalZ)
+          out.template rightCols<kO>() = Yo * Ak.template block<kO, kO>(6, 6).diagonal().asDiagonal();
+        else
+          out.template rightCols<kO>().noalias() = Yo.lazyProduct(Ak.template block<kO, kO>(6, 6).transpose());
         return;
       }
     }
@@ -545,6 +552,21 @@ class Condenser {
   // ---- the double-integrator structure  A = [I diag(a) X; 0 I Y; 0 0 Z]  (blocks 3, 3, NX - 6)
   static constexpr bool kMaybeKinematic = NX > 6;
   static constexpr int kO = kMaybeKinematic ? NX - 6 : 1;  // the other states (1: unused)
+  /// The forms kin_ and phi_kin_ record: dense; kinematic; kinematic with a diagonal Z (the
+  /// other states decoupled from each other, as the quadrotor's first-order attitude is),
+  /// whose products with Z are diagonal scalings.
+  static constexpr int kDense = 0, kKinematic = 1, kDiagonalZ = 2;
+
+  /// The form of A: kDiagonalZ when it is kinematic and Z's off-diagonal entries are exact zeros.
+  static int form_of(const StateMat& Ak) {
+    if (!is_kinematic(Ak)) return kDense;
+    if constexpr (kMaybeKinematic) {
+      Matrix<kO, kO> Zoff = Ak.template bottomRightCorner<kO, kO>();
+      Zoff.diagonal().setZero();
+      if (Zoff.cwiseAbs().sum() == 0.0) return kDiagonalZ;  // NaN or inf off the diagonal: not
+    }
+    return kKinematic;
+  }
 
   /// A has the form exactly: unit and zero entries in the position and velocity columns, and
   /// finite a (an infinite a would make the dense product's 0 * a a NaN).
@@ -565,15 +587,18 @@ class Condenser {
 
   /// out = A X (out must not be X).
   template <int C>
-  static void mul_a(const StateMat& Ak, bool kinematic, const Matrix<NX, C>& X, Matrix<NX, C>& out) {
+  static void mul_a(const StateMat& Ak, int form, const Matrix<NX, C>& X, Matrix<NX, C>& out) {
     if constexpr (kMaybeKinematic) {
-      if (kinematic) {
+      if (form != kDense) {
         // Rows p and v together (six rows vectorise better than two blocks of three).
         const auto Xo = X.template bottomRows<kO>();
         out.template topRows<6>() = X.template topRows<6>();
         out.template topRows<3>() += Ak.template block<3, 3>(0, 3).diagonal().asDiagonal() * X.template middleRows<3>(3);
         out.template topRows<6>().noalias() += Ak.template block<6, kO>(0, 6).lazyProduct(Xo);
-        out.template bottomRows<kO>().noalias() = Ak.template block<kO, kO>(6, 6).lazyProduct(Xo);
+        if (form == kDiagonalZ)
+          out.template bottomRows<kO>() = Ak.template block<kO, kO>(6, 6).diagonal().asDiagonal() * Xo;
+        else
+          out.template bottomRows<kO>().noalias() = Ak.template block<kO, kO>(6, 6).lazyProduct(Xo);
         return;
       }
     }
@@ -584,8 +609,10 @@ class Condenser {
   /// with X = [I diag(b) X_p; 0 I X_v; 0 0 X_o], out = [I diag(a + b) X_p + diag(a) X_v + A_po X_o;
   /// 0 I X_v + A_vo X_o; 0 0 Z X_o], so only the last NX - 6 columns take products (mul_a's
   /// products with X's last rows run over all NX columns, six of them zero). The same numbers
-  /// as mul_a's where they are finite. Returns whether out is kinematic (a + b finite).
-  static bool kinematic_product(const StateMat& Ak, const StateMat& X, StateMat& out) {
+  /// as mul_a's where they are finite. With a diagonal X_o (form_x kDiagonalZ) A_o X_o is a
+  /// column scaling, and Z X_o, for a diagonal Z too, diagonal. Returns out's form: kDense when
+  /// a + b is not finite, kDiagonalZ when both factors have a diagonal Z, else kKinematic.
+  static int kinematic_product(const StateMat& Ak, int form_a, const StateMat& X, int form_x, StateMat& out) {
     if constexpr (kMaybeKinematic) {
       const Vector<3> ab = Ak.template block<3, 3>(0, 3).diagonal() + X.template block<3, 3>(0, 3).diagonal();
       out.template leftCols<6>().setIdentity();
@@ -594,20 +621,35 @@ class Condenser {
       auto out_pv = out.template topRightCorner<6, kO>();
       out_pv = X.template topRightCorner<6, kO>();
       out_pv.template topRows<3>() += Ak.template block<3, 3>(0, 3).diagonal().asDiagonal() * X.template block<3, kO>(3, 6);
-      out_pv.noalias() += Ak.template topRightCorner<6, kO>().lazyProduct(Xo);
-      out.template bottomRightCorner<kO, kO>().noalias() = Ak.template bottomRightCorner<kO, kO>().lazyProduct(Xo);
-      return ab.allFinite();
+      auto out_o = out.template bottomRightCorner<kO, kO>();
+      const auto Zk = Ak.template bottomRightCorner<kO, kO>();
+      if (form_x == kDiagonalZ) {
+        out_pv += Ak.template topRightCorner<6, kO>() * Xo.diagonal().asDiagonal();
+        if (form_a == kDiagonalZ) {
+          out_o.setZero();
+          out_o.diagonal() = Zk.diagonal().cwiseProduct(Xo.diagonal());
+        } else {
+          out_o = Zk * Xo.diagonal().asDiagonal();
+        }
+      } else {
+        out_pv.noalias() += Ak.template topRightCorner<6, kO>().lazyProduct(Xo);
+        out_o.noalias() = Zk.lazyProduct(Xo);
+      }
+      if (!ab.allFinite()) return kDense;
+      return form_a == kDiagonalZ && form_x == kDiagonalZ ? kDiagonalZ : kKinematic;
     } else {
       (void)Ak;
+      (void)form_a;
       (void)X;
+      (void)form_x;
       (void)out;
-      return false;
+      return kDense;
     }
   }
 
-  /// out = Y A for a kinematic A (out must not be Y).
+  /// out = Y A for a kinematic A of the given form (out must not be Y).
   template <int R>
-  static void times_a(const Matrix<R, NX>& Y, const StateMat& Ak, Matrix<R, NX>& out) {
+  static void times_a(const Matrix<R, NX>& Y, const StateMat& Ak, int form, Matrix<R, NX>& out) {
     if constexpr (kMaybeKinematic) {
       const auto Yp = Y.template leftCols<3>();
       const auto Yv = Y.template middleCols<3>(3);
@@ -615,15 +657,19 @@ class Condenser {
       out.template middleCols<3>(3) = Yv;
       out.template middleCols<3>(3) += Yp * Ak.template block<3, 3>(0, 3).diagonal().asDiagonal();
       out.template rightCols<kO>().noalias() = Y.template leftCols<6>().lazyProduct(Ak.template block<6, kO>(0, 6));
-      out.template rightCols<kO>().noalias() += Y.template rightCols<kO>().lazyProduct(Ak.template block<kO, kO>(6, 6));
+      if (form == kDiagonalZ)
+        out.template rightCols<kO>() += Y.template rightCols<kO>() * Ak.template block<kO, kO>(6, 6).diagonal().asDiagonal();
+      else
+        out.template rightCols<kO>().noalias() += Y.template rightCols<kO>().lazyProduct(Ak.template block<kO, kO>(6, 6));
     } else {
+      (void)form;
       out.noalias() = Y.lazyProduct(Ak);
     }
   }
 
   /// out = Q + A' T with T = P A for a kinematic Ak and a symmetric P, on the upper blocks of
   /// the 3 x 3 block partition; the lower ones are their transposes (out is symmetric).
-  static void cost_to_go_kinematic(const StateMat& Ak, const StateMat& Q, const StateMat& T, StateMat& out) {
+  static void cost_to_go_kinematic(const StateMat& Ak, int form, const StateMat& Q, const StateMat& T, StateMat& out) {
     if constexpr (kMaybeKinematic) {
       const auto a = Ak.template block<3, 3>(0, 3).diagonal().asDiagonal();
       // rows p of A' T are those of T
@@ -635,11 +681,15 @@ class Condenser {
       auto Poo = out.template block<kO, kO>(6, 6);
       Poo = Q.template block<kO, kO>(6, 6);
       Poo.noalias() += Ak.template block<6, kO>(0, 6).transpose().lazyProduct(T.template block<6, kO>(0, 6));
-      Poo.noalias() += Ak.template block<kO, kO>(6, 6).transpose().lazyProduct(T.template block<kO, kO>(6, 6));
+      if (form == kDiagonalZ)
+        Poo += Ak.template block<kO, kO>(6, 6).diagonal().asDiagonal() * T.template block<kO, kO>(6, 6);
+      else
+        Poo.noalias() += Ak.template block<kO, kO>(6, 6).transpose().lazyProduct(T.template block<kO, kO>(6, 6));
       out.template block<3, 3>(3, 0) = out.template block<3, 3>(0, 3).transpose();
       out.template block<kO, 6>(6, 0) = out.template block<6, kO>(0, 6).transpose();
     } else {
       (void)Ak;
+      (void)form;
       (void)Q;
       (void)T;
       (void)out;
@@ -695,7 +745,7 @@ class Condenser {
         BtP_.noalias() = Bt_.lazyProduct(Pr_);
         Hb_ = quad[k].R;
         Hb_.noalias() += BtP_.lazyProduct(B[k]);
-        times_a(BtP_, A[k], Lt_);
+        times_a(BtP_, A[k], kin_[k], Lt_);
       } else {
         PB_.noalias() = Pr_.lazyProduct(B[k]);
         Hb_ = quad[k].R;
@@ -718,8 +768,8 @@ class Condenser {
       if (x0_formed_) times_phi(Wr_[k], k, Fhat.block<NU, NX>(NU * k, 0));
       if (k > 0) {
         if (kin) {
-          times_a(Pr_, A[k], PA_);
-          cost_to_go_kinematic(A[k], quad[k].Q, PA_, Pr_);
+          times_a(Pr_, A[k], kin_[k], PA_);
+          cost_to_go_kinematic(A[k], kin_[k], quad[k].Q, PA_, Pr_);
         } else {
           Pr_ = quad[k].Q;
           Pr_.noalias() += A[k].transpose().lazyProduct(PA_);
@@ -735,7 +785,7 @@ class Condenser {
   template <class Out>
   void times_phi(const Matrix<NU, NX>& Y, int k, Out&& out) {
     if (phi_kin_[k]) {
-      times_a(Y, Phi_[k], Yphi_);
+      times_a(Y, Phi_[k], phi_kin_[k], Yphi_);
       out = Yphi_;
     } else {
       out.noalias() = Y.lazyProduct(Phi_[k]);
@@ -791,7 +841,7 @@ class Condenser {
   Eigen::VectorXd fhat_dx_;  // feedback_vectors() scratch: Fhat dx0
   InputMat PB_;
   Matrix<NU, NX> Bt_, BtP_, Yphi_;
-  std::vector<char> kin_, phi_kin_;  // A_k, Phi_k have the double-integrator form
+  std::vector<char> kin_, phi_kin_;  // the forms of A_k, Phi_k (kDense, kKinematic, kDiagonalZ)
   Eigen::VectorXi row_node_, row_index_;
   // multiplier_gradient(): abar_k of the current inputs, and y gathered by node and path row.
   std::vector<Vector<NX>> adj_abar_;
