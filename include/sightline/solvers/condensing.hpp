@@ -667,9 +667,11 @@ class Condenser {
     }
   }
 
-  /// out = Q + A' T with T = P A for a kinematic Ak and a symmetric P, on the upper blocks of
-  /// the 3 x 3 block partition; the lower ones are their transposes (out is symmetric).
-  static void cost_to_go_kinematic(const StateMat& Ak, int form, const StateMat& Q, const StateMat& T, StateMat& out) {
+  /// out = Q + A' T (- W' W when W is given) with T = P A for a kinematic Ak and a symmetric P,
+  /// on the upper blocks of the 3 x 3 block partition; the lower ones are their transposes (out
+  /// is symmetric): the Riccati recursion's W' W costs two thirds of the full product.
+  static void cost_to_go_kinematic(const StateMat& Ak, int form, const StateMat& Q, const StateMat& T, StateMat& out,
+                                   const Matrix<NU, NX>* W = nullptr) {
     if constexpr (kMaybeKinematic) {
       const auto a = Ak.template block<3, 3>(0, 3).diagonal().asDiagonal();
       // rows p of A' T are those of T
@@ -685,6 +687,12 @@ class Condenser {
         Poo += Ak.template block<kO, kO>(6, 6).diagonal().asDiagonal() * T.template block<kO, kO>(6, 6);
       else
         Poo.noalias() += Ak.template block<kO, kO>(6, 6).transpose().lazyProduct(T.template block<kO, kO>(6, 6));
+      if (W) {  // the same upper blocks of W' W: rows p, rows v from column 3, block oo
+        out.template topRows<3>().noalias() -= W->template leftCols<3>().transpose().lazyProduct(*W);
+        out.template block<3, NX - 3>(3, 3).noalias() -=
+            W->template middleCols<3>(3).transpose().lazyProduct(W->template rightCols<NX - 3>());
+        Poo.noalias() -= W->template rightCols<kO>().transpose().lazyProduct(W->template rightCols<kO>());
+      }
       out.template block<3, 3>(3, 0) = out.template block<3, 3>(0, 3).transpose();
       out.template block<kO, 6>(6, 0) = out.template block<6, kO>(0, 6).transpose();
     } else {
@@ -693,6 +701,7 @@ class Condenser {
       (void)Q;
       (void)T;
       (void)out;
+      (void)W;
     }
   }
 
@@ -769,12 +778,12 @@ class Condenser {
       if (k > 0) {
         if (kin) {
           times_a(Pr_, A[k], kin_[k], PA_);
-          cost_to_go_kinematic(A[k], kin_[k], quad[k].Q, PA_, Pr_);
+          cost_to_go_kinematic(A[k], kin_[k], quad[k].Q, PA_, Pr_, &Wr_[k]);
         } else {
           Pr_ = quad[k].Q;
           Pr_.noalias() += A[k].transpose().lazyProduct(PA_);
+          Pr_.noalias() -= Wr_[k].transpose().lazyProduct(Wr_[k]);
         }
-        Pr_.noalias() -= Wr_[k].transpose().lazyProduct(Wr_[k]);
       }
     }
     for (int k = 1; k < N; ++k)
