@@ -850,23 +850,16 @@ void DenseQp::extract_results(QpStatus status) {
   res.y_bound.setZero();
   res.y_row.setZero();
   res.active_set.setZero();
-  if (!settings_.report_residuals) {
-    for (int j = 0; j < q_; ++j) {
-      const int k = act_idx_[j];
-      const double y = act_side_[j] * u_[j];
-      (k < n_ ? res.y_bound[k] : res.y_row[k - n_]) = y;
-      res.active_set[k < n_ ? k : ncap_ + (k - n_)] = active_sign(j, y);
-    }
-    res.objective = res.primal_residual = res.dual_residual = std::numeric_limits<double>::quiet_NaN();
-    return;
-  }
-  if (g_factored_) {  // with t = U' z: z'Hz = t't, g'z = ghat't, H z + g = U (t + ghat)
+  // With report_residuals: the objective, and hz = H z + g, to which the loop below adds
+  // y_b + C' y_r (the stationarity residual).
+  const bool report = settings_.report_residuals;
+  if (report && g_factored_) {  // with t = U' z: z'Hz = t't, g'z = ghat't, H z + g = U (t + ghat)
     auto t = v_.head(n_);
     upper_triangular::transposed_times(Lm(), z, t);
     res.objective = 0.5 * t.squaredNorm() + g_.head(n_).dot(t);
     t += g_.head(n_);
     upper_triangular::times(Lm(), t, hz);
-  } else {
+  } else if (report) {
     if (upper_factor_) {  // H z = U (U' z)
       auto t = v_.head(n_);
       upper_triangular::transposed_times(Lm(), z, t);
@@ -875,19 +868,23 @@ void DenseQp::extract_results(QpStatus status) {
       hz.noalias() = Hm() * z;
     }
     res.objective = 0.5 * z.dot(hz) + g_.head(n_).dot(z);
-    hz += g_.head(n_);  // from here on: the stationarity residual
+    hz += g_.head(n_);
   }
   for (int j = 0; j < q_; ++j) {
     const int k = act_idx_[j];
     const double y = act_side_[j] * u_[j];
     if (k < n_) {
       res.y_bound[k] = y;
-      hz[k] += y;
+      if (report) hz[k] += y;
     } else {
       res.y_row[k - n_] = y;
-      hz += y * Ctm().col(k - n_);
+      if (report) hz += y * Ctm().col(k - n_);
     }
-    res.active_set[k < n_ ? k : ncap_ + (k - n_)] = active_sign(j, y);
+    res.active_set[k < n_ ? k : ncap_ + (k - n_)] = act_eq_[j] != 0 ? (y > 0.0 ? 1 : -1) : act_side_[j];
+  }
+  if (!report) {
+    res.objective = res.primal_residual = res.dual_residual = std::numeric_limits<double>::quiet_NaN();
+    return;
   }
   res.dual_residual = hz.lpNorm<Eigen::Infinity>();
   // A solved run ends on a violation check of this very z, which left C z in cz_.

@@ -469,8 +469,6 @@ class DenseQp {
   int first_blocking(double& t1) const;
 
   void extract_results(QpStatus status);
-  /// results_.active_set's entry for working-set entry j with signed multiplier y.
-  [[nodiscard]] int active_sign(int j, double y) const { return act_eq_[j] != 0 ? (y > 0.0 ? 1 : -1) : act_side_[j]; }
 
   // sizes and settings
   int ncap_;  // capacity
