@@ -33,7 +33,7 @@ struct ObstacleConstraint {
   static void evaluate(const NodeContext& c, const Environment& env, const Model::State& x, Values& g,
                        Jacobian* J = nullptr, double sweep = 0.0) {
     g.setZero();
-    if (J) J->setZero();
+    if (J) set_zero(*J);
     const ObstacleSet& obs = env.obstacles;
     for (int i = 0; i < obs.size(); ++i) {
       const Vector3 w = obs.weights(i);

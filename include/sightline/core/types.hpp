@@ -34,4 +34,20 @@ inline constexpr int kMaxObstacles = 8;
 /// Gravitational acceleration [m/s^2], as in the reference implementation.
 inline constexpr double kGravity = 9.8066;
 
+/// m = 0 by plain vector stores, for the per-step code. Eigen 3.4's setZero(), setIdentity()
+/// and assignments of Zero() to a plain matrix call std::fill_n, which GCC 12 compiles to
+/// `rep stosq` from 12 doubles on: a microcoded instruction that costs about 8 ns more than the
+/// stores it replaces on the benchmark machine (docs/performance.md, step 34); the RTI step ran
+/// about 110 of them. Assigning through array() takes Eigen's own vectorised loop.
+template <class Derived>
+void set_zero(Eigen::MatrixBase<Derived>& m) {
+  m.array() = 0.0;
+}
+/// m = I, by set_zero() and the diagonal.
+template <class Derived>
+void set_identity(Eigen::MatrixBase<Derived>& m) {
+  set_zero(m);
+  m.diagonal().setOnes();
+}
+
 }  // namespace sightline

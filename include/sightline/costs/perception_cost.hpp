@@ -84,7 +84,7 @@ inline TargetProjection project_target(const CameraParams& cam, const QuadrotorM
     D.row(0) *= cam.fx;
     D.row(1) *= cam.fy;
     const Matrix<2, 3> DC = D * cam.R_BC.transpose();  // ds/db
-    J->setZero();
+    set_zero(*J);
     J->block<2, 3>(0, M::kPx).noalias() = -DC * R.transpose();
     // d b / d angle = b x axis, with axis e_x (roll), Rx(phi)' e_y (pitch), R' e_z (yaw).
     const Vector3 ax_roll = Vector3::UnitX();

@@ -217,12 +217,15 @@ class QuadrotorModel {
     // (gamma), diagonal; the velocities' on the columns (phi, theta, psi, t, commands) (Yv). The
     // velocity columns of every stage are the identity and all other entries zero.
     Vector3 alpha = Vector3::Ones(), gamma = Vector3::Zero();
-    Matrix<3, 7> Yv = Matrix<3, 7>::Zero();
-    Matrix<3, 7> Sp = Matrix<3, 7>::Zero(), Sv = Matrix<3, 7>::Zero();  // sums of w_j K_j, rows p and v
+    Matrix<3, 7> Yv, Sp, Sv;  // Sp, Sv: sums of w_j K_j, rows p and v
+    set_zero(Yv);
+    set_zero(Sp);
+    set_zero(Sv);
     Vector3 Salpha = Vector3::Zero(), Sgamma = Vector3::Zero();         // ... and of the angles' diagonals
     // Sums start at zero and add w_0 = 1 times the first stage: exactly that stage, as in Rk4.
     State k = State::Zero(), y = x, sum = State::Zero();
-    Matrix<3, 7> Kv = Matrix<3, 7>::Zero();  // every entry is set per stage (zeroed for -O1's warnings)
+    Matrix<3, 7> Kv;  // every entry is set per stage (zeroed for -O1's warnings)
+    set_zero(Kv);
     SinCos yaw{};
     for (int j = 0; j < 4; ++j) {
       if (j > 0) y = x + c[j] * k;
@@ -253,8 +256,8 @@ class QuadrotorModel {
     }
     const double h6 = h / 6.0;
     x_next = x + h6 * sum;
-    A.setIdentity();
-    B.setZero();
+    set_identity(A);
+    set_zero(B);
     A.block<3, 3>(kPx, kVx).diagonal().setConstant(h6 * 6.0);  // sum of w_j times the identity
     A.block<3, 3>(kPx, kRoll) = h6 * Sp.leftCols<3>();
     A.block<3, 3>(kVx, kRoll) = h6 * Sv.leftCols<3>();

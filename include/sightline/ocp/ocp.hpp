@@ -267,9 +267,9 @@ class Ocp {
   /// Gauss-Newton model of node k's cost (Hessian 2 J'J, gradient 2 J'r). Allocation-free.
   void node_quadratic(int k, const State& x, const Input& u, Quadratic& out) const {
     const NodeContext c = node(k);
-    out.Q.setZero();
-    out.S.setZero();
-    out.R.setZero();
+    set_zero(out.Q);
+    set_zero(out.S);
+    set_zero(out.R);
     out.q.setZero();
     out.r.setZero();
     out.cost = 0.0;

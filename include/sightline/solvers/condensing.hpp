@@ -199,7 +199,7 @@ class Condenser {
     const int N = N_;
     x0_formed_ = form_initial_state_part;
     for (int k = 0; k < N; ++k) kin_[k] = static_cast<char>(exploit_structure ? form_of(A[k]) : kDense);
-    Phi_[0].setIdentity();
+    set_identity(Phi_[0]);
     phi_kin_[0] = exploit_structure && kMaybeKinematic ? kDiagonalZ : kDense;
     abar_[0].setZero();
     for (int k = 0; k < N; ++k) {

@@ -277,7 +277,8 @@ class RtiSolver {
   void linearize_exact() {
     const State zero = State::Zero();
     for (int k = 0; k <= N_; ++k) {
-      typename OcpT::Hessian H = OcpT::Hessian::Zero();
+      typename OcpT::Hessian H;
+      set_zero(H);
       if (k < N_) {
         State xn;
         ocp_.integrate(x_[k], u_[k], xn, cond_.A[k], cond_.B[k], lam_[k + 1], cws_, H);
