@@ -40,7 +40,7 @@ QpStatus DenseQp::set_dimensions(int n, int m) {
 
 QpStatus DenseQp::solve_with(const VecRef& g, bool factored, const VecRef& lb, const VecRef& ub, const VecRef& cl,
                              const VecRef& cu) {
-  const auto t0 = std::chrono::steady_clock::now();
+  const auto t0 = clock_start();
   results_.iterations = 0;
   results_.active_set_changes = 0;
   results_.orthogonal_form = false;

@@ -1296,6 +1296,38 @@ TEST_F(DenseQpTest, WithoutResidualsTheSolutionIsBitwiseTheSame) {
   EXPECT_GT(unsolved, 5);
 }
 
+// record_times off (RtiSolver's default): both times NaN, the solve bitwise the same; on,
+// both are finite and non-negative, for the setup of H and of a factor.
+TEST_F(DenseQpTest, WithoutTimesBothAreNaNAndTheSolutionIsTheSame) {
+  const int n = 10, m = 8;
+  const Qp p = random_qp(n, m, 2700);
+  const MatrixXd U = reverse_cholesky_factor(p.H);
+  for (const bool factor : {false, true}) {
+    DenseQpSettings off_st;
+    off_st.record_times = false;
+    DenseQp on(n, m), off(n, m, off_st);
+    QpStatus a, b;
+    if (factor) {
+      ASSERT_EQ(on.set_factored_hessian(U, p.C), QpStatus::solved);
+      ASSERT_EQ(off.set_factored_hessian(U, p.C), QpStatus::solved);
+      const VectorXd ghat = U.triangularView<Eigen::Upper>().solve(p.g);
+      a = on.solve_factored(ghat, p.lb, p.ub, p.cl, p.cu);
+      b = off.solve_factored(ghat, p.lb, p.ub, p.cl, p.cu);
+    } else {
+      a = prepare_and_solve(on, p);
+      b = prepare_and_solve(off, p);
+    }
+    ASSERT_EQ(a, QpStatus::solved) << "factor " << factor;
+    ASSERT_EQ(b, a) << "factor " << factor;
+    EXPECT_TRUE(on.results().z == off.results().z) << "factor " << factor;
+    EXPECT_TRUE(on.results().y_row == off.results().y_row) << "factor " << factor;
+    EXPECT_TRUE(std::isnan(off.results().solve_time_us) && std::isnan(off.results().setup_time_us))
+        << "factor " << factor;
+    for (const double t : {on.results().solve_time_us, on.results().setup_time_us})
+      EXPECT_TRUE(std::isfinite(t) && t >= 0.0) << "factor " << factor << ": " << t;
+  }
+}
+
 // C given as C' (ConstraintsTransposed, from a row-major C as the condenser stores it): the
 // same QPs as with C, for both preparations.
 TEST_F(DenseQpTest, TransposedRowsGiveTheSameQpsAsTheRows) {

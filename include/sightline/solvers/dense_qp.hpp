@@ -87,6 +87,10 @@ struct DenseQpSettings {
                                  //   all three NaN, the solution and multipliers unchanged (saves
                                  //   H z: two triangular products with a given factor). RtiSolver
                                  //   reads none of them and turns it off (RtiSettings::qp)
+  bool record_times = true;  // results' solve_time_us and setup_time_us; false: both NaN and the
+                             //   clock not read (two readings per solve and per setup, about
+                             //   27 ns each on the benchmark machine). RtiSolver times its
+                             //   phases itself and turns it off (RtiSettings::qp)
 
   void validate() const {
     check::non_negative("DenseQpSettings.max_iterations", static_cast<double>(max_iterations));
@@ -119,8 +123,8 @@ struct DenseQpResults {
   double objective = std::numeric_limits<double>::quiet_NaN();     // 1/2 z'Hz + g'z
   double primal_residual = std::numeric_limits<double>::infinity();  // max bound/row violation
   double dual_residual = std::numeric_limits<double>::infinity();    // |H z + g + y_b + C'y_r|_inf
-  double solve_time_us = 0.0;  // wall time of the last solve() [us]
-  double setup_time_us = 0.0;  // wall time of the last set_matrices() [us]
+  double solve_time_us = 0.0;  // wall time of the last solve() [us] (NaN: record_times off)
+  double setup_time_us = 0.0;  // wall time of the last set_matrices() [us] (NaN: record_times off)
 };
 
 class DenseQp {
@@ -193,12 +197,12 @@ class DenseQp {
   /// Eigen::Ref build a temporary, which allocates (a row-major C goes in as
   /// ConstraintsTransposed{C.transpose()}, which does not).
   QpStatus set_matrices(const MatRef& H, const MatRef& C, HessianTriangle part = HessianTriangle::full) {
-    const auto t0 = std::chrono::steady_clock::now();
+    const auto t0 = clock_start();
     return finish_preparation(load_matrices(H, C, false, part), t0);
   }
   /// The same with C given as C' (ConstraintsTransposed).
   QpStatus set_matrices(const MatRef& H, const ConstraintsTransposed& C, HessianTriangle part = HessianTriangle::full) {
-    const auto t0 = std::chrono::steady_clock::now();
+    const auto t0 = clock_start();
     return finish_preparation(load_matrices(H, C.Ct, true, part), t0);
   }
 
@@ -212,12 +216,12 @@ class DenseQp {
   /// Cholesky, in the reverse order); that U is a factor of the H meant is the caller's part.
   /// Same storage rule as set_matrices().
   QpStatus set_factored_hessian(const MatRef& U, const MatRef& C) {
-    const auto t0 = std::chrono::steady_clock::now();
+    const auto t0 = clock_start();
     return finish_preparation(load_factor(U, C, false), t0);
   }
   /// The same with C given as C' (ConstraintsTransposed).
   QpStatus set_factored_hessian(const MatRef& U, const ConstraintsTransposed& C) {
-    const auto t0 = std::chrono::steady_clock::now();
+    const auto t0 = clock_start();
     return finish_preparation(load_factor(U, C.Ct, true), t0);
   }
 
@@ -285,7 +289,12 @@ class DenseQp {
   auto Jm() { return J_.topLeftCorner(n_, n_); }
   auto Jm() const { return J_.topLeftCorner(n_, n_); }
 
-  static double elapsed_us(std::chrono::steady_clock::time_point t0) {
+  // The clock of results' times, read only with DenseQpSettings::record_times.
+  [[nodiscard]] std::chrono::steady_clock::time_point clock_start() const {
+    return settings_.record_times ? std::chrono::steady_clock::now() : std::chrono::steady_clock::time_point{};
+  }
+  [[nodiscard]] double elapsed_us(std::chrono::steady_clock::time_point t0) const {
+    if (!settings_.record_times) return std::numeric_limits<double>::quiet_NaN();
     return std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count();
   }
 

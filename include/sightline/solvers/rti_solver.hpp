@@ -46,10 +46,11 @@ enum class QpFactorization {
   return "unknown";
 }
 
-/// DenseQpSettings{} with report_residuals off: RtiSettings::qp's default.
+/// DenseQpSettings{} with report_residuals and record_times off: RtiSettings::qp's default.
 [[nodiscard]] inline DenseQpSettings rti_qp_defaults() {
   DenseQpSettings s;
   s.report_residuals = false;
+  s.record_times = false;
   return s;
 }
 
@@ -73,7 +74,8 @@ struct RtiSettings {
   QpFactorization qp_factorization = QpFactorization::riccati;
   /// The dense QP's settings. The default is DenseQpSettings' without the QP's residuals and
   /// objective (report_residuals off), which the RTI does not read: they would cost about a
-  /// third of the QP's solve in feedback().
+  /// third of the QP's solve in feedback(); and without its own times (record_times off): the
+  /// RTI's SolverTimings cover the QP.
   DenseQpSettings qp = rti_qp_defaults();
   /// Failure policy: try Ipopt on the full NLP when the QP fails (needs a build with Ipopt;
   /// off by default because it allocates and takes milliseconds; the nominal path does not).
@@ -203,9 +205,10 @@ class RtiSolver {
 
  private:
   using Clock = std::chrono::steady_clock;
-  static double us_since(Clock::time_point t0) {
-    return std::chrono::duration<double, std::micro>(Clock::now() - t0).count();
+  static double us_between(Clock::time_point t0, Clock::time_point t1) {
+    return std::chrono::duration<double, std::micro>(t1 - t0).count();
   }
+  static double us_since(Clock::time_point t0) { return us_between(t0, Clock::now()); }
   bool valid_state(const State& x0) const { return x0.allFinite() && x0.cwiseAbs().maxCoeff() <= s_.state_limit; }
   static const RtiSettings& validated(const RtiSettings& s) {
     s.validate();
@@ -238,15 +241,11 @@ class RtiSolver {
     std::swap(x_, xt_);
   }
 
-  void linearize_and_condense(SolverTimings& tm) {
-    linearize(tm);
-    condense(tm);
-  }
-
   /// Integration with sensitivities, node models and path rows at the current point: also the
-  /// merit function's data (defects, costs, rows), see line_search().
-  void linearize(SolverTimings& tm) {
-    const auto t0 = Clock::now();
+  /// merit function's data (defects, costs, rows), see line_search(). Timed into tm from
+  /// `start`; returns the clock at its end. Consecutive phases share one reading that way: a
+  /// reading costs about 27 ns on the benchmark machine, two thirds of a percent of an RTI step.
+  Clock::time_point linearize(SolverTimings& tm, Clock::time_point start) {
     curvature_added_ = exact_hessian_;
     if (exact_hessian_) {
       linearize_exact();
@@ -269,8 +268,11 @@ class RtiSolver {
     }
     cond_.du_max = ocp_.settings().du_max;
     cond_.levenberg_marquardt = s_.levenberg_marquardt;
-    tm.linearize_us += us_since(t0);
+    const auto end = Clock::now();
+    tm.linearize_us += us_between(start, end);
+    return end;
   }
+  void linearize(SolverTimings& tm) { linearize(tm, Clock::now()); }
 
   /// linearize() with the exact Hessian: the Gauss-Newton models kept (gn_, to fall back on)
   /// and the Lagrangian's curvature with the last QP's multipliers (lam_, yrow_) added to them.
@@ -300,8 +302,8 @@ class RtiSolver {
 
   /// Condenses the last linearize() and gives the QP its matrices. An exact Hessian that is not
   /// positive definite on the condensed variables falls back to Gauss-Newton for this QP.
-  void condense(SolverTimings& tm) {
-    const auto t1 = Clock::now();
+  /// Timed as linearize().
+  Clock::time_point condense(SolverTimings& tm, Clock::time_point start) {
     condense_once();
     if (matrix_status_ == QpStatus::not_convex && curvature_added_) {
       // The same linearisation with the Gauss-Newton models: only what depends on them is
@@ -312,8 +314,11 @@ class RtiSolver {
       cond_.recondense_quadratic();
       load_qp();
     }
-    tm.condense_us += us_since(t1);
+    const auto end = Clock::now();
+    tm.condense_us += us_between(start, end);
+    return end;
   }
+  void condense(SolverTimings& tm) { condense(tm, Clock::now()); }
 
   void condense_once() {
     cond_.condense(u_);
@@ -834,14 +839,15 @@ void RtiSolver<OcpT>::prepare() {
   if (!initialized_) return;
   SolverTimings& tm = sum_.timing;
   tm = SolverTimings{};
+  // One clock reading per phase boundary (linearize()): the step and the shift are expand_us.
   if (step_pending_) {
-    const auto te = Clock::now();
     apply_step(1.0);
     step_pending_ = false;
-    tm.expand_us = us_since(te);
   }
   if (!prepared_) shift(s_.control_period / ocp_.dt());
-  linearize_and_condense(tm);
+  const auto t = Clock::now();
+  tm.expand_us = us_between(t0, t);
+  condense(tm, linearize(tm, t));
   kkt_at_linearization(prep_kkt_);
   prepared_ = true;
   tm.total_us = us_since(t0);

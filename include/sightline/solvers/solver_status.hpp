@@ -49,7 +49,7 @@ struct SolverTimings {
   double linearize_us = 0.0;  ///< integration with sensitivities, cost and constraint models
   double condense_us = 0.0;   ///< dense QP construction and its factorisation; solve(): and its convergence test
   double qp_us = 0.0;         ///< QP solve(s)
-  double expand_us = 0.0;     ///< state expansion, step, line search
+  double expand_us = 0.0;     ///< state expansion, step, line search; prepare(): the step and the shift
   double total_us = 0.0;      ///< the whole call
 };
 
