@@ -40,6 +40,7 @@ inline std::atomic<long> new_calls{0};
 #include <random>
 #include <set>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <Eigen/Cholesky>
@@ -94,6 +95,19 @@ QpStatus prepare_and_solve(DenseQp& qp, const Qp& p) {
   return qp.solve(p.g, p.lb, p.ub, p.cl, p.cu);
 }
 QpStatus solve(DenseQp& qp, const Qp& p) { return qp.solve(p.g, p.lb, p.ub, p.cl, p.cu); }
+/// The same problem prepared and solved on two QPs: with H, or (factor) with H's factor U and
+/// the gradient U^-1 g. A factor either QP rejects is a failure of the test (`what` says where).
+std::pair<QpStatus, QpStatus> prepare_and_solve_both(DenseQp& a, DenseQp& b, const Qp& p, const MatrixXd& U,
+                                                     bool factor, const std::string& what) {
+  if (!factor) return {prepare_and_solve(a, p), prepare_and_solve(b, p)};
+  const QpStatus sa = a.set_factored_hessian(U, p.C), sb = b.set_factored_hessian(U, p.C);
+  if (sa != QpStatus::solved || sb != QpStatus::solved) {
+    ADD_FAILURE() << what << ": set_factored_hessian " << to_string(sa) << ", " << to_string(sb);
+    return {sa, sb};
+  }
+  const VectorXd ghat = U.triangularView<Eigen::Upper>().solve(p.g);
+  return {a.solve_factored(ghat, p.lb, p.ub, p.cl, p.cu), b.solve_factored(ghat, p.lb, p.ub, p.cl, p.cu)};
+}
 
 class Rng {
  public:
@@ -1261,17 +1275,7 @@ TEST_F(DenseQpTest, WithoutResidualsTheSolutionIsBitwiseTheSame) {
         Qp q = p;
         for (int step = 0; step < 4; ++step) {
           const std::string what = fmt::format("seed {} factor {} mode {} step {}", seed, factor, to_string(mode), step);
-          QpStatus a, b;
-          if (factor) {
-            ASSERT_EQ(with.set_factored_hessian(U, q.C), QpStatus::solved) << what;
-            ASSERT_EQ(without.set_factored_hessian(U, q.C), QpStatus::solved) << what;
-            const VectorXd ghat = U.triangularView<Eigen::Upper>().solve(q.g);
-            a = with.solve_factored(ghat, q.lb, q.ub, q.cl, q.cu);
-            b = without.solve_factored(ghat, q.lb, q.ub, q.cl, q.cu);
-          } else {
-            a = prepare_and_solve(with, q);
-            b = prepare_and_solve(without, q);
-          }
+          const auto [a, b] = prepare_and_solve_both(with, without, q, U, factor, what);
           ASSERT_EQ(a, b) << what;
           (a == QpStatus::solved ? solved : unsolved) += 1;
           const DenseQpResults& ra = with.results();
@@ -1306,17 +1310,7 @@ TEST_F(DenseQpTest, WithoutTimesBothAreNaNAndTheSolutionIsTheSame) {
     DenseQpSettings off_st;
     off_st.record_times = false;
     DenseQp on(n, m), off(n, m, off_st);
-    QpStatus a, b;
-    if (factor) {
-      ASSERT_EQ(on.set_factored_hessian(U, p.C), QpStatus::solved);
-      ASSERT_EQ(off.set_factored_hessian(U, p.C), QpStatus::solved);
-      const VectorXd ghat = U.triangularView<Eigen::Upper>().solve(p.g);
-      a = on.solve_factored(ghat, p.lb, p.ub, p.cl, p.cu);
-      b = off.solve_factored(ghat, p.lb, p.ub, p.cl, p.cu);
-    } else {
-      a = prepare_and_solve(on, p);
-      b = prepare_and_solve(off, p);
-    }
+    const auto [a, b] = prepare_and_solve_both(on, off, p, U, factor, fmt::format("factor {}", factor));
     ASSERT_EQ(a, QpStatus::solved) << "factor " << factor;
     ASSERT_EQ(b, a) << "factor " << factor;
     EXPECT_TRUE(on.results().z == off.results().z) << "factor " << factor;

@@ -221,7 +221,7 @@ class QuadrotorModel {
     set_zero(Yv);
     set_zero(Sp);
     set_zero(Sv);
-    Vector3 Salpha = Vector3::Zero(), Sgamma = Vector3::Zero();         // ... and of the angles' diagonals
+    Vector3 Salpha = Vector3::Zero(), Sgamma = Vector3::Zero();  // ... and of the angles' diagonals
     // Sums start at zero and add w_0 = 1 times the first stage: exactly that stage, as in Rk4.
     State k = State::Zero(), y = x, sum = State::Zero();
     Matrix<3, 7> Kv;  // every entry is set per stage (zeroed for -O1's warnings)

@@ -244,7 +244,7 @@ class RtiSolver {
   /// Integration with sensitivities, node models and path rows at the current point: also the
   /// merit function's data (defects, costs, rows), see line_search(). Timed into tm from
   /// `start`; returns the clock at its end. Consecutive phases share one reading that way: a
-  /// reading costs about 27 ns on the benchmark machine, two thirds of a percent of an RTI step.
+  /// reading costs about 27 ns on the benchmark machine, about 0.2 % of an RTI step.
   Clock::time_point linearize(SolverTimings& tm, Clock::time_point start) {
     curvature_added_ = exact_hessian_;
     if (exact_hessian_) {
