@@ -31,10 +31,9 @@ QpStatus DenseQp::set_dimensions(int n, int m) {
   m_ = m;
   update_max_iterations();
   matrix_status_ = QpStatus::invalid_input;
+  borrowed_ = false;  // the matrices must be set again, borrowed or copied
   factor_is_given_ = false;
-  factored_ = false;
-  j0_valid_ = false;
-  listed_ready_ = false;
+  matrices_changed();
   return QpStatus::solved;
 }
 
@@ -104,6 +103,7 @@ bool DenseQp::constraints_valid(const MatRef& C, bool transposed) const {
 
 QpStatus DenseQp::load_matrices(const MatRef& H, const MatRef& C, bool transposed, HessianTriangle part) {
   upper_factor_ = false;
+  borrowed_ = false;
   if (H.rows() != n_ || H.cols() != n_ || !constraints_valid(C, transposed)) return QpStatus::invalid_input;
   auto Hs = Hm();
   if (part == HessianTriangle::lower) {
@@ -141,60 +141,104 @@ QpStatus DenseQp::load_matrices(const MatRef& H, const MatRef& C, bool transpose
 }
 
 bool DenseQp::load_constraints(const MatRef& C, bool transposed) {
-  j0_valid_ = false;  // built on demand (ensure_factor): most warm-started solves never need it
-  factored_ = false;
-  listed_ready_ = false;
+  matrices_changed();
+  if (!transposed) {
+    Ct_.topLeftCorner(n_, m_) = C.transpose();
+  } else {
+    // C' as it lies: its columns (the rows of C) are copied contiguously (std::copy_n: Eigen's
+    // assignment of a dynamic column made this function 18 % dearer at the RTI step's size).
+    for (int i = 0; i < m_; ++i) std::copy_n(C.col(i).data(), n_, Ct_.col(i).data());
+  }
+  return set_row_scales(Ctm());
+}
+
+bool DenseQp::set_row_scales(const MatView& Ct) {
   // Row scales 1 / |C_i|: violations are ranked by distance, not value. |C_i|^2 must be
   // finite, which is also the finiteness check of the entries (NaN or inf for a non-finite
   // one): a row whose squares overflow (entries near 1e154) is not representable for the
   // method (the products with its normal overflow) and is rejected like a non-finite one,
   // instead of a silent scale 1 / inf = 0 that would hide its violations.
-  const auto set_scale = [&](int i, double sq) {
+  for (int i = 0; i < m_; ++i) {
+    const double sq = Ct.col(i).squaredNorm();
     if (!std::isfinite(sq)) return false;
     row_scale_[i] = sq > 0.0 ? 1.0 / std::sqrt(sq) : 1.0;
-    return true;
-  };
-  if (!transposed) {
-    Ctm() = C.transpose();
-    for (int i = 0; i < m_; ++i)
-      if (!set_scale(i, Ctm().col(i).squaredNorm())) return false;
-    return true;
-  }
-  // C' as it lies: its columns (the rows of C) are copied contiguously (std::copy_n: Eigen's
-  // assignment of a dynamic column made this function 18 % dearer at the RTI step's size).
-  for (int i = 0; i < m_; ++i) {
-    std::copy_n(C.col(i).data(), n_, Ct_.col(i).data());
-    if (!set_scale(i, Ct_.col(i).head(n_).squaredNorm())) return false;
   }
   return true;
 }
 
-QpStatus DenseQp::load_factor(const MatRef& U, const MatRef& C, bool transposed) {
-  upper_factor_ = true;
-  if (U.rows() != n_ || U.cols() != n_ || !constraints_valid(C, transposed)) return QpStatus::invalid_input;
-  auto F = Lm();
-  // One pass by columns (contiguous, vectorised): the copy and diag(H)_i = |row i of U|^2,
-  // which is finite exactly when row i is finite (and H representable: |U_ij| < 1e154).
-  double* diag = hz_.data();
+template <bool kCopy>
+bool DenseQp::factor_rows_finite(const MatView& U) {
+  // One pass by columns (contiguous, vectorised): diag(H)_i = |row i of U|^2, which is finite
+  // exactly when row i is finite (and H representable: |U_ij| < 1e154), and with kCopy U's
+  // upper triangle into L_. Two columns at a time (half the loads and stores of diag), each
+  // entry summed in the order of one column at a time.
+  double* __restrict diag = hz_.data();
   std::fill(diag, diag + n_, 0.0);
-  for (int j = 0; j < n_; ++j) {
-    const double* src = U.col(j).data();
-    double* dst = F.col(j).data();
+  int j = 0;
+  for (; j + 1 < n_; j += 2) {
+    const double* __restrict a = U.col(j).data();
+    const double* __restrict b = U.col(j + 1).data();
+    double* __restrict da = L_.col(j).data();
+    double* __restrict db = L_.col(j + 1).data();
     for (int i = 0; i <= j; ++i) {
-      const double v = src[i];
-      dst[i] = v;
-      diag[i] += v * v;
+      const double va = a[i], vb = b[i];
+      if constexpr (kCopy) {
+        da[i] = va;
+        db[i] = vb;
+      }
+      diag[i] = (diag[i] + va * va) + vb * vb;
+    }
+    const double vb = b[j + 1];
+    if constexpr (kCopy) db[j + 1] = vb;
+    diag[j + 1] += vb * vb;
+  }
+  if (j < n_) {  // odd n: the last column
+    const double* __restrict a = U.col(j).data();
+    double* __restrict da = L_.col(j).data();
+    for (int i = 0; i <= j; ++i) {
+      if constexpr (kCopy) da[i] = a[i];
+      diag[i] += a[i] * a[i];
     }
   }
-  if (!hz_.head(n_).allFinite()) return QpStatus::invalid_input;
-  if (!load_constraints(C, transposed)) return QpStatus::invalid_input;
+  return hz_.head(n_).allFinite();
+}
+
+QpStatus DenseQp::factor_pivots() {
   const double dmax = hz_.head(n_).maxCoeff();
   if (!(dmax > 0.0)) return QpStatus::not_convex;
   const double tol = settings_.pivot_tolerance * dmax;
+  const MatView F = Lm();
   for (int j = 0; j < n_; ++j)
     if (!(F(j, j) > 0.0 && F(j, j) * F(j, j) > tol)) return QpStatus::not_convex;
   dinv_.head(n_) = F.diagonal().cwiseInverse();
   return QpStatus::solved;
+}
+
+QpStatus DenseQp::load_factor(const MatRef& U, const MatRef& C, bool transposed) {
+  upper_factor_ = true;
+  borrowed_ = false;
+  if (U.rows() != n_ || U.cols() != n_ || !constraints_valid(C, transposed)) return QpStatus::invalid_input;
+  if (!factor_rows_finite<true>(MatView(U.data(), n_, n_, Eigen::OuterStride<>(U.outerStride()))))
+    return QpStatus::invalid_input;
+  if (!load_constraints(C, transposed)) return QpStatus::invalid_input;
+  return factor_pivots();
+}
+
+QpStatus DenseQp::borrow_factor(const MatView& U, const MatView& Ct) {
+  upper_factor_ = true;
+  borrowed_ = false;
+  matrices_changed();
+  if (U.rows() != n_ || U.cols() != n_ || U.outerStride() < n_ || Ct.rows() != n_ || Ct.cols() != m_ ||
+      (m_ > 0 && Ct.outerStride() < n_))
+    return QpStatus::invalid_input;
+  borrowed_ = true;
+  bu_ = U.data();
+  bu_stride_ = U.outerStride();
+  bct_ = Ct.data();
+  bct_stride_ = Ct.outerStride();
+  if (!factor_rows_finite<false>(U)) return QpStatus::invalid_input;
+  if (!set_row_scales(Ct)) return QpStatus::invalid_input;
+  return factor_pivots();
 }
 
 void DenseQp::invert_factor() {
@@ -249,7 +293,7 @@ void DenseQp::invert_factor() {
 
 bool DenseQp::cholesky() {
   auto H = Hm();
-  auto L = Lm();
+  auto L = L_.topLeftCorner(n_, n_);
   const double dmax = H.diagonal().maxCoeff();
   if (!(dmax > 0.0)) return false;
   const double tol = settings_.pivot_tolerance * dmax;

@@ -40,6 +40,7 @@ inline std::atomic<long> new_calls{0};
 #include <random>
 #include <set>
 #include <string>
+#include <initializer_list>
 #include <utility>
 #include <vector>
 
@@ -1370,6 +1371,148 @@ TEST_F(DenseQpTest, TransposedRowsAreChecked) {
   expect_kkt(p, qp.results(), "transposed rows");
 }
 
+// ---- borrow_factored_hessian: U and C' read where they lie, nothing copied.
+
+using RowMajorMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+
+DenseQp::MatView view(const MatrixXd& A) { return {A.data(), A.rows(), A.cols(), Eigen::OuterStride<>(A.outerStride())}; }
+// C' of a row-major C where it lies (as RtiSolver borrows its condenser's C).
+DenseQp::MatView transposed_view(const RowMajorMat& C) {
+  return {C.data(), C.cols(), C.rows(), Eigen::OuterStride<>(C.outerStride())};
+}
+
+// Against set_factored_hessian with the same U and C: the same statuses, solutions,
+// multipliers and active sets, bitwise (the caller's storage has the layout of the QP's own
+// copies), cold and warm, with a drifting g and solve() as well as solve_factored(). Then the
+// same storage inside larger matrices (other outer strides): the same to round-off.
+TEST_F(DenseQpTest, BorrowedFactorSolvesAsTheCopiedOne) {
+  int changes = 0;
+  for (unsigned seed = 1; seed <= 20; ++seed) {
+    const int n = 9 + static_cast<int>(seed % 5), m = 4 + static_cast<int>(seed % 7);
+    Qp p = random_qp(n, m, 3100 + seed);
+    const MatrixXd U = with_lower_garbage(reverse_cholesky_factor(p.H));  // borrowed: lower never read
+    const RowMajorMat C = p.C;
+    MatrixXd Ubig = MatrixXd::Constant(n + 3, n + 2, std::nan(""));  // U inside: outer stride n + 3
+    Ubig.topLeftCorner(n, n) = U;
+    RowMajorMat Cbig = RowMajorMat::Constant(m + 1, n + 5, std::nan(""));  // C' stride n + 5
+    Cbig.topLeftCorner(m, n) = C;
+    const DenseQp::MatView Uv(Ubig.data(), n, n, Eigen::OuterStride<>(Ubig.outerStride()));
+    const DenseQp::MatView Ctv(Cbig.data(), n, m, Eigen::OuterStride<>(Cbig.outerStride()));
+    for (WarmStart mode : {WarmStart::cold, WarmStart::previous}) {
+      DenseQpSettings st;
+      st.warm_start = mode;
+      DenseQp copied(n, m, st), borrowed(n, m, st), strided(n, m, st);
+      Rng rng(3300 + seed);
+      for (int step = 0; step < 4; ++step) {
+        const std::string what = fmt::format("seed {} mode {} step {}", seed, to_string(mode), step);
+        ASSERT_EQ(copied.set_factored_hessian(U, DenseQp::ConstraintsTransposed{C.transpose()}), QpStatus::solved)
+            << what;
+        ASSERT_EQ(borrowed.borrow_factored_hessian(view(U), transposed_view(C)), QpStatus::solved) << what;
+        ASSERT_EQ(strided.borrow_factored_hessian(Uv, Ctv), QpStatus::solved) << what;
+        const VectorXd ghat = U.triangularView<Eigen::Upper>().solve(p.g);
+        const bool factored = step % 2 == 1;
+        const auto solve_on = [&](DenseQp& qp) {
+          return factored ? qp.solve_factored(ghat, p.lb, p.ub, p.cl, p.cu) : solve(qp, p);
+        };
+        const QpStatus expected = solve_on(copied);
+        ASSERT_EQ(solve_on(borrowed), expected) << what;
+        ASSERT_EQ(solve_on(strided), expected) << what;
+        const DenseQpResults& a = copied.results();
+        const DenseQpResults& b = borrowed.results();
+        changes += a.active_set_changes > 0;
+        EXPECT_TRUE(a.z == b.z && a.y_bound == b.y_bound && a.y_row == b.y_row) << what;
+        EXPECT_TRUE(a.active_set == b.active_set) << what;
+        EXPECT_EQ(a.iterations, b.iterations) << what;
+        if (expected == QpStatus::solved) {
+          expect_kkt(p, b, what);
+          const DenseQpResults& c = strided.results();
+          EXPECT_TRUE(a.active_set == c.active_set) << what;
+          EXPECT_LE((a.z - c.z).lpNorm<Eigen::Infinity>(), 1e-12 * std::max(1.0, a.z.lpNorm<Eigen::Infinity>()))
+              << what;
+        }
+        p.g += 0.3 * rng.normal_vec(n);
+      }
+    }
+  }
+  EXPECT_GT(changes, 10);  // the warm starts had work to do
+}
+
+// The same checks as set_factored_hessian (FactoredHessianRejectsBadInput), on the caller's
+// storage, plus the view's own: wrong sizes and an outer stride below n.
+TEST_F(DenseQpTest, BorrowedFactorIsChecked) {
+  const Qp p = random_qp(6, 4, 19);
+  const MatrixXd U = reverse_cholesky_factor(p.H);
+  const RowMajorMat C = p.C;
+  DenseQp qp(6, 4);
+  const auto borrow = [&](const MatrixXd& u, const RowMajorMat& c) {
+    return qp.borrow_factored_hessian(view(u), transposed_view(c));
+  };
+  EXPECT_EQ(borrow(MatrixXd::Identity(5, 5), C), QpStatus::invalid_input);
+  EXPECT_EQ(borrow(U, RowMajorMat::Zero(4, 5)), QpStatus::invalid_input);
+  EXPECT_EQ(qp.borrow_factored_hessian(view(U), view(p.C)), QpStatus::invalid_input);  // C (4 x 6), not C'
+  EXPECT_EQ(qp.borrow_factored_hessian(DenseQp::MatView(U.data(), 6, 6, Eigen::OuterStride<>(5)), transposed_view(C)),
+            QpStatus::invalid_input);
+  EXPECT_EQ(qp.borrow_factored_hessian(view(U), DenseQp::MatView(C.data(), 6, 4, Eigen::OuterStride<>(5))),
+            QpStatus::invalid_input);
+  for (double bad : {std::nan(""), std::numeric_limits<double>::infinity()}) {
+    for (const auto& [r, k] : std::initializer_list<std::pair<int, int>>{{0, 0}, {1, 3}, {0, 5}, {5, 5}}) {  // upper
+      MatrixXd u = U;
+      u(r, k) = bad;
+      EXPECT_EQ(borrow(u, C), QpStatus::invalid_input) << bad << r << k;
+      EXPECT_EQ(solve(qp, p), QpStatus::invalid_input);  // the failed matrices are not used
+    }
+    for (int entry : {0, 5, 13, 23}) {
+      RowMajorMat c = C;
+      c(entry / 6, entry % 6) = bad;
+      EXPECT_EQ(borrow(U, c), QpStatus::invalid_input) << bad << entry;
+    }
+  }
+  MatrixXd u = U;
+  u(2, 2) = 0.0;  // singular
+  EXPECT_EQ(borrow(u, C), QpStatus::not_convex);
+  EXPECT_EQ(solve(qp, p), QpStatus::not_convex);
+  u(2, 2) = -U(2, 2);
+  EXPECT_EQ(borrow(u, C), QpStatus::not_convex);
+  u(2, 2) = 1e-7 * U(2, 2);  // below pivot_tolerance
+  EXPECT_EQ(borrow(u, C), QpStatus::not_convex);
+  const MatrixXd garbage_below = with_lower_garbage(U);  // named: the QP reads it in the solve
+  EXPECT_EQ(borrow(garbage_below, C), QpStatus::solved);
+  EXPECT_EQ(solve(qp, p), QpStatus::solved);
+  expect_kkt(p, qp.results(), "borrowed");
+}
+
+// After a borrow, the copying calls and set_dimensions() stop reading the caller's storage:
+// the borrowed matrices poisoned afterwards change nothing.
+TEST_F(DenseQpTest, CopyingAfterABorrowForgetsTheBorrowedStorage) {
+  const Qp p = random_qp(8, 5, 41);
+  const MatrixXd U = reverse_cholesky_factor(p.H);
+  for (int how = 0; how < 3; ++how) {
+    const std::string what = fmt::format("how {}", how);
+    MatrixXd u = U;
+    RowMajorMat c = p.C;
+    DenseQp qp(8, 5), reference(8, 5);
+    ASSERT_EQ(qp.borrow_factored_hessian(view(u), transposed_view(c)), QpStatus::solved) << what;
+    if (how == 0) {
+      ASSERT_EQ(qp.set_factored_hessian(U, p.C), QpStatus::solved) << what;
+    } else if (how == 1) {
+      ASSERT_EQ(qp.set_matrices(p.H, p.C), QpStatus::solved) << what;
+    } else {  // smaller, then back: the matrices must be set again, and are copied
+      ASSERT_EQ(qp.set_dimensions(7, 5), QpStatus::solved) << what;
+      EXPECT_EQ(solve(qp, random_qp(7, 5, 41)), QpStatus::invalid_input) << what;
+      ASSERT_EQ(qp.set_dimensions(8, 5), QpStatus::solved) << what;
+      ASSERT_EQ(qp.set_factored_hessian(U, p.C), QpStatus::solved) << what;
+    }
+    u.setConstant(std::nan(""));
+    c.setConstant(std::nan(""));
+    ASSERT_EQ(reference.set_factored_hessian(U, p.C), QpStatus::solved) << what;
+    const QpStatus expected = solve(reference, p);
+    ASSERT_EQ(expected, QpStatus::solved) << what;
+    ASSERT_EQ(solve(qp, p), expected) << what;
+    expect_kkt(p, qp.results(), what);
+    EXPECT_TRUE(qp.results().active_set == reference.results().active_set) << what;
+  }
+}
+
 // Rows with large entries: 1e100 (squares 1e200) is solved like any row, with C and with C';
 // 1e200, whose squares overflow, is not representable for the method and is invalid_input
 // (before, its scale 1 / inf = 0 hid its violations and the solve ended primal_infeasible).
@@ -1616,7 +1759,7 @@ TEST_F(DenseQpTest, NoHeapAllocationInSetMatricesAndSolve) {
     DenseQp qp(n, m);  // allocates here, and only here
     const VectorXd ghat = U.triangularView<Eigen::Upper>().solve(p.g);
     const MatrixXd Ct = p.C.transpose();
-    std::vector<QpStatus> st(21, QpStatus::invalid_input);
+    std::vector<QpStatus> st(23, QpStatus::invalid_input);
     {
       AllocationGuard guard;
       st[0] = qp.set_matrices(p.H, p.C);
@@ -1645,6 +1788,9 @@ TEST_F(DenseQpTest, NoHeapAllocationInSetMatricesAndSolve) {
       st[18] = qp.solve_factored(ghat, p.lb, p.ub, p.cl, p.cu);
       st[19] = qp.set_factored_hessian(U, DenseQp::ConstraintsTransposed{Ct});
       st[20] = qp.set_matrices(p.H, DenseQp::ConstraintsTransposed{Ct});
+      st[21] = qp.borrow_factored_hessian(DenseQp::MatView(U.data(), n, n, Eigen::OuterStride<>(n)),
+                                          DenseQp::MatView(Ct.data(), n, m, Eigen::OuterStride<>(n)));
+      st[22] = qp.solve_factored(ghat, p.lb, p.ub, p.cl, p.cu);
       guard.release();
       EXPECT_EQ(guard.eigen_allocations(), 0) << "n=" << n << " m=" << m;
       EXPECT_EQ(dense_qp_test::new_calls.load(), 0) << "n=" << n << " m=" << m;
@@ -1656,7 +1802,7 @@ TEST_F(DenseQpTest, NoHeapAllocationInSetMatricesAndSolve) {
     EXPECT_EQ(st[11], m >= 2 ? QpStatus::primal_infeasible : QpStatus::solved);
     EXPECT_EQ(st[12], QpStatus::not_convex);
     EXPECT_EQ(st[13], QpStatus::not_convex);
-    for (std::size_t k = 14; k <= 20; ++k) EXPECT_EQ(st[k], QpStatus::solved) << "call " << k;
+    for (std::size_t k = 14; k <= 22; ++k) EXPECT_EQ(st[k], QpStatus::solved) << "call " << k;
   }
 }
 

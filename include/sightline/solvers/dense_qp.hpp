@@ -138,6 +138,11 @@ class DenseQp {
   struct ConstraintsTransposed {
     MatRef Ct;
   };
+  /// Column-major storage that the caller owns, for borrow_factored_hessian(). A Map never
+  /// copies (an Eigen::Ref may, into a temporary that would dangle); the matrix it views must
+  /// itself outlive the borrow, so not a temporary either. The C' of a row-major C (m x n) is
+  /// MatView(C.data(), n, m, Eigen::OuterStride<>(C.outerStride())).
+  using MatView = Eigen::Map<const Eigen::MatrixXd, 0, Eigen::OuterStride<>>;
 
   /// Allocates everything for n >= 1 variables and m >= 0 general rows; throws InvalidArgument.
   DenseQp(int n, int m, const DenseQpSettings& settings = {})
@@ -225,6 +230,18 @@ class DenseQp {
     return finish_preparation(load_factor(U, C.Ct, true), t0);
   }
 
+  /// set_factored_hessian() without its copies of U and C': the QP reads both where they lie,
+  /// here and in every solve until the next set_* call or set_dimensions(). The caller keeps
+  /// that storage alive and unchanged until then (RtiSolver does: its condenser rewrites U and
+  /// C only in the next preparation, which borrows them again); a copy of the QP reads the same
+  /// storage. The same checks and statuses as set_factored_hessian(), and the same solutions
+  /// to round-off (bitwise where the storage's alignment is that of the QP's own copies).
+  /// invalid_input also for an outer stride below n.
+  QpStatus borrow_factored_hessian(const MatView& U, const MatView& Ct) {
+    const auto t0 = clock_start();
+    return finish_preparation(borrow_factor(U, Ct), t0);
+  }
+
   /// Feedback: solves with the stored matrices (vectors of the active dimensions). Bounds with |value| >= kInf are absent; a
   /// present lb > ub or cl > cu gives primal_infeasible, a NaN anywhere or an infinite g
   /// invalid_input. The outcome is in results().
@@ -282,9 +299,16 @@ class DenseQp {
   // The active parts of the capacity-sized storage.
   auto Hm() { return H_.topLeftCorner(n_, n_); }
   auto Hm() const { return H_.topLeftCorner(n_, n_); }
-  auto Ctm() { return Ct_.topLeftCorner(n_, m_); }
-  auto Ctm() const { return Ct_.topLeftCorner(n_, m_); }
-  auto Lm() { return L_.topLeftCorner(n_, n_); }
+  // C' and the factor as the solves read them: the QP's own copies, or the caller's storage
+  // (borrow_factored_hessian). Writes go to the own copies, Ct_ and L_.
+  [[nodiscard]] MatView Ctm() const {
+    return borrowed_ ? MatView(bct_, n_, m_, Eigen::OuterStride<>(bct_stride_))
+                     : MatView(Ct_.data(), n_, m_, Eigen::OuterStride<>(Ct_.outerStride()));
+  }
+  [[nodiscard]] MatView Lm() const {
+    return borrowed_ ? MatView(bu_, n_, n_, Eigen::OuterStride<>(bu_stride_))
+                     : MatView(L_.data(), n_, n_, Eigen::OuterStride<>(L_.outerStride()));
+  }
   auto J0m() { return J0_.topLeftCorner(n_, n_); }
   auto Jm() { return J_.topLeftCorner(n_, n_); }
   auto Jm() const { return J_.topLeftCorner(n_, n_); }
@@ -321,6 +345,23 @@ class DenseQp {
 
   // set_factored_hessian(): U's upper triangle into L_'s (checked as copied), C, the pivot test.
   QpStatus load_factor(const MatRef& U, const MatRef& C, bool transposed);
+  // borrow_factored_hessian(): the same checks on U and C' where they lie, nothing copied.
+  QpStatus borrow_factor(const MatView& U, const MatView& Ct);
+  // U's checks (load_factor, borrow_factor): diag(H) into hz_, true when finite (U finite);
+  // with kCopy U's upper triangle into L_ in the same pass (defined in dense_qp.cpp).
+  template <bool kCopy>
+  bool factor_rows_finite(const MatView& U);
+  // Then the pivot test on Lm() with diag(H) from hz_, and dinv_ = 1 / diag(U).
+  QpStatus factor_pivots();
+  // New matrices: nothing derived from the old ones (J0, the listed normals, J and R) is current.
+  void matrices_changed() {
+    j0_valid_ = false;  // built on demand (ensure_factor): most warm-started solves never need it
+    factored_ = false;
+    listed_ready_ = false;
+  }
+  // C' 's row scales (load_constraints, borrow_factor): false for a non-finite row or one
+  // whose squared norm overflows.
+  [[nodiscard]] bool set_row_scales(const MatView& Ct);
 
   // J0 = L^-T. X = L^-1 (lower) is built in J_'s storage (every set_matrices path rewrites J_
   // afterwards) one column at a time from the last: with L = [l 0; c L2],
@@ -490,6 +531,10 @@ class DenseQp {
   bool factor_is_given_ = true;  // the working set is exactly the factorised given set
   bool j0_valid_ = false;        // J0 = L^-T is built for the current matrices
   bool upper_factor_ = false;    // L_ holds U with H = U U' (set_factored_hessian), not L; H_ unused
+  bool borrowed_ = false;        // Lm(), Ctm() are the caller's U and C' (borrow_factored_hessian)
+  const double* bu_ = nullptr;   // ... their storage and outer strides
+  const double* bct_ = nullptr;
+  Eigen::Index bu_stride_ = 0, bct_stride_ = 0;
   bool factored_ = false;        // J and R are those of the listed working set
   bool listed_ready_ = false;    // V and chol(V'V) of the listed set are in J_ and R_
   bool listed_independent_ = false;  // ... and the listed normals passed the independence test
