@@ -12,6 +12,7 @@
 #include <optional>
 #include <random>
 #include <string>
+#include <type_traits>
 #include <utility>
 #include <vector>
 
@@ -554,6 +555,32 @@ TEST(RtiSolver, ClosedLoopReachesTheGoalAroundObstacles) {
   EXPECT_LT(last.stationarity, 1.0);
   EXPECT_LE(last.constraint_violation, 1e-6);
   EXPECT_GT(min_q, 0.8);  // stayed (about) outside the safety ellipsoid
+}
+
+// The QP reads the condenser's U and C' where they lie (DenseQp::borrow_factored_hessian). A
+// solver moved between a preparation and its feedback takes those buffers with it: it feeds
+// back exactly as a twin that stayed put, with the moved-from solver destroyed (a read of its
+// storage would be a use after free, which the ASan pass reports).
+TEST(RtiSolver, MovedSolverFeedsBackLikeItsTwin) {
+  static_assert(std::is_move_constructible_v<Solver>);
+  const Instance in = random_instance(11, 3);
+  Solver twin(in.ocp);
+  std::optional<Solver> first(std::in_place, in.ocp);
+  M::State x = in.x0;
+  const Rk4<M> plant;
+  const auto step = [&](Solver& a, Solver& b, int i) {
+    const auto& sa = a.feedback(x);
+    const auto& sb = b.feedback(x);
+    EXPECT_EQ(sa.status, sb.status) << "step " << i;
+    EXPECT_TRUE(sa.command == sb.command) << "step " << i;
+    a.prepare();
+    b.prepare();
+    plant.integrate(M(), x, sa.command, 0.01, x);
+  };
+  for (int i = 0; i < 5; ++i) step(twin, *first, i);
+  Solver moved(std::move(*first));
+  first.reset();
+  for (int i = 5; i < 60; ++i) step(twin, moved, i);
 }
 
 TEST(RtiSolver, PrepareAndFeedbackDoNotAllocate) {

@@ -329,14 +329,18 @@ class RtiSolver {
     // The QP gets only the slacks and rows in use (the condenser compacts them to the front).
     const int na = cond_.num_active_variables(), mu = cond_.rows_used();
     matrix_status_ = qp_.set_dimensions(na, mu);
-    // riccati: the condenser's factor U U' = H; dense: H, which the condenser writes symmetric
-    // (only its lower triangle needs reading). C is row-major: the QP takes its transpose as it lies.
-    if (matrix_status_ == QpStatus::solved) {
+    // riccati: the condenser's factor U U' = H, which the QP reads where it lies (borrowed: U
+    // and C change only in the next condense(), which comes back here); dense: H, which the
+    // condenser writes symmetric (only its lower triangle needs reading). C is row-major: the
+    // QP takes its transpose as it lies.
+    if (matrix_status_ != QpStatus::solved) return;
+    if (s_.qp_factorization == QpFactorization::riccati) {
+      using View = DenseQp::MatView;
+      matrix_status_ = qp_.borrow_factored_hessian(View(cond_.U.data(), na, na, Eigen::OuterStride<>(cond_.U.outerStride())),
+                                                   View(cond_.C.data(), na, mu, Eigen::OuterStride<>(cond_.C.outerStride())));
+    } else {
       const DenseQp::ConstraintsTransposed C{cond_.C.topLeftCorner(mu, na).transpose()};
-      if (s_.qp_factorization == QpFactorization::riccati)
-        matrix_status_ = qp_.set_factored_hessian(cond_.U.topLeftCorner(na, na), C);
-      else
-        matrix_status_ = qp_.set_matrices(cond_.H.topLeftCorner(na, na), C, HessianTriangle::lower);
+      matrix_status_ = qp_.set_matrices(cond_.H.topLeftCorner(na, na), C, HessianTriangle::lower);
     }
   }
 
