@@ -36,11 +36,11 @@ inline std::atomic<long> new_calls{0};
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <initializer_list>
 #include <limits>
 #include <random>
 #include <set>
 #include <string>
-#include <initializer_list>
 #include <utility>
 #include <vector>
 
