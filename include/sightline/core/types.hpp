@@ -28,6 +28,9 @@ using Vector = Eigen::Matrix<double, N, 1>;
 template <int R, int C>
 using Matrix = Eigen::Matrix<double, R, C>;
 
+/// Infinity for bounds; any bound at or beyond +-kInf is treated as absent (Ipopt's convention).
+inline constexpr double kInf = 1e20;
+
 /// Compile-time capacity of obstacles per problem; the active count is chosen at run time.
 inline constexpr int kMaxObstacles = 8;
 

@@ -26,7 +26,7 @@
 #include <Eigen/Core>
 
 #include "sightline/core/error.hpp"
-#include "sightline/solvers/nlp_problem.hpp"
+#include "sightline/core/types.hpp"  // kInf
 #include "sightline/solvers/upper_triangular.hpp"
 
 namespace sightline {

@@ -4,10 +4,9 @@
 
 #include <Eigen/Core>
 
-namespace sightline {
+#include "sightline/core/types.hpp"  // kInf
 
-/// Infinity for bounds; any bound at or beyond +-kInf is treated as absent.
-inline constexpr double kInf = 1e20;
+namespace sightline {
 
 class NlpProblem {
  public:

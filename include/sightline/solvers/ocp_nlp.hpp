@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "sightline/ocp/ocp.hpp"
+#include "sightline/solvers/nlp_problem.hpp"
 
 namespace sightline {
 
