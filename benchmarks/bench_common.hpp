@@ -204,9 +204,9 @@ inline M::State start_state() { return hover_state(Vector3(0.0, 0.0, 1.0)); }
 /// The paper's problem (make_paper_ocp) with horizon N at dt = 0.2 s, the quick start's target
 /// and goal, and the first `obstacles` obstacles of scene_obstacles().
 inline PaperOcp make_problem(int N, int obstacles) {
-  OcpSettings<M> os;
-  os.horizon = N;
-  PaperOcp ocp = make_paper_ocp(os);
+  PaperProblemSettings ps;
+  ps.ocp.horizon = N;
+  PaperOcp ocp = make_paper_ocp(ps);
   ocp.set_target(kTarget);
   ocp.term<NavigationCost>().set_reference(goal_state());
   const auto all = scene_obstacles();

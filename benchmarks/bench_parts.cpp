@@ -9,7 +9,8 @@
 namespace {
 
 using namespace sightline_bench;
-using Cond = Condenser<PaperOcp::nx, PaperOcp::nu, PaperOcp::max_slacks>;
+using Cond =
+    Condenser<PaperOcp::nx, PaperOcp::nu, PaperOcp::max_slacks, PaperOcp::max_rows, PaperOcp::max_two_sided_rows>;
 constexpr int kPointStep = 150;  // 1.5 s into the flight: between the poles, obstacle rows live
 
 /// The solver's data at one step of a recorded flight, just after its prepare(): the
@@ -212,7 +213,7 @@ void BM_Term(benchmark::State& st) {
     for (int k = 0; k <= N; ++k) {
       const NodeContext c = p.ocp.node(k);
       if (!t.active_at(c)) continue;
-      t.evaluate(c, p.ocp.environment(), p.x[k], p.u[std::min(k, N - 1)], r, &Jx, &Ju);
+      detail::evaluate_term(t, c, p.ocp.environment(), p.x[k], p.u[std::min(k, N - 1)], r, &Jx, &Ju);
       benchmark::DoNotOptimize(r.data());
       benchmark::DoNotOptimize(Jx.data());
       benchmark::DoNotOptimize(Ju.data());

@@ -51,8 +51,8 @@ struct HeadingToTarget {
   }
 };
 
-using AltitudeCost = sightline::AutoDiffCost<PreferredAltitude>;
-using HeadingCost = sightline::AutoDiffCost<HeadingToTarget>;
+using AltitudeCost = sightline::AutoDiffCost<PreferredAltitude, QuadrotorModel>;
+using HeadingCost = sightline::AutoDiffCost<HeadingToTarget, QuadrotorModel>;
 static_assert(sightline::CostTerm<AltitudeCost, QuadrotorModel> && sightline::CostTerm<HeadingCost, QuadrotorModel>);
 
 /// Evaluates one term with its Jacobians, prints them and checks them; returns true if they pass.

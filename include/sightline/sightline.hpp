@@ -7,8 +7,10 @@
 #include "sightline/core/camera.hpp"
 #include "sightline/core/environment.hpp"
 #include "sightline/core/error.hpp"
+#include "sightline/core/projection.hpp"
 #include "sightline/core/types.hpp"
 
+#include "sightline/models/dynamics_model.hpp"
 #include "sightline/models/quadrotor_model.hpp"
 #include "sightline/models/rk4.hpp"
 
@@ -18,11 +20,16 @@
 #include "sightline/costs/cost_term.hpp"
 #include "sightline/costs/navigation_cost.hpp"
 #include "sightline/costs/perception_cost.hpp"
+#include "sightline/costs/tracking_cost.hpp"
 
-#include "sightline/constraints/obstacle_constraint.hpp"
+#include "sightline/constraints/field_of_view.hpp"
+#include "sightline/constraints/obstacle_distance.hpp"
+#include "sightline/constraints/path_constraint.hpp"
 
 #include "sightline/diff/derivative_checker.hpp"
 
+#include "sightline/ocp/curvature.hpp"
+#include "sightline/ocp/gauss_newton.hpp"
 #include "sightline/ocp/ocp.hpp"
 #include "sightline/ocp/paper_problem.hpp"
 

@@ -23,19 +23,18 @@ namespace sightline {
 
 PaperOcp make_scenario_ocp(const Scenario& s) {
   const ControllerTuning& c = s.controller;
-  OcpSettings<QuadrotorModel> os;
-  os.horizon = c.horizon;
-  os.dt = c.dt;
-  os.u_lb = c.u_lb;
-  os.u_ub = c.u_ub;
-  os.obstacle_mode = c.obstacle_mode;
-  os.obstacle_sweep = c.obstacle_sweep;
-  os.obstacle_penalty = c.obstacle_penalty;
-  PerceptionParams pp;
-  pp.camera = s.camera.params();
-  pp.h = c.perception_h;
-  pp.h_terminal = c.perception_h_terminal;
-  PaperOcp ocp = make_paper_ocp(os, QuadrotorParams{}, pp);
+  PaperProblemSettings ps;
+  ps.ocp.horizon = c.horizon;
+  ps.ocp.dt = c.dt;
+  ps.ocp.u_lb = c.u_lb;
+  ps.ocp.u_ub = c.u_ub;
+  ps.obstacles.mode = c.obstacle_mode;
+  ps.obstacles.sweep = c.obstacle_sweep;
+  ps.obstacles.penalty = c.obstacle_penalty;
+  ps.perception.camera = s.camera.params();
+  ps.perception.h = c.perception_h;
+  ps.perception.h_terminal = c.perception_h_terminal;
+  PaperOcp ocp = make_paper_ocp(ps);
   ocp.term<NavigationCost>().set_weights(c.q_stage.asDiagonal(), c.q_terminal.asDiagonal());
   ocp.term<ActionCost>().set_weight(c.r_input.asDiagonal());
   ocp.set_target(s.target.position);

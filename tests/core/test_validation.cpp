@@ -301,14 +301,13 @@ TEST(NavigationCostValidation, RejectedWeightsLeaveTheTermUnchanged) {
   term.set_reference(M::State::Zero());
   const M::State x = M::State::Constant(0.5);
   NavigationCost::Residual before, after;
-  const Environment env;
-  term.evaluate({1, 0.2, false}, env, x, M::Input::Zero(), before, nullptr, nullptr);
+  term.evaluate({1, 0.2, false}, x, M::Input::Zero(), before, nullptr, nullptr);
   NavigationCost::Weight bad = NavigationCost::default_QN();
   bad(0, 0) = -1.0;
   // A valid Q with an invalid Q_N: nothing may change, neither Q() nor the residual.
   EXPECT_THROW(term.set_weights(4.0 * NavigationCost::default_Q(), bad), InvalidArgument);
   EXPECT_EQ(term.Q(), NavigationCost::default_Q());
-  term.evaluate({1, 0.2, false}, env, x, M::Input::Zero(), after, nullptr, nullptr);
+  term.evaluate({1, 0.2, false}, x, M::Input::Zero(), after, nullptr, nullptr);
   EXPECT_EQ(after, before);
 }
 

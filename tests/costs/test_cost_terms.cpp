@@ -6,7 +6,7 @@
 #include <random>
 #include <utility>
 
-#include "sightline/constraints/obstacle_constraint.hpp"
+#include "sightline/constraints/obstacle_distance.hpp"
 #include "sightline/costs/action_cost.hpp"
 #include "sightline/costs/autodiff_cost.hpp"
 #include "sightline/costs/avoidance_cost.hpp"
@@ -55,7 +55,7 @@ void expect_gauss_newton_model_of_evaluate(const Term& term, const NodeContext& 
   typename Term::Residual r;
   typename Term::JacobianX Jx;
   typename Term::JacobianU Ju;
-  term.evaluate(c, env, x, u, r, &Jx, &Ju);
+  detail::evaluate_term(term, c, env, x, u, r, &Jx, &Ju);
   NodeQuadratic<M::nx, M::nu> start;
   start.Q.setConstant(1.0);
   start.S.setConstant(2.0);
@@ -64,7 +64,7 @@ void expect_gauss_newton_model_of_evaluate(const Term& term, const NodeContext& 
   start.r.setConstant(5.0);
   start.cost = 0.0;
   NodeQuadratic<M::nx, M::nu> out = start;
-  term.add_gauss_newton(c, env, x, u, out);
+  detail::add_term_gauss_newton(term, c, env, x, u, out);
   EXPECT_EQ(out.cost, r.squaredNorm()) << term.name() << " at node " << c.k;
   const auto near = [&](const auto& got, const auto& want, const char* what) {
     const double scale = std::max(1.0, want.cwiseAbs().maxCoeff());
@@ -99,7 +99,7 @@ TEST(NavigationCost, ValueIsTheQuadraticFormAndJacobianIsExact) {
     term.set_reference(k, xr);
     NavigationCost::Residual r;
     const NodeContext c{k, 0.2 * k, k == 10};
-    term.evaluate(c, env, x, M::Input::Zero(), r, nullptr, nullptr);
+    term.evaluate(c, x, M::Input::Zero(), r, nullptr, nullptr);
     const M::State e = x - xr;
     const double expected = e.dot((k == 10 ? 2.0 : 1.0) * Q * e);
     EXPECT_NEAR(r.squaredNorm(), expected, 1e-9 * std::max(1.0, expected));
@@ -135,10 +135,9 @@ TEST(NavigationCost, UsesThePerNodeReference) {
   term.set_reference(a);
   term.set_reference(2, b);
   NavigationCost::Residual r;
-  const Environment env;
-  term.evaluate({2, 0.4, false}, env, b, M::Input::Zero(), r, nullptr, nullptr);
+  term.evaluate({2, 0.4, false}, b, M::Input::Zero(), r, nullptr, nullptr);
   EXPECT_EQ(r.norm(), 0.0);
-  term.evaluate({1, 0.2, false}, env, b, M::Input::Zero(), r, nullptr, nullptr);
+  term.evaluate({1, 0.2, false}, b, M::Input::Zero(), r, nullptr, nullptr);
   EXPECT_GT(r.norm(), 0.0);
 }
 
@@ -148,11 +147,11 @@ TEST(ActionCost, ValueAndJacobian) {
   const Environment env;
   ActionCost::Residual r;
   // Zero at the default reference (hover), only where the thrust weight is zero otherwise.
-  term.evaluate({0, 0.0, false}, env, M::State::Zero(), M().hover_input(), r, nullptr, nullptr);
+  term.evaluate({0, 0.0, false}, M::State::Zero(), M().hover_input(), r, nullptr, nullptr);
   EXPECT_EQ(r.norm(), 0.0);
   for (int trial = 0; trial < 50; ++trial) {
     const M::Input u = s.input();
-    term.evaluate({0, 0.0, false}, env, M::State::Zero(), u, r, nullptr, nullptr);
+    term.evaluate({0, 0.0, false}, M::State::Zero(), u, r, nullptr, nullptr);
     const M::Input e = u - M().hover_input();
     EXPECT_NEAR(r.squaredNorm(), e.dot(ActionCost::default_R() * e), 1e-9);
     expect_jacobians_ok(term, {0, 0.0, false}, env, s.state(), u);
@@ -405,7 +404,7 @@ TEST(AvoidanceCost, ItsGaussNewtonModelIsTheOneOfItsResidual) {
   }
 }
 
-TEST(ObstacleConstraint, ValueAndJacobian) {
+TEST(ObstacleDistance, ValueAndJacobian) {
   Sampler s(14);
   int interior = 0;  // trials whose closest approach lies strictly inside the swept interval
   for (int trial = 0; trial < 600; ++trial) {
@@ -420,10 +419,9 @@ TEST(ObstacleConstraint, ValueAndJacobian) {
       env.obstacles.push_back(o);
     }
     const NodeContext c{3, 0.6, false};
-    ObstacleConstraint::Values g;
-    ObstacleConstraint::Jacobian J;
-    ObstacleConstraint::evaluate(c, env, x, g, &J, sweep);
-    EXPECT_EQ(ObstacleConstraint::rows(env), 3);
+    ObstacleDistance::Values g;
+    ObstacleDistance::Jacobian J;
+    ObstacleDistance::distances(c, env, x, g, &J, sweep);
     for (int i = 0; i < 3; ++i) {
       // The row is the minimum of d(tau)' W d(tau) over tau in [0, sweep] (fine grid check).
       const Vector3 d0 = x.segment<3>(0) - env.obstacles.predicted_position(i, 0.6);
@@ -440,8 +438,8 @@ TEST(ObstacleConstraint, ValueAndJacobian) {
       if (sweep > 0.0 && J.block<1, 3>(i, M::kVx).norm() > 0.0) ++interior;
     }
     const DerivativeReport rep = compare_jacobian<kMaxObstacles, 9>(
-        [&](const M::State& xx, ObstacleConstraint::Values& out) {
-          ObstacleConstraint::evaluate(c, env, xx, out, nullptr, sweep);
+        [&](const M::State& xx, ObstacleDistance::Values& out) {
+          ObstacleDistance::distances(c, env, xx, out, nullptr, sweep);
         },
         x, J);
     ASSERT_TRUE(rep.ok(kTol)) << rep.to_string();
@@ -476,8 +474,8 @@ struct HeadingToTarget {  // nonlinear in x and u: exercises the chain rule
 
 TEST(AutoDiffCost, MatchesHandDerivativesAndFiniteDifferences) {
   Sampler s(15);
-  AutoDiffCost<PreferredAltitude> alt("altitude");
-  AutoDiffCost<HeadingToTarget> head("heading", {}, TermNodes::all);
+  AutoDiffCost<PreferredAltitude, QuadrotorModel> alt("altitude");
+  AutoDiffCost<HeadingToTarget, QuadrotorModel> head("heading", {}, TermNodes::all);
   Environment env;
   EXPECT_EQ(alt.name(), "altitude");
   EXPECT_FALSE(alt.active_at({10, 2.0, true}));
@@ -485,9 +483,9 @@ TEST(AutoDiffCost, MatchesHandDerivativesAndFiniteDifferences) {
   for (int trial = 0; trial < 200; ++trial) {
     const M::State x = s.state();
     const M::Input u = s.input();
-    AutoDiffCost<PreferredAltitude>::Residual r;
-    AutoDiffCost<PreferredAltitude>::JacobianX Jx;
-    AutoDiffCost<PreferredAltitude>::JacobianU Ju;
+    AutoDiffCost<PreferredAltitude, QuadrotorModel>::Residual r;
+    AutoDiffCost<PreferredAltitude, QuadrotorModel>::JacobianX Jx;
+    AutoDiffCost<PreferredAltitude, QuadrotorModel>::JacobianU Ju;
     alt.evaluate({0, 0, false}, env, x, u, r, &Jx, &Ju);
     EXPECT_NEAR(r[0], 3.0 * (x[2] - 2.0), 1e-12);
     EXPECT_EQ(Jx(0, M::kPz), 3.0);
@@ -499,11 +497,11 @@ TEST(AutoDiffCost, MatchesHandDerivativesAndFiniteDifferences) {
 }
 
 // ---------------------------------------------------------------- the checker catches errors
-struct WrongAltitude : AutoDiffCost<PreferredAltitude> {
-  WrongAltitude() : AutoDiffCost<PreferredAltitude>("wrong") {}
+struct WrongAltitude : AutoDiffCost<PreferredAltitude, QuadrotorModel> {
+  WrongAltitude() : AutoDiffCost<PreferredAltitude, QuadrotorModel>("wrong") {}
   void evaluate(const NodeContext& c, const Environment& e, const State& x, const Input& u, Residual& r,
                 JacobianX* Jx, JacobianU* Ju) const {
-    AutoDiffCost<PreferredAltitude>::evaluate(c, e, x, u, r, Jx, Ju);
+    AutoDiffCost<PreferredAltitude, QuadrotorModel>::evaluate(c, e, x, u, r, Jx, Ju);
     if (Jx) (*Jx)(0, M::kPz) *= 1.0 + 1e-4;  // a subtly wrong derivative
   }
 };
@@ -531,7 +529,7 @@ TEST(CostTerms, CanBeSwitchedOffAndAreNamed) {
   per.set_enabled(false);
   EXPECT_FALSE(per.enabled());
   static_assert(CostTerm<NavigationCost, M> && CostTerm<ActionCost, M> && CostTerm<PerceptionCost, M> &&
-                CostTerm<AvoidanceCost, M> && CostTerm<AutoDiffCost<PreferredAltitude>, M>);
+                CostTerm<AvoidanceCost, M> && CostTerm<AutoDiffCost<PreferredAltitude, QuadrotorModel>, M>);
 }
 
 }  // namespace

@@ -101,12 +101,12 @@ inline std::string solver_one_input(const std::uint8_t* data, std::size_t size) 
   // First byte: the problem's shape (hard or soft obstacles, field of view, rate bounds, and
   // the paper's horizon N = 10 or a short N = 4 that makes more inputs per second).
   const std::uint8_t shape = in.byte();
-  OcpSettings<QuadrotorModel> os;
-  os.horizon = (shape & 16) ? 4 : 10;
-  if (shape & 1) os.obstacle_mode = ConstraintMode::hard;
-  if (shape & 2) os.field_of_view.mode = (shape & 4) ? ConstraintMode::hard : ConstraintMode::soft;
-  if (shape & 8) os.du_max = QuadrotorModel::Input(5.0, 0.2, 0.2, 0.5);
-  Solver rti(make_paper_ocp(os));
+  PaperProblemSettings ps;
+  ps.ocp.horizon = (shape & 16) ? 4 : 10;
+  if (shape & 1) ps.obstacles.mode = ConstraintMode::hard;
+  if (shape & 2) ps.field_of_view.mode = (shape & 4) ? ConstraintMode::hard : ConstraintMode::soft;
+  if (shape & 8) ps.ocp.du_max = QuadrotorModel::Input(5.0, 0.2, 0.2, 0.5);
+  Solver rti(make_paper_ocp(ps));
   rti.ocp().term<NavigationCost>().set_reference(hover_state(Vector3(2.0, 0.0, 1.5)));
   QuadrotorModel::State x = hover_state(Vector3(0.0, 0.0, 1.0));
 

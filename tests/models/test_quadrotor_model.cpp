@@ -15,6 +15,11 @@
 namespace sightline {
 namespace {
 
+// The condenser tests' row capacity: the paper's (eight obstacle rows, two image rows).
+constexpr int kTestRows = kMaxObstacles + 2;
+template <int NX, int NU, int NS>
+using TestCondenser = Condenser<NX, NU, NS, kTestRows, 2>;
+
 using M = QuadrotorModel;
 
 M::State random_state(std::mt19937& rng, double angle_range) {
@@ -307,7 +312,7 @@ TEST(Rk4, QuadrotorStepEqualsTheGenericPropagation) {
       EXPECT_TRUE(((Aa.array() == 0.0) == (Ab.array() == 0.0)).all()) << what << "\n" << Aa << "\n" << Ab;
       EXPECT_TRUE(((Ba.array() == 0.0) == (Bb.array() == 0.0)).all()) << what << "\n" << Ba << "\n" << Bb;
       EXPECT_TRUE(((Aa.array() == 1.0) == (Ab.array() == 1.0)).all()) << what;
-      EXPECT_TRUE((Condenser<9, 4, 3>::has_kinematic_form(Aa))) << what;
+      EXPECT_TRUE((TestCondenser<9, 4, 3>::has_kinematic_form(Aa))) << what;
     }
   }
 }
@@ -434,7 +439,7 @@ TEST(Rk4, StateJacobianHasTheDoubleIntegratorFormExactly) {
 // ---- Condenser: the structured path (exploit_structure) against the dense one.
 template <int NX, int NU, int NS>
 struct CondenserCase {
-  using C = Condenser<NX, NU, NS>;
+  using C = TestCondenser<NX, NU, NS>;
   C structured, dense;
   std::vector<Vector<NU>> u;
   explicit CondenserCase(int N) : structured(N), dense(N), u(N) { dense.exploit_structure = false; }
@@ -495,7 +500,7 @@ struct CondenserCase {
       q.R = W.template bottomRightCorner<NU, NU>();
       mat(q.q, 1.0);
       mat(q.r, 1.0);
-      PathRows<NX> rows;
+      PathRows<NX, kTestRows> rows;
       if (k > 0) {
         rows.count = 3;
         for (int r = 0; r < rows.count; ++r) {
@@ -566,7 +571,7 @@ TEST(Condenser, StructuredProductsEqualTheDenseOnes) {
 }
 
 TEST(Condenser, DetectsTheDoubleIntegratorFormExactly) {
-  using C = Condenser<9, 4, 3>;
+  using C = TestCondenser<9, 4, 3>;
   std::mt19937 rng(8);
   std::normal_distribution<double> nd(0.0, 1.0);
   Matrix<9, 9> A = Matrix<9, 9>::NullaryExpr([&] { return nd(rng); });
@@ -627,7 +632,7 @@ TEST(Condenser, DetectsTheDoubleIntegratorFormExactly) {
 // explicit linear map of dx0 and U (simulating unit inputs), the cost and the rows summed node by
 // node. Both the structured and the dense path must give it.
 template <int NX, int NU, int NS>
-void expect_condensed_qp_matches_definition(Condenser<NX, NU, NS>& c, const std::vector<Vector<NU>>& u, int N,
+void expect_condensed_qp_matches_definition(TestCondenser<NX, NU, NS>& c, const std::vector<Vector<NU>>& u, int N,
                                             const std::string& what) {
   using Eigen::MatrixXd;
   using Eigen::VectorXd;
@@ -710,7 +715,7 @@ TEST(Condenser, CondensedQpMatchesItsDefinition) {
 // not in use and the Levenberg-Marquardt term; forming only the factor gives the same U and
 // Fhat, leaves H and F alone, and the same feedback gradient g0 + F dx0 from U Fhat.
 template <int NX, int NU, int NS>
-void expect_factor_of_hessian(Condenser<NX, NU, NS>& c, const std::vector<Vector<NU>>& u, const std::string& what) {
+void expect_factor_of_hessian(TestCondenser<NX, NU, NS>& c, const std::vector<Vector<NU>>& u, const std::string& what) {
   c.form_hessian = true;
   c.form_factor = true;
   c.condense(u);
@@ -909,7 +914,7 @@ TEST(Condenser, ReuseWithFewerRowsEqualsAFreshCondenser) {
   for (int k = 1; k <= N; ++k) c.structured.rows[k].count = k % 2;
   c.structured.du_max.setConstant(kInf);
   c.structured.condense(c.u);
-  Condenser<9, 4, 3> fresh(N);
+  TestCondenser<9, 4, 3> fresh(N);
   fresh.A = c.structured.A;
   fresh.B = c.structured.B;
   fresh.d = c.structured.d;

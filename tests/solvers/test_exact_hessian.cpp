@@ -30,10 +30,10 @@ using Mat13 = Matrix<13, 13>;
 /// The paper's problem with every curvature source on: obstacles (swept rows or node rows),
 /// the field-of-view rows, perception and avoidance costs.
 PaperOcp curvature_problem(unsigned seed, bool sweep) {
-  OcpSettings<M> os;
-  os.obstacle_sweep = sweep;
-  os.field_of_view.mode = ConstraintMode::soft;
-  return sightline_test::paper_instance(seed, 3, os).ocp;
+  PaperProblemSettings ps;
+  ps.obstacles.sweep = sweep;
+  ps.field_of_view.mode = ConstraintMode::soft;
+  return sightline_test::paper_instance(seed, 3, ps).ocp;
 }
 
 /// A state near the straight flight of the instance, moving and tilted.
@@ -322,13 +322,13 @@ TEST(RtiSolver, ExactHessianSolveReachesTheGaussNewtonSolutionInFewerIterations)
 TEST(RtiSolver, ExactHessianSolveWithRateAndFieldOfViewRows) {
   // Rate rows (linear: no curvature, and no node of their own) and the soft two-sided image
   // rows (two QP rows per path row, whose multipliers add up) next to the obstacle rows.
-  OcpSettings<M> os;
-  os.du_max = M::Input(4.0, 0.15, 0.15, 0.4);
-  os.field_of_view.mode = ConstraintMode::soft;
-  os.field_of_view.margin = 150.0;  // a narrow window: the image rows become active
+  PaperProblemSettings ps;
+  ps.ocp.du_max = M::Input(4.0, 0.15, 0.15, 0.4);
+  ps.field_of_view.mode = ConstraintMode::soft;
+  ps.field_of_view.margin = 150.0;  // a narrow window: the image rows become active
   int exact_total = 0, gn_total = 0;
   for (unsigned seed = 1; seed <= 3; ++seed) {
-    const SolvedBothWays s(sightline_test::paper_instance(400 + seed, 2, os));
+    const SolvedBothWays s(sightline_test::paper_instance(400 + seed, 2, ps));
     const auto &a = s.a, &b = s.b;
     ASSERT_EQ(a.status, SolverStatus::solved) << "seed " << seed;
     ASSERT_EQ(b.status, SolverStatus::solved) << "seed " << seed;

@@ -85,9 +85,9 @@ using Instance = sightline_test::PaperInstance;
 
 /// A hover-to-goal instance with obstacles on the straight path, so constraints are active.
 Instance random_instance(unsigned seed, int obstacles, ConstraintMode mode = ConstraintMode::soft) {
-  OcpSettings<M> os;
-  os.obstacle_mode = mode;
-  return sightline_test::paper_instance(seed, obstacles, os);
+  PaperProblemSettings ps;
+  ps.obstacles.mode = mode;
+  return sightline_test::paper_instance(seed, obstacles, ps);
 }
 
 TEST(RtiSolver, ConvergedSolutionMatchesIpoptOnTheSameNlp) {
@@ -259,27 +259,27 @@ TEST(RtiSolver, MeritFromTheLinearizationIsTheDirectEvaluation) {
 #endif
   struct Variant {
     std::string name;
-    OcpSettings<M> os;
+    PaperProblemSettings ps;
     double jump = 1.0;  // paper_instance's jump_scale: 2.5 makes the line search backtrack
   };
   std::vector<Variant> variants(6);
   variants[0].name = "soft obstacles";
   variants[1].name = "hard obstacles";
-  variants[1].os.obstacle_mode = ConstraintMode::hard;
+  variants[1].ps.obstacles.mode = ConstraintMode::hard;
   variants[2].name = "swept rows";
-  variants[2].os.obstacle_sweep = true;
+  variants[2].ps.obstacles.sweep = true;
   variants[3].name = "soft field of view";
-  variants[3].os.field_of_view.mode = ConstraintMode::soft;
-  variants[3].os.field_of_view.margin = 150.0;  // tight enough to be active
+  variants[3].ps.field_of_view.mode = ConstraintMode::soft;
+  variants[3].ps.field_of_view.margin = 150.0;  // tight enough to be active
   variants[4].name = "rate bounds";
-  variants[4].os.du_max = M::Input(0.8, 0.05, 0.05, 0.1);
+  variants[4].ps.ocp.du_max = M::Input(0.8, 0.05, 0.05, 0.1);
   variants[5].name = "far goal";
-  variants[5].os.field_of_view.mode = ConstraintMode::hard;
-  variants[5].os.field_of_view.margin = 100.0;
+  variants[5].ps.field_of_view.mode = ConstraintMode::hard;
+  variants[5].ps.field_of_view.margin = 100.0;
   variants[5].jump = 2.5;
   bool backtracked = false;
   for (const Variant& v : variants) {
-    const Instance in = sightline_test::paper_instance(11, 3, v.os, v.jump);
+    const Instance in = sightline_test::paper_instance(11, 3, v.ps, v.jump);
     for (int cap : {1, 2, 3, 5, 8, 13, 21, 34, 200}) {
       RtiSettings rs;
       rs.max_iterations = cap;
@@ -585,10 +585,10 @@ TEST(RtiSolver, MovedSolverFeedsBackLikeItsTwin) {
 
 TEST(RtiSolver, PrepareAndFeedbackDoNotAllocate) {
   Instance in = random_instance(12, 3);
-  OcpSettings<M> os;
-  os.du_max = Input(5.0, 0.2, 0.2, 0.5);  // rate rows too
-  os.field_of_view.mode = ConstraintMode::soft;
-  PaperOcp ocp = make_paper_ocp(os);
+  PaperProblemSettings ps;
+  ps.ocp.du_max = Input(5.0, 0.2, 0.2, 0.5);  // rate rows too
+  ps.field_of_view.mode = ConstraintMode::soft;
+  PaperOcp ocp = make_paper_ocp(ps);
   ocp.term<NavigationCost>().set_reference(in.ocp.term<NavigationCost>().reference(0));
   for (int i = 0; i < 3; ++i) ocp.add_obstacle(in.ocp.environment().obstacles[i]);
   Solver rti(ocp);

@@ -1,4 +1,4 @@
-// The swept distance rows (OcpSettings::obstacle_sweep) on the paper's problem: the SQP
+// The swept distance rows (ObstacleDistanceSettings::sweep) on the paper's problem: the SQP
 // converged with them matches Ipopt on the same NLP, and a plan that the node rows let pass
 // through an obstacle between two nodes is kept outside by the swept rows.
 #include <gtest/gtest.h>
@@ -27,9 +27,9 @@ using Instance = sightline_test::PaperInstance;
 
 /// The shared test instance (tests/support/paper_instance.hpp), with or without swept rows.
 Instance instance(unsigned seed, int obstacles, bool sweep, double jump_scale = 1.0) {
-  OcpSettings<M> os;
-  os.obstacle_sweep = sweep;
-  return sightline_test::paper_instance(seed, obstacles, os, jump_scale);
+  PaperProblemSettings ps;
+  ps.obstacles.sweep = sweep;
+  return sightline_test::paper_instance(seed, obstacles, ps, jump_scale);
 }
 
 /// Smallest d'Wd - d_min of a plan over obstacles, sampled every 5 ms along the true motion
@@ -108,7 +108,7 @@ TEST(SweptRows, KeepThePlanOutOfTheEllipsoidBetweenNodes) {
   for (unsigned seed = 1; seed <= 4; ++seed) {
     for (bool sweep : {false, true}) {
       Instance in = instance(300 + seed, 3, sweep, 2.5);  // 6-10 m: fast past the posts
-      in.ocp.set_obstacle_mode(ConstraintMode::hard, SlackPenalty{});
+      in.ocp.term<ObstacleDistance>().set_mode(ConstraintMode::hard, SlackPenalty{});
       RtiSettings rs;
       rs.tolerance = 1e-6;
       rs.max_iterations = 600;

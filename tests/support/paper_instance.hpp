@@ -14,13 +14,12 @@ struct PaperInstance {
   sightline::QuadrotorModel::State x0;
 };
 
-inline PaperInstance paper_instance(unsigned seed, int obstacles,
-                                    const sightline::OcpSettings<sightline::QuadrotorModel>& os = {},
+inline PaperInstance paper_instance(unsigned seed, int obstacles, const sightline::PaperProblemSettings& ps = {},
                                     double jump_scale = 1.0) {
   using namespace sightline;
   std::mt19937 rng(seed);
   auto uni = [&](double a, double b) { return std::uniform_real_distribution<double>(a, b)(rng); };
-  PaperInstance in{make_paper_ocp(os), hover_state(Vector3(uni(-0.5, 0.5), uni(-0.5, 0.5), uni(0.8, 1.5)))};
+  PaperInstance in{make_paper_ocp(ps), hover_state(Vector3(uni(-0.5, 0.5), uni(-0.5, 0.5), uni(0.8, 1.5)))};
   Vector3 goal = in.x0.head<3>() + jump_scale * Vector3(uni(2.5, 4.0), uni(-1.0, 1.0), 0.0);
   const Vector3 target(10.0, uni(-1.0, 1.0), 1.0);
   // As the reference does, the goal's height puts the target on the pitched-down optical axis.

@@ -120,6 +120,7 @@ struct NodeContext {
   int k = 0;              ///< node index, 0..N
   double t = 0.0;         ///< time of node k from the start of the horizon [s]
   bool terminal = false;  ///< true at node N (no input)
+  double dt = 0.0;        ///< shooting interval [s] (the swept obstacle rows look back over it)
 };
 
 }  // namespace sightline

@@ -3,15 +3,10 @@
 // forward-mode automatic differentiation (Eigen's AutoDiffScalar with a fixed-size derivative
 // vector, so nothing allocates). The Ceres AutoDiffCostFunction idea, shaped as a CostTerm.
 //
-//   struct Altitude {
-//     static constexpr int nr = 1;
-//     template <class T>
-//     void operator()(const NodeContext&, const Environment&, const Eigen::Matrix<T, 9, 1>& x,
-//                     const Eigen::Matrix<T, 4, 1>& u, Eigen::Matrix<T, 1, 1>& r) const;
-//   };
-//   AutoDiffCost<Altitude> term("altitude", Altitude{});
-//
-// See examples/custom_cost.cpp.
+// The functor is `template <class T> void operator()(ctx, [env,] x, u, r) const` with
+// x, u, r Eigen vectors of T of the model's sizes and `nr` rows, and `static constexpr int nr`;
+// it takes the shared scene (Environment) only if it needs it. Any DynamicsModel M:
+// examples/custom_cost.cpp (the quadrotor), examples/custom_problem.cpp (a unicycle).
 
 #include <string>
 #include <utility>
@@ -20,14 +15,14 @@
 #include <unsupported/Eigen/AutoDiff>
 
 #include "sightline/costs/cost_term.hpp"
-#include "sightline/models/quadrotor_model.hpp"
+#include "sightline/models/dynamics_model.hpp"
 
 namespace sightline {
 
 /// Where a term contributes.
 enum class TermNodes { stages, terminal, all };
 
-template <class Functor, class M = QuadrotorModel>
+template <class Functor, DynamicsModel M>
 class AutoDiffCost : public TermBase, public TermTypes<Functor::nr, M::nx, M::nu> {
   using Types = TermTypes<Functor::nr, M::nx, M::nu>;
 
@@ -56,7 +51,7 @@ class AutoDiffCost : public TermBase, public TermTypes<Functor::nr, M::nx, M::nu
   void evaluate(const NodeContext& c, const Environment& env, const State& x, const Input& u, Residual& r,
                 JacobianX* Jx, JacobianU* Ju) const {
     if (!Jx && !Ju) {
-      f_(c, env, x, u, r);
+      call(c, env, x, u, r);
       return;
     }
     Eigen::Matrix<Dual, M::nx, 1> xd;
@@ -64,7 +59,7 @@ class AutoDiffCost : public TermBase, public TermTypes<Functor::nr, M::nx, M::nu
     for (int i = 0; i < M::nx; ++i) xd[i] = Dual(x[i], nz, i);
     for (int i = 0; i < M::nu; ++i) ud[i] = Dual(u[i], nz, M::nx + i);
     Eigen::Matrix<Dual, nr, 1> rd;
-    f_(c, env, xd, ud, rd);
+    call(c, env, xd, ud, rd);
     for (int i = 0; i < nr; ++i) {
       r[i] = rd[i].value();
       // A residual that does not depend on (x, u) has an empty derivative vector.
@@ -79,6 +74,12 @@ class AutoDiffCost : public TermBase, public TermTypes<Functor::nr, M::nx, M::nu
   }
 
  private:
+  template <class X, class U, class R>
+  void call(const NodeContext& c, const Environment& env, const X& x, const U& u, R& r) const {
+    if constexpr (requires { f_(c, env, x, u, r); }) f_(c, env, x, u, r);
+    else f_(c, x, u, r);
+  }
+
   Functor f_;
   TermNodes nodes_;
 };

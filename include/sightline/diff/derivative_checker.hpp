@@ -10,6 +10,7 @@
 #include <fmt/format.h>
 
 #include "sightline/core/environment.hpp"
+#include "sightline/costs/cost_term.hpp"
 #include "sightline/models/rk4.hpp"
 
 namespace sightline {
@@ -122,7 +123,7 @@ DerivativeReport check_term(const Term& term, const NodeContext& c, const Enviro
   typename Term::Residual r;
   typename Term::JacobianX Jx;
   typename Term::JacobianU Ju;
-  term.evaluate(c, env, x, u, r, &Jx, &Ju);
+  detail::evaluate_term(term, c, env, x, u, r, &Jx, &Ju);
   Vector<nx + nu> z;
   z << x, u;
   Matrix<nr, nx + nu> J;
@@ -132,7 +133,8 @@ DerivativeReport check_term(const Term& term, const NodeContext& c, const Enviro
         typename Term::Residual rr;
         const typename Term::State xs = zz.template head<nx>();
         const typename Term::Input us = zz.template tail<nu>();
-        term.evaluate(c, env, xs, us, rr, nullptr, nullptr);
+        detail::evaluate_term(term, c, env, xs, us, rr, static_cast<typename Term::JacobianX*>(nullptr),
+                              static_cast<typename Term::JacobianU*>(nullptr));
         out = rr;
       },
       z, J, s);

@@ -10,6 +10,7 @@
 
 #include "sightline/core/error.hpp"
 #include "sightline/core/types.hpp"
+#include "sightline/models/dynamics_model.hpp"
 
 namespace sightline {
 
@@ -21,8 +22,8 @@ struct Rk4Settings {
   }
 };
 
-/// x+ = Phi(x, u) for any model with `dynamics(x, u, xdot[, A, B])`. Allocation-free.
-template <class Model>
+/// x+ = Phi(x, u) for any DynamicsModel. Allocation-free.
+template <DynamicsModel Model>
 class Rk4 {
  public:
   using State = typename Model::State;

@@ -1,7 +1,10 @@
 #pragma once
-// The paper's problem as one type: navigation + action + perception + avoidance on the
-// quadrotor model, with the reference implementation's defaults (docs/math.md).
+// The paper's problem as one composition of generic parts: navigation + action + perception +
+// avoidance costs and the obstacle-distance and field-of-view constraints on the quadrotor
+// model, with the reference implementation's defaults (docs/math.md).
 
+#include "sightline/constraints/field_of_view.hpp"
+#include "sightline/constraints/obstacle_distance.hpp"
 #include "sightline/costs/action_cost.hpp"
 #include "sightline/costs/avoidance_cost.hpp"
 #include "sightline/costs/navigation_cost.hpp"
@@ -10,15 +13,27 @@
 
 namespace sightline {
 
-using PaperOcp = Ocp<QuadrotorModel, NavigationCost, ActionCost, PerceptionCost, AvoidanceCost>;
+using PaperOcp =
+    Ocp<QuadrotorModel, NavigationCost, ActionCost, PerceptionCost, AvoidanceCost, ObstacleDistance, FieldOfView>;
+
+/// Everything make_paper_ocp() configures; every field's default is the paper's (or its
+/// reference implementation's).
+struct PaperProblemSettings {
+  OcpSettings<QuadrotorModel> ocp{};       ///< horizon, shooting interval, integrator, input bounds
+  QuadrotorParams model{};                 ///< the NMPC's internal model
+  PerceptionParams perception{};           ///< camera and perception weights
+  ObstacleDistanceSettings obstacles{};    ///< the minimum-distance rows
+  FieldOfViewSettings field_of_view{};     ///< the image-border rows (off by default)
+};
 
 /// The paper's OCP: N = 10, dt = 0.2 s, the reference's weights, bounds and camera.
-inline PaperOcp make_paper_ocp(const OcpSettings<QuadrotorModel>& settings = {},
-                               const QuadrotorParams& model = {}, const PerceptionParams& perception = {}) {
-  return PaperOcp(QuadrotorModel(model),
-                  {NavigationCost(), ActionCost(ActionCost::default_R(), QuadrotorModel(model).hover_input()),
-                   PerceptionCost(perception), AvoidanceCost()},
-                  settings);
+inline PaperOcp make_paper_ocp(const PaperProblemSettings& s = {}) {
+  const QuadrotorModel model(s.model);
+  return PaperOcp(model,
+                  {NavigationCost(), ActionCost(ActionCost::default_R(), model.hover_input()),
+                   PerceptionCost(s.perception), AvoidanceCost(), ObstacleDistance(s.obstacles),
+                   FieldOfView(s.field_of_view)},
+                  s.ocp);
 }
 
 /// The hover state at position p facing `yaw`, and the matching navigation reference.

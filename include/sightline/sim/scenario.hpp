@@ -20,7 +20,8 @@
 #include "sightline/core/environment.hpp"
 #include "sightline/core/error.hpp"
 #include "sightline/core/types.hpp"
-#include "sightline/ocp/ocp.hpp"
+#include "sightline/constraints/path_constraint.hpp"
+#include "sightline/models/quadrotor_model.hpp"
 #include "sightline/sim/attitude_controller.hpp"
 #include "sightline/sim/multirotor_plant.hpp"
 
@@ -151,7 +152,7 @@ struct ControllerTuning {
   Vector<4> u_ub{20.0, 0.45, 0.45, 1.0};    ///< input upper bounds
   ConstraintMode obstacle_mode = ConstraintMode::soft;  ///< minimum-distance rows
   SlackPenalty obstacle_penalty{};                      ///< when soft
-  bool obstacle_sweep = true;        ///< rows bound the closest approach between nodes (OcpSettings)
+  bool obstacle_sweep = true;        ///< rows bound the closest approach between nodes (ObstacleDistanceSettings)
   double d_min = 1.0;                ///< d'Wd >= d_min for every obstacle [-]
   double static_weight = 5.0;        ///< avoidance-cost weight of each static obstacle [-]
   EllipsoidShaping shaping{};        ///< how box size, speed and uncertainty shape W

@@ -44,23 +44,26 @@
 
 #include <Eigen/Core>
 
-#include "sightline/ocp/ocp.hpp"
+#include "sightline/constraints/path_constraint.hpp"
+#include "sightline/costs/cost_term.hpp"
 #include "sightline/solvers/upper_triangular.hpp"
 
 namespace sightline {
 
-template <int NX, int NU, int NS>
+/// NX states, NU inputs, NS slacks; NR path rows per node, NT of which can be two-sided (the
+/// problem's Ocp::max_rows and max_two_sided_rows).
+template <int NX, int NU, int NS, int NR, int NT>
 class Condenser {
  public:
   using StateMat = Matrix<NX, NX>;
   using InputMat = Matrix<NX, NU>;
   using Quadratic = NodeQuadratic<NX, NU>;
-  using Rows = PathRows<NX>;
+  using Rows = PathRows<NX, NR>;
   using RowMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
   /// Rows of the dense QP that path constraints can take at one node: a soft two-sided row
   /// becomes two one-sided rows.
-  static constexpr int rows_per_node = Rows::capacity + 2;
+  static constexpr int rows_per_node = NR + NT;
 
   explicit Condenser(int N) : N_(N) {
     nU_ = NU * N;

@@ -749,7 +749,7 @@ class RtiSolver {
   OcpT ocp_;
   RtiSettings s_;
   int N_;
-  Condenser<nx, nu, ns> cond_;
+  Condenser<nx, nu, ns, OcpT::max_rows, OcpT::max_two_sided_rows> cond_;
   DenseQp qp_;
   QpStatus matrix_status_ = QpStatus::invalid_input;
   std::vector<State> x_, xt_, dx_;
