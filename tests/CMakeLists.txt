@@ -27,6 +27,7 @@ endfunction()
 
 add_subdirectory(core)
 add_subdirectory(models)
+add_subdirectory(ocp)
 add_subdirectory(costs)
 add_subdirectory(solvers)
 add_subdirectory(sim)
