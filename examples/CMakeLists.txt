@@ -11,6 +11,10 @@ endfunction()
 # A user-defined cost term through AutoDiffCost, checked by the derivative checker.
 sightline_add_example(sightline_custom_cost custom_cost.cpp)
 
+# A problem of the user's own: another model, library and user-written costs, a keep-out
+# constraint, solved by the RTI and flown in closed loop.
+sightline_add_example(sightline_custom_problem custom_problem.cpp)
+
 # The closed-loop demo that `bash cmake/quickstart.sh demo` builds and runs.
 sightline_add_example(sightline_quickstart quickstart.cpp)
 
@@ -18,6 +22,9 @@ if(SIGHTLINE_BUILD_TESTS AND (NOT DEFINED BUILD_TESTING OR BUILD_TESTING))
   # Exits non-zero when a derivative check fails.
   add_test(NAME example.custom_cost COMMAND sightline_custom_cost)
   set_tests_properties(example.custom_cost PROPERTIES LABELS "example")
+  # Exits non-zero when the goal is missed, a disc entered or a step not solved.
+  add_test(NAME example.custom_problem COMMAND sightline_custom_problem)
+  set_tests_properties(example.custom_problem PROPERTIES LABELS "example")
   # The demo flight: exits non-zero if the goal is missed or a step did not solve.
   add_test(NAME example.quickstart COMMAND sightline_quickstart)
   set_tests_properties(example.quickstart PROPERTIES LABELS "example")

@@ -1,12 +1,65 @@
 // Uses an installed Sightline through its umbrella header: one RK4 step of the quadrotor model
 // with sensitivities, one perception-cost evaluation, and one real-time iteration of the paper's
-// solver (compiled into the installed library: solvers/paper_rti_solver.hpp). Prints
-// "consumer ok" when the results are sane; ctest matches that line.
+// solver (compiled into the installed library: solvers/paper_rti_solver.hpp); then a problem
+// of its own, a double integrator kept above a floor by a path constraint written here, solved
+// by the SQP from the installed headers. Prints "consumer ok" when the results are sane; ctest
+// matches that line.
 #include <sightline/sightline.hpp>
 
+#include <algorithm>
 #include <string>
+#include <string_view>
 
 #include <fmt/format.h>
+
+namespace {
+
+/// x = (height, vertical speed), u = acceleration.
+struct Lift {
+  static constexpr int nx = 2, nu = 1;
+  using State = sightline::Vector<2>;
+  using Input = sightline::Vector<1>;
+  using StateJacobian = sightline::Matrix<2, 2>;
+  using InputJacobian = sightline::Matrix<2, 1>;
+  void dynamics(const State& x, const Input& u, State& xd) const { xd << x[1], u[0]; }
+  void dynamics(const State& x, const Input& u, State& xd, StateJacobian& A, InputJacobian& B) const {
+    dynamics(x, u, xd);
+    A << 0.0, 1.0, 0.0, 0.0;
+    B << 0.0, 1.0;
+  }
+};
+
+/// height >= 0.5, hard.
+struct Floor {
+  static constexpr int max_rows = 1, max_slacks = 0, max_two_sided_rows = 0;
+  sightline::SlackPenalty penalty{};
+  std::string_view name() const { return "floor"; }
+  const sightline::SlackPenalty& slack_penalty() const { return penalty; }
+  int slacks_in_use() const { return 0; }
+  template <class Rows>
+  void append_rows(const sightline::NodeContext&, const Lift::State& x, Rows& rows, int, bool jacobian) const {
+    const int r = rows.add(x[0], 0.5, sightline::kInf, -1);
+    if (jacobian) rows.J.row(r) << 1.0, 0.0;
+  }
+};
+
+/// Solves "go to height 0 from 2 m" with the floor at 0.5 m: returns the lowest planned height.
+double lowest_planned_height(bool& solved) {
+  using Goal = sightline::StateTrackingCost<2, 1>;
+  using Effort = sightline::InputTrackingCost<2, 1>;
+  using LiftOcp = sightline::Ocp<Lift, Goal, Effort, Floor>;
+  LiftOcp ocp(Lift{},
+              {Goal("goal", sightline::Vector<2>(10.0, 1.0).asDiagonal(), sightline::Vector<2>(10.0, 1.0).asDiagonal()),
+               Effort("effort", sightline::Matrix<1, 1>::Identity(), sightline::Vector<1>::Zero()), Floor{}});
+  sightline::RtiSolver<LiftOcp> sqp(ocp);
+  const auto& s = sqp.solve(Lift::State(2.0, 0.0));
+  solved = s.status == sightline::SolverStatus::solved;
+  double lowest = 1e9;
+  for (const auto& x : sqp.states()) lowest = std::min(lowest, x[0]);
+  return lowest;
+}
+
+}  // namespace
 
 int main() {
   using sightline::QuadrotorModel;
@@ -49,7 +102,12 @@ int main() {
   fmt::print("RTI step from hover: {}, thrust {:.4f}\n", sightline::to_string(step.status),
              step.command[QuadrotorModel::kThrust]);
 
-  const bool ok = rti_ok && x_next.allFinite() && A.allFinite() && B.allFinite() && rk_check.ok(1e-6) &&
+  bool custom_solved = false;
+  const double lowest = lowest_planned_height(custom_solved);
+  fmt::print("custom problem (double integrator over a floor at 0.5 m): {}, lowest planned height {:.4f} m\n",
+             custom_solved ? "solved" : "not solved", lowest);
+
+  const bool ok = custom_solved && lowest > 0.5 - 1e-6 && lowest < 0.5 + 1e-3 && rti_ok && x_next.allFinite() && A.allFinite() && B.allFinite() && rk_check.ok(1e-6) &&
                   x_next[QuadrotorModel::kPitch] > 0.0 && r.allFinite() && Jx.allFinite() && r.squaredNorm() > 0.0;
   if (!ok) {
     fmt::print("error: unexpected results\n");
