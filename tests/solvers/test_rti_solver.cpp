@@ -90,6 +90,52 @@ Instance random_instance(unsigned seed, int obstacles, ConstraintMode mode = Con
   return sightline_test::paper_instance(seed, obstacles, ps);
 }
 
+TEST(RtiSolver, AnInitialGuessAtTheSolutionConvergesInOneStep) {
+  const Instance in = random_instance(21, 2);
+  RtiSettings rs;
+  rs.tolerance = 1e-7;
+  rs.max_iterations = 500;
+  Solver cold(in.ocp, rs);
+  const auto c = cold.solve(in.x0);
+  ASSERT_EQ(c.status, SolverStatus::solved);
+  ASSERT_GT(c.sqp_iterations, 3);
+  Solver warm(in.ocp, rs);
+  warm.set_initial_guess(cold.states(), cold.inputs());
+  EXPECT_EQ(warm.states(), cold.states());
+  const auto w = warm.solve(in.x0);
+  EXPECT_EQ(w.status, SolverStatus::solved);
+  EXPECT_EQ(w.sqp_iterations, 1);  // the first QP has no multipliers to test convergence with
+  EXPECT_LT(w.step_norm, 1e-6);
+  EXPECT_NEAR(w.objective, c.objective, 1e-9 * (1.0 + std::abs(c.objective)));
+}
+
+TEST(RtiSolver, ABadInitialGuessIsRejectedNamingTheEntry) {
+  const Instance in = random_instance(22, 1);
+  Solver sqp(in.ocp);
+  sqp.reset(in.x0);
+  const std::vector<M::State> before = sqp.states();
+  std::vector<M::State> xs(before);
+  std::vector<M::Input> us(sqp.inputs());
+  const auto message = [&](const std::vector<M::State>& x, const std::vector<M::Input>& u) {
+    try {
+      sqp.set_initial_guess(x, u);
+    } catch (const InvalidArgument& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  EXPECT_NE(message(std::vector<M::State>(xs.begin(), xs.end() - 1), us).find("RtiSolver.initial_guess.states"),
+            std::string::npos);
+  EXPECT_NE(message(xs, std::vector<M::Input>(us.begin() + 1, us.end())).find("RtiSolver.initial_guess.inputs"),
+            std::string::npos);
+  xs[4][M::kYaw] = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_NE(message(xs, us).find("RtiSolver.initial_guess.states[4][8]"), std::string::npos) << message(xs, us);
+  xs[4][M::kYaw] = 0.0;
+  us[2][M::kThrust] = std::numeric_limits<double>::infinity();
+  EXPECT_NE(message(xs, us).find("RtiSolver.initial_guess.inputs[2][0]"), std::string::npos) << message(xs, us);
+  EXPECT_EQ(sqp.states(), before);  // nothing changed
+}
+
 TEST(RtiSolver, ConvergedSolutionMatchesIpoptOnTheSameNlp) {
 #if !SIGHTLINE_HAS_IPOPT
   GTEST_SKIP() << "built without Ipopt";

@@ -17,6 +17,7 @@
 #include <cmath>
 #include <cstdint>
 #include <memory>
+#include <span>
 #include <string_view>
 #include <vector>
 
@@ -162,6 +163,12 @@ class RtiSolver {
 
   /// Forgets the trajectory and the QP's active set: hover at x0 on every node.
   void reset(const State& x0);
+
+  /// Forgets the trajectory and the QP's active set and starts from this one instead: states
+  /// x_0..x_N and inputs u_0..u_{N-1} (N + 1 and N of them, finite; InvalidArgument naming the
+  /// first bad entry otherwise, the solver unchanged). The slacks start at zero. The next
+  /// feedback() or solve() replaces x_0 by its measured state. Allocation-free.
+  void set_initial_guess(std::span<const State> xs, std::span<const Input> us);
 
   /// Preparation phase: applies the last feedback's step, shifts by the control period,
   /// linearises and condenses. Does nothing before the first reset()/feedback().
@@ -828,6 +835,29 @@ void RtiSolver<OcpT>::reset(const State& x0) {
   check::finite("RtiSolver.reset.x0", x0);
   for (auto& x : x_) x = x0;
   for (auto& u : u_) u = clamp_input(0, ocp_.hover());
+  sl_.setZero();
+  plan_ = u_;
+  plan_valid_ = false;
+  qp_.reset();
+  initialized_ = true;
+  prepared_ = false;
+  step_pending_ = false;
+}
+
+template <class OcpT>
+void RtiSolver<OcpT>::set_initial_guess(std::span<const State> xs, std::span<const Input> us) {
+  if (static_cast<int>(xs.size()) != N_ + 1)
+    throw InvalidArgument("RtiSolver.initial_guess.states", fmt::format("{} states", xs.size()),
+                          fmt::format("must be N + 1 = {}", N_ + 1));
+  if (static_cast<int>(us.size()) != N_)
+    throw InvalidArgument("RtiSolver.initial_guess.inputs", fmt::format("{} inputs", us.size()),
+                          fmt::format("must be N = {}", N_));
+  for (std::size_t k = 0; k < xs.size(); ++k)
+    if (!xs[k].allFinite()) check::finite(fmt::format("RtiSolver.initial_guess.states[{}]", k), xs[k]);
+  for (std::size_t k = 0; k < us.size(); ++k)
+    if (!us[k].allFinite()) check::finite(fmt::format("RtiSolver.initial_guess.inputs[{}]", k), us[k]);
+  std::copy(xs.begin(), xs.end(), x_.begin());
+  std::copy(us.begin(), us.end(), u_.begin());
   sl_.setZero();
   plan_ = u_;
   plan_valid_ = false;
