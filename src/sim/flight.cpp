@@ -1,5 +1,6 @@
 // The closed-loop flight of sim/flight.hpp, compiled once into libsightline: every program
-// that flies a scenario links this instead of instantiating the solver again.
+// that flies a scenario links this instead of instantiating the solver again. The loop knows
+// the Controller interface only; the paper's NMPC is built by make_paper_controller().
 #include "sightline/sim/flight.hpp"
 
 #include <algorithm>
@@ -8,6 +9,7 @@
 #include <cstdint>
 #include <limits>
 #include <memory>
+#include <span>
 #include <string>
 #include <utility>
 #include <vector>
@@ -17,43 +19,36 @@
 #include "sightline/models/rk4.hpp"
 #include "sightline/sim/attitude_controller.hpp"
 #include "sightline/sim/multirotor_plant.hpp"
+#include "sightline/sim/nmpc_controller.hpp"
 #include "sightline/solvers/paper_rti_solver.hpp"
 
 namespace sightline {
 
-PaperOcp make_scenario_ocp(const Scenario& s) {
-  const ControllerTuning& c = s.controller;
-  PaperProblemSettings ps;
-  ps.ocp.horizon = c.horizon;
-  ps.ocp.dt = c.dt;
-  ps.ocp.u_lb = c.u_lb;
-  ps.ocp.u_ub = c.u_ub;
-  ps.obstacles.mode = c.obstacle_mode;
-  ps.obstacles.sweep = c.obstacle_sweep;
-  ps.obstacles.penalty = c.obstacle_penalty;
-  ps.perception.camera = s.camera.params();
-  ps.perception.h = c.perception_h;
-  ps.perception.h_terminal = c.perception_h_terminal;
-  PaperOcp ocp = make_paper_ocp(ps);
-  ocp.term<NavigationCost>().set_weights(c.q_stage.asDiagonal(), c.q_terminal.asDiagonal());
-  ocp.term<ActionCost>().set_weight(c.r_input.asDiagonal());
-  ocp.set_target(s.target.position);
-  ocp.set_ellipsoid_shaping(c.shaping);
-  return ocp;
+std::unique_ptr<Controller> make_paper_controller(const Scenario& s) {
+  return std::make_unique<NmpcController<PaperOcp>>(make_scenario_ocp(s), s);
 }
+
+namespace {
+std::unique_ptr<Controller> checked(std::unique_ptr<Controller> c) {
+  if (!c) throw InvalidArgument("Flight.controller", "null", "must be a controller");
+  return c;
+}
+}  // namespace
 
 struct Flight::Impl {
  public:
-  Impl(const Scenario& scenario, std::uint64_t seed)
+  Impl(const Scenario& scenario, std::uint64_t seed, std::unique_ptr<Controller> controller)
       : s_(validated(scenario)),
         seed_(seed),
-        solver_(make_scenario_ocp(s_), rti_settings(s_)),
+        controller_(controller ? std::move(controller) : make_paper_controller(s_)),
         plant_(s_.vehicle.params, s_.durations.plant_dt),
         attitude_(s_.vehicle.params, s_.vehicle.attitude),
         camera_(s_.camera.params()),
         goal_rng_(Rng::derive(seed, 1)),
         noise_rng_(Rng::derive(seed, 2)),
-        spawn_rng_(Rng::derive(seed, 3)) {}
+        spawn_rng_(Rng::derive(seed, 3)) {
+    detections_.resize(s_.obstacles.size() + 1);  // the boxes, then the cube
+  }
 
   /// Flies every goal; stops at the first failure. Returns the log with its metrics.
   FlightLog run() {
@@ -81,10 +76,18 @@ struct Flight::Impl {
     log.steps.reserve(goals.size() * static_cast<std::size_t>(steps_per_goal));
 
     plant_.reset(plant_.hover_state(start.position, start.yaw));
-    PaperOcp& ocp = solver_.ocp();
     const int n_static = static_cast<int>(s_.obstacles.size());
-    for (int i = 0; i < n_static; ++i) ocp.add_obstacle(detect_static(i));
-    solver_.reset(estimate());
+    {
+      // The first detections, then the first estimate (the noise streams' order).
+      for (int i = 0; i < n_static; ++i) detections_[static_cast<std::size_t>(i)] = detect_static(i);
+      Observation first;
+      first.state = estimate();
+      first.goal = goals.front();
+      first.new_goal = true;
+      first.target = s_.target.position;
+      first.obstacles = std::span<const Obstacle>(detections_.data(), static_cast<std::size_t>(n_static));
+      controller_->reset(first);
+    }
     applied_ = M::Input(kGravity, 0.0, 0.0, 0.0);  // the hover command
 
     bool airborne = false, dyn_scheduled = false, dyn_present = false;
@@ -98,8 +101,8 @@ struct Flight::Impl {
       const int gi = static_cast<int>(step / steps_per_goal);
       if (step % steps_per_goal == 0) {  // a new goal
         const Goal& g = goals[static_cast<std::size_t>(gi)];
-        ocp.term<NavigationCost>().set_reference(hover_state(g.position, g.yaw));
         log.goals.push_back(GoalRecord{g, t});
+        for (FlightObserver* o : observers_) o->on_goal(log.goals.back());
         t_goal = t;
         if (s_.dynamic_obstacle.enabled &&
             (g.position - previous_goal).norm() >= s_.dynamic_obstacle.min_goal_jump) {
@@ -117,10 +120,11 @@ struct Flight::Impl {
         dyn_present = true;
         t_appeared = t;
         log.spawns.push_back(SpawnRecord{t, dyn_pos, dyn_vel, s_.dynamic_obstacle.size});
+        for (FlightObserver* o : observers_) o->on_spawn(log.spawns.back());
       }
       // Fresh detections every step: the controller sees every obstacle with sigma noise.
-      for (int i = 0; i < n_static; ++i) ocp.set_obstacle(i, detect_static(i));
-      if (dyn_present) ocp.set_obstacle(n_static, detect_dynamic(dyn_pos, dyn_vel));
+      for (int i = 0; i < n_static; ++i) detections_[static_cast<std::size_t>(i)] = detect_static(i);
+      if (dyn_present) detections_[static_cast<std::size_t>(n_static)] = detect_dynamic(dyn_pos, dyn_vel);
 
       StepRecord r;
       r.t = t;
@@ -129,9 +133,16 @@ struct Flight::Impl {
                 : t - t_goal < s_.durations.planning_window - 1e-9                   ? FlightPhase::planning
                                                                                      : FlightPhase::steady;
       const M::State x_true = true_state();
+      Observation obs;
+      obs.t = t;
+      obs.goal = goals[static_cast<std::size_t>(gi)];
+      obs.new_goal = step % steps_per_goal == 0;
+      obs.target = s_.target.position;
+      obs.obstacles = std::span<const Obstacle>(detections_.data(), static_cast<std::size_t>(n_static + dyn_present));
       const M::State x_hat = estimate();
       const auto t0 = std::chrono::steady_clock::now();
-      const auto& sum = step_controller(compensated(x_hat));
+      obs.state = compensated(x_hat);
+      const ControlResult& sum = controller_->step(obs);
       r.compute_us = std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count();
       r.command = sum.command;
       r.status = sum.status;
@@ -171,6 +182,7 @@ struct Flight::Impl {
         applied_ = r.command;
       }
       log.steps.push_back(r);
+      for (FlightObserver* o : observers_) o->on_step(log.steps.back());
       if (fail == FailureReason::none && (step + 1) % steps_per_goal == 0 && !std::isfinite(gr.t_reached))
         fail = FailureReason::goal_timeout;
       if (fail != FailureReason::none) {
@@ -184,36 +196,22 @@ struct Flight::Impl {
   }
 
   [[nodiscard]] const Scenario& scenario() const noexcept { return s_; }
+  [[nodiscard]] Controller& controller() noexcept { return *controller_; }
+  void add_observer(FlightObserver& o) { observers_.push_back(&o); }
 
  private:
-  using Summary = RtiSolver<PaperOcp>::Summary;
 
   static const Scenario& validated(const Scenario& s) {
     s.validate();
     return s;
   }
-  static RtiSettings rti_settings(const Scenario& s) {
-    RtiSettings rs;
-    rs.control_period = s.controller.control_period;
-    rs.max_iterations = s.controller.iterations_per_step;
-    return rs;
-  }
-
-  // One RTI (prepare with the current detections, then feedback), or a capped SQP.
-  const Summary& step_controller(const QuadrotorModel::State& x_hat) {
-    if (s_.controller.iterations_per_step == 1) {
-      solver_.prepare();
-      return solver_.feedback(x_hat);
-    }
-    return solver_.solve(x_hat);
-  }
-
   // The state the command will start from: the measurement predicted over the compute delay
-  // with the NMPC's model under the command still applied (when compensating).
+  // with the NMPC's model (the nominal QuadrotorModel) under the command still applied (when
+  // compensating).
   [[nodiscard]] QuadrotorModel::State compensated(const QuadrotorModel::State& x_hat) const {
     if (!s_.controller.delay_compensation || !(delay_ > 0.0)) return x_hat;
     QuadrotorModel::State x_pred;
-    predictor_.integrate(solver_.ocp().model(), x_hat, applied_, delay_, x_pred);
+    predictor_.integrate(nominal_model_, x_hat, applied_, delay_, x_pred);
     return x_pred;
   }
 
@@ -279,12 +277,7 @@ struct Flight::Impl {
   // ahead (linear between nodes), plus jump_fraction of the goal jump, plus jitter.
   void spawn_point(const Vector3& jump, Vector3& p, Vector3& v) {
     const DynamicObstacleSettings& d = s_.dynamic_obstacle;
-    const auto& xs = solver_.states();
-    const double f = std::min(d.lead_time / s_.controller.dt, static_cast<double>(xs.size() - 1));
-    const auto k = static_cast<std::size_t>(std::floor(f));
-    const std::size_t k1 = std::min(k + 1, xs.size() - 1);
-    const double a = f - static_cast<double>(k);
-    p = (1.0 - a) * xs[k].segment<3>(QuadrotorModel::kPx) + a * xs[k1].segment<3>(QuadrotorModel::kPx);
+    p = controller_->planned_position(d.lead_time).value_or(plant_.position());
     const double jx = spawn_rng_.uniform(-1.0, 1.0), jy = spawn_rng_.uniform(-1.0, 1.0),
                  jz = spawn_rng_.uniform(-1.0, 1.0);
     p += d.jump_fraction * jump + d.jitter * Vector3(jx, jy, jz);
@@ -314,26 +307,38 @@ struct Flight::Impl {
 
   Scenario s_;
   std::uint64_t seed_;
-  RtiSolver<PaperOcp> solver_;
+  std::unique_ptr<Controller> controller_;
+  std::vector<FlightObserver*> observers_;
+  std::vector<Obstacle> detections_;  // this step's, sized once
   MultirotorPlant plant_;
   AttitudeController attitude_;
   CameraParams camera_;
   Rng goal_rng_, noise_rng_, spawn_rng_;
-  Rk4<QuadrotorModel> predictor_{};               // delay compensation
+  QuadrotorModel nominal_model_{};                 // delay compensation
+  Rk4<QuadrotorModel> predictor_{};
   QuadrotorModel::Input applied_ = QuadrotorModel::Input::Zero();  // command the plant runs on
   int delay_substeps_ = 0;                         // plant steps on the previous command
   double delay_ = 0.0;                             // [s] compute delay as simulated
 };
 
-Flight::Flight(const Scenario& scenario, std::uint64_t seed) : impl_(std::make_unique<Impl>(scenario, seed)) {}
+Flight::Flight(const Scenario& scenario, std::uint64_t seed) : impl_(std::make_unique<Impl>(scenario, seed, nullptr)) {}
+Flight::Flight(const Scenario& scenario, std::uint64_t seed, std::unique_ptr<Controller> controller)
+    : impl_(std::make_unique<Impl>(scenario, seed, checked(std::move(controller)))) {}
 Flight::~Flight() = default;
 Flight::Flight(Flight&&) noexcept = default;
 Flight& Flight::operator=(Flight&&) noexcept = default;
 FlightLog Flight::run() { return impl_->run(); }
 const Scenario& Flight::scenario() const noexcept { return impl_->scenario(); }
+Controller& Flight::controller() noexcept { return impl_->controller(); }
+void Flight::add_observer(FlightObserver& observer) { impl_->add_observer(observer); }
 
 FlightLog fly(const Scenario& scenario, std::uint64_t seed) {
   return Flight(scenario, seed).run();
+}
+FlightLog fly(const Scenario& scenario, std::uint64_t seed, const ControllerFactory& factory) {
+  if (!factory) return fly(scenario, seed);
+  scenario.validate();
+  return Flight(scenario, seed, factory(scenario)).run();
 }
 
 std::string flight_csv(const FlightLog& log) {

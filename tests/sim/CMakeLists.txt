@@ -6,6 +6,9 @@ sightline_add_test(test_scenario test_scenario.cpp)
 target_compile_definitions(test_scenario PRIVATE SIGHTLINE_SCENARIO_DIR="${PROJECT_SOURCE_DIR}/examples/scenarios")
 # The closed-loop flight loop and its metrics (a few seconds of simulated flight).
 sightline_add_test(test_flight test_flight.cpp)
+# Controllers other than the default through the same loop: a user's PD controller, the NMPC
+# on the paper's problem with an extra term, campaigns through a factory.
+sightline_add_test(test_controller test_controller.cpp)
 # A campaign of 20 short flights on 1 and 2 threads: identical results (well under 60 s).
 sightline_add_test(test_campaign test_campaign.cpp LABELS campaign)
 # The fault-injection soak, 20k steps (the 10^6-step run is examples/sightline_soak).

@@ -11,10 +11,15 @@
 #include "sightline/costs/perception_cost.hpp"
 #include "sightline/ocp/ocp.hpp"
 
+#include <utility>
+
 namespace sightline {
 
-using PaperOcp =
-    Ocp<QuadrotorModel, NavigationCost, ActionCost, PerceptionCost, AvoidanceCost, ObstacleDistance, FieldOfView>;
+/// The paper's problem with a user's extra terms (costs or constraints) after its own.
+template <class... Extra>
+using PaperOcpWith = Ocp<QuadrotorModel, NavigationCost, ActionCost, PerceptionCost, AvoidanceCost, ObstacleDistance,
+                         FieldOfView, Extra...>;
+using PaperOcp = PaperOcpWith<>;
 
 /// Everything make_paper_ocp() configures; every field's default is the paper's (or its
 /// reference implementation's).
@@ -26,14 +31,16 @@ struct PaperProblemSettings {
   FieldOfViewSettings field_of_view{};     ///< the image-border rows (off by default)
 };
 
-/// The paper's OCP: N = 10, dt = 0.2 s, the reference's weights, bounds and camera.
-inline PaperOcp make_paper_ocp(const PaperProblemSettings& s = {}) {
+/// The paper's OCP: N = 10, dt = 0.2 s, the reference's weights, bounds and camera; with
+/// `extra` terms, PaperOcpWith<Extra...> (examples/custom_cost.cpp).
+template <class... Extra>
+PaperOcpWith<Extra...> make_paper_ocp(const PaperProblemSettings& s = {}, Extra... extra) {
   const QuadrotorModel model(s.model);
-  return PaperOcp(model,
-                  {NavigationCost(), ActionCost(ActionCost::default_R(), model.hover_input()),
-                   PerceptionCost(s.perception), AvoidanceCost(), ObstacleDistance(s.obstacles),
-                   FieldOfView(s.field_of_view)},
-                  s.ocp);
+  return PaperOcpWith<Extra...>(model,
+                                {NavigationCost(), ActionCost(ActionCost::default_R(), model.hover_input()),
+                                 PerceptionCost(s.perception), AvoidanceCost(), ObstacleDistance(s.obstacles),
+                                 FieldOfView(s.field_of_view), std::move(extra)...},
+                                s.ocp);
 }
 
 /// The hover state at position p facing `yaw`, and the matching navigation reference.

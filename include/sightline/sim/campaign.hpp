@@ -37,6 +37,9 @@ struct CampaignOptions {
   int shard_count = 1;   ///< number of shards [-]
   /// Called from the calling thread about five times a second with (finished, total).
   std::function<void(int, int)> progress;
+  /// Builds each flight's controller (on the worker threads, so it must be thread-safe);
+  /// empty: the paper's NMPC.
+  ControllerFactory controller;
 };
 
 /// The outcome of one flight (no per-step log: campaigns keep only the metrics).
@@ -76,7 +79,7 @@ struct FlightResult {
     try {
       for (int k = next++; k < total && !failed; k = next++) {
         FlightResult& j = jobs[static_cast<std::size_t>(k)];
-        const FlightLog log = fly(rows[static_cast<std::size_t>(j.row)].scenario, j.seed);
+        const FlightLog log = fly(rows[static_cast<std::size_t>(j.row)].scenario, j.seed, o.controller);
         j.metrics = log.metrics;
         for (const StepRecord& s : log.steps)
           j.compute_us[static_cast<std::size_t>(s.phase)].push_back(static_cast<float>(s.compute_us));

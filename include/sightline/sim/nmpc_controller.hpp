@@ -1,0 +1,88 @@
+#pragma once
+// The paper's NMPC as a Controller: an RtiSolver on a problem built from the scenario (the
+// paper's, or the paper's with a user's extra terms, sim/scenario_problem.hpp), fed each
+// step's goal, target and detections. One real-time iteration per step (prepare with the new
+// detections, then feedback), or an SQP capped at controller.iterations_per_step.
+
+#include <algorithm>
+#include <cmath>
+#include <cstddef>
+#include <memory>
+#include <optional>
+#include <utility>
+
+#include "sightline/sim/controller.hpp"
+#include "sightline/sim/scenario_problem.hpp"
+#include "sightline/solvers/rti_solver.hpp"
+
+namespace sightline {
+
+/// The solver settings of a scenario's controller section.
+[[nodiscard]] inline RtiSettings scenario_rti_settings(const Scenario& s) {
+  RtiSettings rs;
+  rs.control_period = s.controller.control_period;
+  rs.max_iterations = s.controller.iterations_per_step;
+  return rs;
+}
+
+/// OcpT: a quadrotor problem with a NavigationCost (PaperOcp, PaperOcpWith<...>).
+template <class OcpT>
+class NmpcController final : public Controller {
+ public:
+  /// The scenario gives the solver settings and the iterations per step; `ocp` is typically
+  /// make_scenario_ocp(scenario, extra terms...).
+  NmpcController(OcpT ocp, const Scenario& s)
+      : solver_(std::move(ocp), scenario_rti_settings(s)), iterations_(s.controller.iterations_per_step) {}
+
+  void reset(const Observation& first) override {
+    apply(first);
+    solver_.reset(first.state);
+  }
+
+  const ControlResult& step(const Observation& obs) override {
+    apply(obs);
+    if (iterations_ == 1) solver_.prepare();
+    const auto& sum = iterations_ == 1 ? solver_.feedback(obs.state) : solver_.solve(obs.state);
+    result_.command = sum.command;
+    result_.status = sum.status;
+    result_.source = sum.source;
+    result_.qp_iterations = sum.qp_iterations;
+    result_.timing = sum.timing;
+    return result_;
+  }
+
+  /// The planned position `lead_time` ahead, linear between the nodes (the last node beyond).
+  [[nodiscard]] std::optional<Vector3> planned_position(double lead_time) const override {
+    const auto& xs = solver_.states();
+    const double f = std::min(lead_time / solver_.ocp().dt(), static_cast<double>(xs.size() - 1));
+    const auto k = static_cast<std::size_t>(std::floor(f));
+    const std::size_t k1 = std::min(k + 1, xs.size() - 1);
+    const double a = f - static_cast<double>(k);
+    return Vector3((1.0 - a) * xs[k].template segment<3>(QuadrotorModel::kPx) +
+                   a * xs[k1].template segment<3>(QuadrotorModel::kPx));
+  }
+
+  [[nodiscard]] RtiSolver<OcpT>& solver() noexcept { return solver_; }
+  [[nodiscard]] const RtiSolver<OcpT>& solver() const noexcept { return solver_; }
+
+ private:
+  /// The goal (when new), the target and this step's detections into the problem.
+  void apply(const Observation& obs) {
+    OcpT& ocp = solver_.ocp();
+    if (obs.new_goal)
+      ocp.template term<NavigationCost>().set_reference(hover_state(obs.goal.position, obs.goal.yaw));
+    ocp.set_target(obs.target);
+    const int n = static_cast<int>(obs.obstacles.size());
+    if (n < ocp.environment().obstacles.size()) ocp.clear_obstacles();
+    for (int i = 0; i < n; ++i) ocp.set_obstacle(i, obs.obstacles[static_cast<std::size_t>(i)]);
+  }
+
+  RtiSolver<OcpT> solver_;
+  int iterations_;
+  ControlResult result_{};
+};
+
+/// The paper's NMPC of a scenario (compiled once, in libsightline).
+[[nodiscard]] std::unique_ptr<Controller> make_paper_controller(const Scenario& s);
+
+}  // namespace sightline
