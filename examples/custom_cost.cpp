@@ -3,11 +3,18 @@
 // automatic differentiation (docs/math.md, "Cost convention": the term contributes |r|^2).
 // Two terms here: a preferred altitude and a heading towards the target. Each is evaluated at
 // a few states and its Jacobians are compared with finite differences by sightline::check_term.
+// Then the altitude term is added to the paper's problem (PaperOcpWith<AltitudeCost>), and
+// that NMPC flies the default scenario through the same closed loop as the paper's, beside it.
+#include <algorithm>
 #include <cmath>
+#include <memory>
+#include <utility>
 
 #include <fmt/format.h>
 
 #include <sightline/sightline.hpp>
+#include <sightline/sim/flight.hpp>
+#include <sightline/sim/nmpc_controller.hpp>
 
 namespace {
 
@@ -116,5 +123,26 @@ int main() {
   fmt::print("altitude acts at the terminal node: {}; heading: {}\n", altitude.active_at({10, 2.0, true}),
              heading.active_at({10, 2.0, true}));
   fmt::print("{}\n", all_ok ? "all derivative checks passed" : "a derivative check FAILED");
-  return all_ok ? 0 : 1;
+
+  // The paper's problem plus the altitude term, built from the scenario's controller section,
+  // as the NMPC of a flight of the default scenario: the term pulls the flight towards its
+  // preferred altitude against the navigation cost, which wins at the goal.
+  const sightline::Scenario scenario = sightline::default_scenario();
+  const PreferredAltitude preference;
+  const auto paper = sightline::fly(scenario, scenario.seed);
+  auto with_altitude = std::make_unique<sightline::NmpcController<sightline::PaperOcpWith<AltitudeCost>>>(
+      sightline::make_scenario_ocp(scenario, AltitudeCost("altitude", preference)), scenario);
+  const auto custom = sightline::Flight(scenario, scenario.seed, std::move(with_altitude)).run();
+  const auto mean_offset = [&](const sightline::FlightLog& log) {
+    double sum = 0.0;
+    for (const auto& r : log.steps) sum += std::abs(r.position.z() - preference.altitude);
+    return log.steps.empty() ? 0.0 : sum / static_cast<double>(log.steps.size());
+  };
+  fmt::print("paper's NMPC:      {}\n  mean |z - {:.1f} m| = {:.3f} m\n", sightline::flight_summary(paper),
+             preference.altitude, mean_offset(paper));
+  fmt::print("with the altitude: {}\n  mean |z - {:.1f} m| = {:.3f} m\n", sightline::flight_summary(custom),
+             preference.altitude, mean_offset(custom));
+  const bool flew = !custom.metrics.failed() && mean_offset(custom) < mean_offset(paper);
+  if (!flew) fmt::print("the flight with the extra term FAILED or did not keep nearer its altitude\n");
+  return all_ok && flew ? 0 : 1;
 }
