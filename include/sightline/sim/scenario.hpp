@@ -22,6 +22,7 @@
 #include "sightline/core/types.hpp"
 #include "sightline/constraints/path_constraint.hpp"
 #include "sightline/models/quadrotor_model.hpp"
+#include "sightline/ocp/paper_problem.hpp"  // the tuning's defaults
 #include "sightline/sim/attitude_controller.hpp"
 #include "sightline/sim/multirotor_plant.hpp"
 
@@ -130,10 +131,13 @@ struct NoiseSettings {
   double obstacle = 0.02;  ///< [m] on every detected obstacle position, every control step (paper: 2 cm)
 };
 
-/// The NMPC's tuning (defaults: the reference implementation's, PARAMETERS.md).
+/// The NMPC's tuning. Defaults: the problem's own (OcpSettings, NavigationCost, ActionCost,
+/// PerceptionParams, QuadrotorModel, ObstacleDistanceSettings: the reference implementation's,
+/// PARAMETERS.md), read from there so that there is one source; the scenario's own choices are
+/// marked. make_scenario_ocp() (sim/scenario_problem.hpp) maps the fields back.
 struct ControllerTuning {
-  int horizon = 10;                 ///< N [-]
-  double dt = 0.2;                  ///< [s] shooting interval
+  int horizon = OcpSettings<QuadrotorModel>{}.horizon;  ///< N [-]
+  double dt = OcpSettings<QuadrotorModel>{}.dt;         ///< [s] shooting interval
   double control_period = 0.01;     ///< [s] 100 Hz
   int iterations_per_step = 1;      ///< 1: one RTI (prepare + feedback); > 1: SQP capped at this many
   /// [s] simulated compute delay: the new command reaches the attitude controller this long
@@ -143,16 +147,18 @@ struct ControllerTuning {
   /// Predicts the measured state forward by compute_delay with the NMPC's model under the
   /// command still being applied, and controls from that prediction.
   bool delay_compensation = false;
-  Vector<9> q_stage = Vector<9>::Constant(100.0);     ///< diag Q on (p, v, roll, pitch, yaw)
-  Vector<9> q_terminal = Vector<9>::Constant(100.0);  ///< diag Q_N
-  Vector<4> r_input{0.0, 100.0, 100.0, 100.0};        ///< diag R on (t, roll, pitch, yaw rate) commands
-  double perception_h = 7.49;            ///< [1/px] h at stage nodes
-  double perception_h_terminal = 0.3745; ///< [1/px] h at the terminal node
-  Vector<4> u_lb{5.0, -0.45, -0.45, -1.0};  ///< input lower bounds
-  Vector<4> u_ub{20.0, 0.45, 0.45, 1.0};    ///< input upper bounds
-  ConstraintMode obstacle_mode = ConstraintMode::soft;  ///< minimum-distance rows
-  SlackPenalty obstacle_penalty{};                      ///< when soft
-  bool obstacle_sweep = true;        ///< rows bound the closest approach between nodes (ObstacleDistanceSettings)
+  Vector<9> q_stage = NavigationCost::default_Q().diagonal();      ///< diag Q on (p, v, roll, pitch, yaw)
+  Vector<9> q_terminal = NavigationCost::default_QN().diagonal();  ///< diag Q_N
+  Vector<4> r_input = ActionCost::default_R().diagonal();          ///< diag R on (t, roll, pitch, yaw rate) commands
+  double perception_h = PerceptionParams{}.h;                      ///< [1/px] h at stage nodes
+  double perception_h_terminal = PerceptionParams{}.h_terminal;    ///< [1/px] h at the terminal node
+  Vector<4> u_lb = QuadrotorModel::input_lower_bound();            ///< input lower bounds
+  Vector<4> u_ub = QuadrotorModel::input_upper_bound();            ///< input upper bounds
+  ConstraintMode obstacle_mode = ObstacleDistanceSettings{}.mode;  ///< minimum-distance rows
+  SlackPenalty obstacle_penalty = ObstacleDistanceSettings{}.penalty;  ///< when soft
+  /// Rows bound the closest approach between nodes: the scenario's choice (the problem's
+  /// default is the paper's node rows).
+  bool obstacle_sweep = true;
   double d_min = 1.0;                ///< d'Wd >= d_min for every obstacle [-]
   double static_weight = 5.0;        ///< avoidance-cost weight of each static obstacle [-]
   EllipsoidShaping shaping{};        ///< how box size, speed and uncertainty shape W
