@@ -96,9 +96,9 @@ asan_pass() {
 # The tests that run several solvers or flights on several threads, under ThreadSanitizer.
 tsan_pass() {
   cmake -S . -B build-tsan "${sanitizer_options[@]}" -DSIGHTLINE_SANITIZE=thread
-  cmake --build build-tsan --target test_campaign test_rti_threads test_ipopt_solver -j"${jobs}"
+  cmake --build build-tsan --target test_campaign test_controller test_rti_threads test_ipopt_solver -j"${jobs}"
   ctest --test-dir build-tsan --output-on-failure -j"${jobs}" \
-    -R '^(Campaign\.|RtiSolver\.TwoInstances|Determinism\.TwoSolvers|IpoptSolver\.TwoSolvers)'
+    -R '^(Campaign\.|Controller\.CampaignsFly|RtiSolver\.TwoInstances|Determinism\.TwoSolvers|IpoptSolver\.TwoSolvers)'
 }
 
 # libFuzzer (clang, ASan + UBSan): each target for SIGHTLINE_FUZZ_SECONDS from the seed corpus.
