@@ -1,9 +1,9 @@
 #pragma once
-// sin and cos of one angle in one pass, for the model's and the camera's attitude (about 140
-// calls per RTI step). libm's sincos handles every double, through branches on the argument's
-// size; angles here are small, for which a three-part Cody-Waite reduction by pi/2 is exact
+// sin and cos of one angle in one pass, for the model's and the camera's attitude (over a
+// hundred calls per RTI step). libm's sincos handles every double, through branches on the
+// argument's size; angles here are small, for which a three-part Cody-Waite reduction by pi/2 is exact
 // enough and fdlibm's __kernel_sin and __kernel_cos polynomials (errors below 2^-58 on
-// [-pi/4, pi/4]) finish: 56 instructions a call against glibc's 73 (callgrind, the RTI step).
+// [-pi/4, pi/4]) finish, in fewer instructions than glibc's (docs/performance-log.md, step 27).
 // The result is libm's to within two ulps (tests/core/test_trig.cpp); arguments beyond
 // kSinCosReducedLimit, and NaN and infinities, go to libm.
 

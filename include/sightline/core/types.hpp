@@ -5,8 +5,8 @@
 
 /// Inline every call in the marked function, recursively (GCC, Clang). For the few small hot
 /// kernels whose fixed-size Eigen products must be inlined whatever the translation unit's
-/// inlining budget: without it GCC 12 called Eigen's per-coefficient assignment 81 times per
-/// 9x9 product in the unit that compiles the paper's solver (about 5 % more instructions per step).
+/// inlining budget: without it GCC 12 called Eigen's per-coefficient assignment once per
+/// coefficient of a 9x9 product in the unit that compiles the paper's solver.
 /// Off in sanitizer builds (SIGHTLINE_SANITIZED, cmake/SightlineSanitize.cmake): there speed does
 /// not matter, and the instrumented, flattened dynamic-block products grew to a few hundred kB
 /// of code per instantiation, which dominated those builds' compile time.
@@ -39,9 +39,9 @@ inline constexpr double kGravity = 9.8066;
 
 /// m = 0 by plain vector stores, for the per-step code. Eigen 3.4's setZero(), setIdentity()
 /// and assignments of Zero() to a plain matrix call std::fill_n, which GCC 12 compiles to
-/// `rep stosq` from 12 doubles on: a microcoded instruction that costs about 8 ns more than the
-/// stores it replaces on the benchmark machine (docs/performance.md, step 34); the RTI step ran
-/// about 110 of them. Assigning through array() takes Eigen's own vectorised loop.
+/// `rep stosq` from 12 doubles on: a microcoded instruction, dearer than the stores it replaces
+/// (docs/performance-log.md, step 34). Assigning through array() takes Eigen's own vectorised
+/// loop.
 template <class Derived>
 void set_zero(Eigen::MatrixBase<Derived>& m) {
   m.array() = 0.0;

@@ -88,9 +88,9 @@ struct DenseQpSettings {
                                  //   H z: two triangular products with a given factor). RtiSolver
                                  //   reads none of them and turns it off (RtiSettings::qp)
   bool record_times = true;  // results' solve_time_us and setup_time_us; false: both NaN and the
-                             //   clock not read (two readings per solve and per setup, about
-                             //   27 ns each on the benchmark machine). RtiSolver times its
-                             //   phases itself and turns it off (RtiSettings::qp)
+                             //   clock not read (two readings per solve and per setup).
+                             //   RtiSolver times its phases itself and turns it off
+                             //   (RtiSettings::qp)
 
   void validate() const {
     check::non_negative("DenseQpSettings.max_iterations", static_cast<double>(max_iterations));

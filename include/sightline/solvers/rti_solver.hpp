@@ -250,8 +250,8 @@ class RtiSolver {
 
   /// Integration with sensitivities, node models and path rows at the current point: also the
   /// merit function's data (defects, costs, rows), see line_search(). Timed into tm from
-  /// `start`; returns the clock at its end. Consecutive phases share one reading that way: a
-  /// reading costs about 27 ns on the benchmark machine, about 0.2 % of an RTI step.
+  /// `start`; returns the clock at its end. Consecutive phases share one reading that way
+  /// (docs/performance-log.md, step 35).
   Clock::time_point linearize(SolverTimings& tm, Clock::time_point start) {
     curvature_added_ = exact_hessian_;
     if (exact_hessian_) {
@@ -564,8 +564,8 @@ class RtiSolver {
     auto res = resid_.head(na);
     res = cond_.g0.head(na);
     // C' y over the rows with a multiplier (the active ones, a few of the 30 to 40): C is
-    // row-major, so each is a contiguous row (the dense product cost 3 k instructions per RTI
-    // step for mostly zero y).
+    // row-major, so each is a contiguous row (the dense product spent most of its work on
+    // zero y).
     for (int row = 0; row < mu; ++row)
       if (const double y = r.y_row[row]; y != 0.0) res.noalias() += y * cond_.C.row(row).head(na).transpose();
     return stationarity_from_resid();

@@ -2,9 +2,8 @@
 // Products and solves with an upper triangular, column-major n x n matrix U (the condensed
 // Hessian's Riccati factor, H = U U'), for the sizes the RTI's QP has (n = 40 to a few
 // hundred). Eigen's triangular kernels split U into panels of 8 columns and hand each panel's
-// rectangle to its general matrix-vector kernel, whose set-up dominates at these sizes: at
-// n = 43 (the RTI step's QP) its solve took 6.4 instructions per multiply-add and its two
-// products 4.9 (callgrind; docs/performance.md, step 22). Here U^-1 x and U x take four
+// rectangle to its general matrix-vector kernel, whose set-up dominates at these sizes
+// (docs/performance-log.md, step 22). Here U^-1 x and U x take four
 // columns per pass over the vector (one load and store of it per four columns) and leave the
 // vectorisation of the inner loop to the compiler; U'^-1 x and U'x are a dot product with each
 // column (Eigen's, vectorised: four columns per pass did not beat it).
