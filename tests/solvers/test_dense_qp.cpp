@@ -1371,7 +1371,7 @@ TEST_F(DenseQpTest, TransposedRowsAreChecked) {
   expect_kkt(p, qp.results(), "transposed rows");
 }
 
-// ---- borrow_factored_hessian: U and C' read where they lie, nothing copied.
+// ---- detail::DenseQpBorrow (the RTI's way in): U and C' read where they lie, nothing copied.
 
 using RowMajorMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
@@ -1379,6 +1379,9 @@ DenseQp::MatView view(const MatrixXd& A) { return {A.data(), A.rows(), A.cols(),
 // C' of a row-major C where it lies (as RtiSolver borrows its condenser's C).
 DenseQp::MatView transposed_view(const RowMajorMat& C) {
   return {C.data(), C.cols(), C.rows(), Eigen::OuterStride<>(C.outerStride())};
+}
+QpStatus borrow_factor(DenseQp& qp, const DenseQp::MatView& U, const DenseQp::MatView& Ct) {
+  return sightline::detail::DenseQpBorrow::factored_hessian(qp, U, Ct);
 }
 
 // Against set_factored_hessian with the same U and C: the same statuses, solutions,
@@ -1407,8 +1410,8 @@ TEST_F(DenseQpTest, BorrowedFactorSolvesAsTheCopiedOne) {
         const std::string what = fmt::format("seed {} mode {} step {}", seed, to_string(mode), step);
         ASSERT_EQ(copied.set_factored_hessian(U, DenseQp::ConstraintsTransposed{C.transpose()}), QpStatus::solved)
             << what;
-        ASSERT_EQ(borrowed.borrow_factored_hessian(view(U), transposed_view(C)), QpStatus::solved) << what;
-        ASSERT_EQ(strided.borrow_factored_hessian(Uv, Ctv), QpStatus::solved) << what;
+        ASSERT_EQ(borrow_factor(borrowed, view(U), transposed_view(C)), QpStatus::solved) << what;
+        ASSERT_EQ(borrow_factor(strided, Uv, Ctv), QpStatus::solved) << what;
         const VectorXd ghat = U.triangularView<Eigen::Upper>().solve(p.g);
         const bool factored = step % 2 == 1;
         const auto solve_on = [&](DenseQp& qp) {
@@ -1445,14 +1448,14 @@ TEST_F(DenseQpTest, BorrowedFactorIsChecked) {
   const RowMajorMat C = p.C;
   DenseQp qp(6, 4);
   const auto borrow = [&](const MatrixXd& u, const RowMajorMat& c) {
-    return qp.borrow_factored_hessian(view(u), transposed_view(c));
+    return borrow_factor(qp, view(u), transposed_view(c));
   };
   EXPECT_EQ(borrow(MatrixXd::Identity(5, 5), C), QpStatus::invalid_input);
   EXPECT_EQ(borrow(U, RowMajorMat::Zero(4, 5)), QpStatus::invalid_input);
-  EXPECT_EQ(qp.borrow_factored_hessian(view(U), view(p.C)), QpStatus::invalid_input);  // C (4 x 6), not C'
-  EXPECT_EQ(qp.borrow_factored_hessian(DenseQp::MatView(U.data(), 6, 6, Eigen::OuterStride<>(5)), transposed_view(C)),
+  EXPECT_EQ(borrow_factor(qp, view(U), view(p.C)), QpStatus::invalid_input);  // C (4 x 6), not C'
+  EXPECT_EQ(borrow_factor(qp, DenseQp::MatView(U.data(), 6, 6, Eigen::OuterStride<>(5)), transposed_view(C)),
             QpStatus::invalid_input);
-  EXPECT_EQ(qp.borrow_factored_hessian(view(U), DenseQp::MatView(C.data(), 6, 4, Eigen::OuterStride<>(5))),
+  EXPECT_EQ(borrow_factor(qp, view(U), DenseQp::MatView(C.data(), 6, 4, Eigen::OuterStride<>(5))),
             QpStatus::invalid_input);
   for (double bad : {std::nan(""), std::numeric_limits<double>::infinity()}) {
     for (const auto& [r, k] : std::initializer_list<std::pair<int, int>>{{0, 0}, {1, 3}, {0, 5}, {5, 5}}) {  // upper
@@ -1491,7 +1494,7 @@ TEST_F(DenseQpTest, CopyingAfterABorrowForgetsTheBorrowedStorage) {
     MatrixXd u = U;
     RowMajorMat c = p.C;
     DenseQp qp(8, 5), reference(8, 5);
-    ASSERT_EQ(qp.borrow_factored_hessian(view(u), transposed_view(c)), QpStatus::solved) << what;
+    ASSERT_EQ(borrow_factor(qp, view(u), transposed_view(c)), QpStatus::solved) << what;
     if (how == 0) {
       ASSERT_EQ(qp.set_factored_hessian(U, p.C), QpStatus::solved) << what;
     } else if (how == 1) {
@@ -1788,7 +1791,7 @@ TEST_F(DenseQpTest, NoHeapAllocationInSetMatricesAndSolve) {
       st[18] = qp.solve_factored(ghat, p.lb, p.ub, p.cl, p.cu);
       st[19] = qp.set_factored_hessian(U, DenseQp::ConstraintsTransposed{Ct});
       st[20] = qp.set_matrices(p.H, DenseQp::ConstraintsTransposed{Ct});
-      st[21] = qp.borrow_factored_hessian(DenseQp::MatView(U.data(), n, n, Eigen::OuterStride<>(n)),
+      st[21] = borrow_factor(qp, DenseQp::MatView(U.data(), n, n, Eigen::OuterStride<>(n)),
                                           DenseQp::MatView(Ct.data(), n, m, Eigen::OuterStride<>(n)));
       st[22] = qp.solve_factored(ghat, p.lb, p.ub, p.cl, p.cu);
       guard.release();

@@ -603,7 +603,7 @@ TEST(RtiSolver, ClosedLoopReachesTheGoalAroundObstacles) {
   EXPECT_GT(min_q, 0.8);  // stayed (about) outside the safety ellipsoid
 }
 
-// The QP reads the condenser's U and C' where they lie (DenseQp::borrow_factored_hessian). A
+// The QP reads the condenser's U and C' where they lie (detail::DenseQpBorrow). A
 // solver moved between a preparation and its feedback takes those buffers with it: it feeds
 // back exactly as a twin that stayed put, with the moved-from solver destroyed (a read of its
 // storage would be a use after free, which the ASan pass reports).

@@ -127,6 +127,19 @@ struct DenseQpResults {
   double setup_time_us = 0.0;  // wall time of the last set_matrices() [us] (NaN: record_times off)
 };
 
+class DenseQp;
+namespace detail {
+/// The real-time iteration's no-copy way into DenseQp, kept out of the QP's interface:
+/// set_factored_hessian() without its copies of U and C'. The QP reads both where they lie,
+/// here and in every solve until the next set_* call or set_dimensions(), so the storage must
+/// stay alive and unchanged until then: RtiSolver's condenser owns it and rewrites U and C only
+/// in its next preparation, which borrows them again (a copy of the QP reads the same storage).
+/// The same checks and statuses as set_factored_hessian(), and the same solutions to round-off
+/// (bitwise where the storage's alignment is that of the QP's own copies); invalid_input also
+/// for an outer stride below n.
+struct DenseQpBorrow;
+}  // namespace detail
+
 class DenseQp {
  public:
   using MatRef = Eigen::Ref<const Eigen::MatrixXd>;
@@ -138,7 +151,7 @@ class DenseQp {
   struct ConstraintsTransposed {
     MatRef Ct;
   };
-  /// Column-major storage that the caller owns, for borrow_factored_hessian(). A Map never
+  /// Column-major storage that the caller owns, for detail::DenseQpBorrow. A Map never
   /// copies (an Eigen::Ref may, into a temporary that would dangle); the matrix it views must
   /// itself outlive the borrow, so not a temporary either. The C' of a row-major C (m x n) is
   /// MatView(C.data(), n, m, Eigen::OuterStride<>(C.outerStride())).
@@ -230,18 +243,6 @@ class DenseQp {
     return finish_preparation(load_factor(U, C.Ct, true), t0);
   }
 
-  /// set_factored_hessian() without its copies of U and C': the QP reads both where they lie,
-  /// here and in every solve until the next set_* call or set_dimensions(). The caller keeps
-  /// that storage alive and unchanged until then (RtiSolver does: its condenser rewrites U and
-  /// C only in the next preparation, which borrows them again); a copy of the QP reads the same
-  /// storage. The same checks and statuses as set_factored_hessian(), and the same solutions
-  /// to round-off (bitwise where the storage's alignment is that of the QP's own copies).
-  /// invalid_input also for an outer stride below n.
-  QpStatus borrow_factored_hessian(const MatView& U, const MatView& Ct) {
-    const auto t0 = clock_start();
-    return finish_preparation(borrow_factor(U, Ct), t0);
-  }
-
   /// Feedback: solves with the stored matrices (vectors of the active dimensions). Bounds with |value| >= kInf are absent; a
   /// present lb > ub or cl > cu gives primal_infeasible, a NaN anywhere or an infinite g
   /// invalid_input. The outcome is in results().
@@ -289,6 +290,8 @@ class DenseQp {
   [[nodiscard]] int working_set_size() const noexcept { return q_; }
 
  private:
+  friend struct detail::DenseQpBorrow;
+
   static const DenseQpSettings& validated(const DenseQpSettings& settings) {
     settings.validate();
     return settings;
@@ -300,7 +303,7 @@ class DenseQp {
   auto Hm() { return H_.topLeftCorner(n_, n_); }
   auto Hm() const { return H_.topLeftCorner(n_, n_); }
   // C' and the factor as the solves read them: the QP's own copies, or the caller's storage
-  // (borrow_factored_hessian). Writes go to the own copies, Ct_ and L_.
+  // (detail::DenseQpBorrow). Writes go to the own copies, Ct_ and L_.
   [[nodiscard]] MatView Ctm() const {
     return borrowed_ ? MatView(bct_, n_, m_, Eigen::OuterStride<>(bct_stride_))
                      : MatView(Ct_.data(), n_, m_, Eigen::OuterStride<>(Ct_.outerStride()));
@@ -345,7 +348,7 @@ class DenseQp {
 
   // set_factored_hessian(): U's upper triangle into L_'s (checked as copied), C, the pivot test.
   QpStatus load_factor(const MatRef& U, const MatRef& C, bool transposed);
-  // borrow_factored_hessian(): the same checks on U and C' where they lie, nothing copied.
+  // detail::DenseQpBorrow: the same checks on U and C' where they lie, nothing copied.
   QpStatus borrow_factor(const MatView& U, const MatView& Ct);
   // U's checks (load_factor, borrow_factor): diag(H) into hz_, true when finite (U finite);
   // with kCopy U's upper triangle into L_ in the same pass (defined in dense_qp.cpp).
@@ -531,7 +534,7 @@ class DenseQp {
   bool factor_is_given_ = true;  // the working set is exactly the factorised given set
   bool j0_valid_ = false;        // J0 = L^-T is built for the current matrices
   bool upper_factor_ = false;    // L_ holds U with H = U U' (set_factored_hessian), not L; H_ unused
-  bool borrowed_ = false;        // Lm(), Ctm() are the caller's U and C' (borrow_factored_hessian)
+  bool borrowed_ = false;        // Lm(), Ctm() are the caller's U and C' (detail::DenseQpBorrow)
   const double* bu_ = nullptr;   // ... their storage and outer strides
   const double* bct_ = nullptr;
   Eigen::Index bu_stride_ = 0, bct_stride_ = 0;
@@ -565,5 +568,14 @@ class DenseQp {
 
   DenseQpResults results_;
 };
+
+namespace detail {
+struct DenseQpBorrow {
+  static QpStatus factored_hessian(DenseQp& qp, const DenseQp::MatView& U, const DenseQp::MatView& Ct) {
+    const auto t0 = qp.clock_start();
+    return qp.finish_preparation(qp.borrow_factor(U, Ct), t0);
+  }
+};
+}  // namespace detail
 
 }  // namespace sightline

@@ -343,8 +343,9 @@ class RtiSolver {
     if (matrix_status_ != QpStatus::solved) return;
     if (s_.qp_factorization == QpFactorization::riccati) {
       using View = DenseQp::MatView;
-      matrix_status_ = qp_.borrow_factored_hessian(View(cond_.U.data(), na, na, Eigen::OuterStride<>(cond_.U.outerStride())),
-                                                   View(cond_.C.data(), na, mu, Eigen::OuterStride<>(cond_.C.outerStride())));
+      matrix_status_ = detail::DenseQpBorrow::factored_hessian(
+          qp_, View(cond_.U.data(), na, na, Eigen::OuterStride<>(cond_.U.outerStride())),
+          View(cond_.C.data(), na, mu, Eigen::OuterStride<>(cond_.C.outerStride())));
     } else {
       const DenseQp::ConstraintsTransposed C{cond_.C.topLeftCorner(mu, na).transpose()};
       matrix_status_ = qp_.set_matrices(cond_.H.topLeftCorner(na, na), C, HessianTriangle::lower);
