@@ -222,6 +222,18 @@ class RtiSolver {
     return s;
   }
 
+  /// What reset() and set_initial_guess() share once x_ and u_ hold the new trajectory: zero
+  /// slacks, no plan, a cold QP, nothing prepared or pending.
+  void start_from_trajectory() {
+    sl_.setZero();
+    plan_ = u_;
+    plan_valid_ = false;
+    qp_.reset();
+    initialized_ = true;
+    prepared_ = false;
+    step_pending_ = false;
+  }
+
   void reset_summary() {
     const SolverTimings t = sum_.timing;
     sum_ = Summary{};
@@ -836,13 +848,7 @@ void RtiSolver<OcpT>::reset(const State& x0) {
   check::finite("RtiSolver.reset.x0", x0);
   for (auto& x : x_) x = x0;
   for (auto& u : u_) u = clamp_input(0, ocp_.hover());
-  sl_.setZero();
-  plan_ = u_;
-  plan_valid_ = false;
-  qp_.reset();
-  initialized_ = true;
-  prepared_ = false;
-  step_pending_ = false;
+  start_from_trajectory();
 }
 
 template <class OcpT>
@@ -859,13 +865,7 @@ void RtiSolver<OcpT>::set_initial_guess(std::span<const State> xs, std::span<con
     if (!us[k].allFinite()) check::finite(fmt::format("RtiSolver.initial_guess.inputs[{}]", k), us[k]);
   std::copy(xs.begin(), xs.end(), x_.begin());
   std::copy(us.begin(), us.end(), u_.begin());
-  sl_.setZero();
-  plan_ = u_;
-  plan_valid_ = false;
-  qp_.reset();
-  initialized_ = true;
-  prepared_ = false;
-  step_pending_ = false;
+  start_from_trajectory();
 }
 
 template <class OcpT>
