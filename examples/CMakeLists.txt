@@ -44,6 +44,34 @@ if(SIGHTLINE_BUILD_TESTS AND (NOT DEFINED BUILD_TESTING OR BUILD_TESTING))
   add_test(NAME example.fly_help COMMAND sightline_fly --help)
   add_test(NAME example.campaign_help COMMAND sightline_campaign --help)
   set_tests_properties(example.fly example.fly_help example.campaign_help PROPERTIES LABELS "example")
+  # --merge of a file flown for another table: an error naming the line, not a crash (a
+  # segfault before) or Table I's rows printed as another table's.
+  set(merge_dir ${CMAKE_CURRENT_BINARY_DIR}/merge_test)
+  add_test(NAME example.campaign_merge_source
+           COMMAND sightline_campaign --table 1 -n 1 -j 2 -q -o ${merge_dir}/table1)
+  set_tests_properties(example.campaign_merge_source PROPERTIES LABELS "example" FIXTURES_SETUP sl_merge)
+  add_test(NAME example.campaign_merge_same_table
+           COMMAND sightline_campaign --table 1 --merge ${merge_dir}/table1/flights.csv -q -o ${merge_dir}/same)
+  add_test(NAME example.campaign_merge_without_table
+           COMMAND sightline_campaign --merge ${merge_dir}/table1/flights.csv -q -o ${merge_dir}/none)
+  add_test(NAME example.campaign_merge_other_table
+           COMMAND sightline_campaign --table 2 --merge ${merge_dir}/table1/flights.csv -q -o ${merge_dir}/other)
+  set_tests_properties(example.campaign_merge_same_table example.campaign_merge_without_table
+                       example.campaign_merge_other_table PROPERTIES LABELS "example" FIXTURES_REQUIRED sl_merge)
+  set_tests_properties(example.campaign_merge_same_table PROPERTIES PASS_REGULAR_EXPRESSION "wrote .*flights.csv")
+  set_tests_properties(example.campaign_merge_without_table PROPERTIES
+                       PASS_REGULAR_EXPRESSION "flights.csv:2: row 0 is 'static', but this table's row 0 is 'paper'")
+  # A row beyond the table (the case that indexed out of range).
+  file(WRITE ${merge_dir}/far_row.csv
+       "row,label,flight,seed,failed,failure,failure_time,steps,goals_reached,goals_given,avg_pixel_error,"
+       "max_pixel_error,avg_torque,avg_thrust_g,min_clearance,fallbacks,failed_qps\n"
+       "3,paper,0,1,0,none,0.000,1000,1,1,1,1,0.1,1,1,0,0\n")
+  add_test(NAME example.campaign_merge_far_row
+           COMMAND sightline_campaign --merge ${merge_dir}/far_row.csv -q -o ${merge_dir}/far)
+  set_tests_properties(example.campaign_merge_far_row PROPERTIES LABELS "example"
+                       PASS_REGULAR_EXPRESSION "far_row.csv:2: row 3 is outside this table's 1 row")
+  set_tests_properties(example.campaign_merge_other_table PROPERTIES
+                       PASS_REGULAR_EXPRESSION "flights.csv:2: row 0 is '.*', but this table's row 0 is 'dynamic")
   # The full tables, 500 flights per row: minutes on two cores (`ctest -L heavy`).
   foreach(table IN ITEMS 1 2)
     add_test(NAME campaign.table${table}

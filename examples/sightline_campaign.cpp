@@ -128,8 +128,10 @@ FailureReason reason_from(const std::string& s) {
   throw std::runtime_error(fmt::format("unknown failure reason '{}'", s));
 }
 
-/// flights.csv lines back into results (metrics only; no compute times).
-std::vector<FlightResult> read_flights(const std::vector<std::string>& files) {
+/// flights.csv lines back into results (metrics only; no compute times). Every line's row
+/// must be one of `rows`, with its label: a file of another table or scene is rejected,
+/// naming the line, instead of being indexed out of range or tabled under the wrong label.
+std::vector<FlightResult> read_flights(const std::vector<std::string>& files, const std::vector<CampaignRow>& rows) {
   std::vector<FlightResult> out;
   for (const std::string& path : files) {
     std::ifstream in(path);
@@ -143,6 +145,14 @@ std::vector<FlightResult> read_flights(const std::vector<std::string>& files) {
       if (f.size() != 17) throw std::runtime_error(fmt::format("{}:{}: expected 17 fields", path, n));
       FlightResult r;
       r.row = std::stoi(f[0]);
+      if (r.row < 0 || static_cast<std::size_t>(r.row) >= rows.size())
+        throw std::runtime_error(fmt::format("{}:{}: row {} is outside this table's {} row(s) (merge with the "
+                                             "--table and --scenario the file was flown with)",
+                                             path, n, f[0], rows.size()));
+      if (f[1] != rows[static_cast<std::size_t>(r.row)].label)
+        throw std::runtime_error(fmt::format("{}:{}: row {} is '{}', but this table's row {} is '{}' (merge with the "
+                                             "--table and --scenario the file was flown with)",
+                                             path, n, r.row, f[1], r.row, rows[static_cast<std::size_t>(r.row)].label));
       r.flight = std::stoi(f[2]);
       r.seed = std::stoull(f[3]);
       FlightMetrics& m = r.metrics;
@@ -219,7 +229,7 @@ int main(int argc, char** argv) {
 
     std::vector<FlightResult> results;
     if (!merge.empty()) {
-      results = read_flights(merge);
+      results = read_flights(merge, rows);
     } else {
       const auto t0 = std::chrono::steady_clock::now();
       if (!quiet)
