@@ -3,7 +3,9 @@
 // paper's NMPC built by hand, and through a campaign's factory, flies exactly as the default;
 // a problem with an extra term flies as an NmpcController; observers see every event.
 #include <cmath>
+#include <limits>
 #include <memory>
+#include <vector>
 #include <numbers>
 
 #include <gtest/gtest.h>
@@ -108,6 +110,35 @@ TEST(Controller, ThePaperNmpcBuiltByHandFliesAsTheDefault) {
   }
   EXPECT_EQ(a.spawns.size(), b.spawns.size());
   EXPECT_THROW(Flight(s, 7, std::unique_ptr<Controller>{}), InvalidArgument);
+}
+
+TEST(Controller, TheNmpcReportsARejectedObservationInsteadOfThrowing) {
+  const Scenario s = open_field(true);
+  NmpcController<PaperOcp> nmpc(make_scenario_ocp(s), s);
+  std::vector<Obstacle> seen(1);
+  seen[0].position = Vector3(3.0, 0.0, 1.5);
+  seen[0].size = Vector3(0.3, 0.3, 3.0);
+  Observation obs;
+  obs.state = hover_state(Vector3(1.0, 0.0, 1.0));
+  obs.goal = Goal{Vector3(5.0, 0.0, 1.0), 0.0};
+  obs.new_goal = true;
+  obs.target = s.target.position;
+  obs.obstacles = seen;
+  nmpc.reset(obs);
+  EXPECT_EQ(nmpc.step(obs).status, SolverStatus::solved);
+  obs.new_goal = false;
+  std::vector<Obstacle> bad = seen;
+  bad[0].position.x() = std::numeric_limits<double>::quiet_NaN();
+  obs.obstacles = bad;
+  const ControlResult& r = nmpc.step(obs);
+  EXPECT_EQ(r.status, SolverStatus::invalid_input);
+  EXPECT_TRUE(r.command.allFinite());
+  EXPECT_EQ(nmpc.solver().ocp().environment().obstacles[0].position, seen[0].position);  // the last valid one
+  obs.target.y() = std::numeric_limits<double>::infinity();
+  EXPECT_EQ(nmpc.step(obs).status, SolverStatus::invalid_input);
+  obs.target = s.target.position;
+  obs.obstacles = seen;
+  EXPECT_EQ(nmpc.step(obs).status, SolverStatus::solved);
 }
 
 /// A preferred altitude, added to the paper's problem (examples/custom_cost.cpp has the same).

@@ -39,12 +39,20 @@ class NmpcController final : public Controller {
     solver_.reset(first.state);
   }
 
+  /// Never throws: an observation whose target or a detection the problem rejects (non-finite,
+  /// more than kMaxObstacles) leaves the problem as it last was, and the step reports
+  /// invalid_input with the command solved on that problem.
   const ControlResult& step(const Observation& obs) override {
-    apply(obs);
+    bool rejected = false;
+    try {
+      apply(obs);
+    } catch (const InvalidArgument&) {
+      rejected = true;
+    }
     if (iterations_ == 1) solver_.prepare();
     const auto& sum = iterations_ == 1 ? solver_.feedback(obs.state) : solver_.solve(obs.state);
     result_.command = sum.command;
-    result_.status = sum.status;
+    result_.status = rejected ? SolverStatus::invalid_input : sum.status;
     result_.source = sum.source;
     result_.qp_iterations = sum.qp_iterations;
     result_.timing = sum.timing;
@@ -66,15 +74,20 @@ class NmpcController final : public Controller {
   [[nodiscard]] const RtiSolver<OcpT>& solver() const noexcept { return solver_; }
 
  private:
-  /// The goal (when new), the target and this step's detections into the problem.
+  /// The goal (when new), the target and this step's detections into the problem; each setter
+  /// validates before it changes anything, and the detections are replaced all at once.
   void apply(const Observation& obs) {
     OcpT& ocp = solver_.ocp();
     if (obs.new_goal)
       ocp.template term<NavigationCost>().set_reference(hover_state(obs.goal.position, obs.goal.yaw));
     ocp.set_target(obs.target);
     const int n = static_cast<int>(obs.obstacles.size());
-    if (n < ocp.environment().obstacles.size()) ocp.clear_obstacles();
-    for (int i = 0; i < n; ++i) ocp.set_obstacle(i, obs.obstacles[static_cast<std::size_t>(i)]);
+    if (n == ocp.environment().obstacles.size()) {
+      for (int i = 0; i < n; ++i) obs.obstacles[static_cast<std::size_t>(i)].validate();  // all or nothing
+      for (int i = 0; i < n; ++i) ocp.set_obstacle(i, obs.obstacles[static_cast<std::size_t>(i)]);
+    } else {
+      ocp.set_obstacles(obs.obstacles);
+    }
   }
 
   RtiSolver<OcpT> solver_;
