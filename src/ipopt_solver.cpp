@@ -35,6 +35,9 @@ void IpoptSettings::validate() const {
   check::positive("IpoptSettings.max_cpu_time_s", max_cpu_time_s);
   check::non_negative("IpoptSettings.max_wall_time_s", max_wall_time_s);
   check::non_negative("IpoptSettings.iteration_time_estimate_s", iteration_time_estimate_s);
+  check::positive("IpoptSettings.mu_init", mu_init);
+  if (!(bound_push > 0.0 && bound_push <= 0.5))
+    throw InvalidArgument("IpoptSettings.bound_push", fmt::format("{}", bound_push), "must lie in (0, 0.5]");
   if (print_level < 0 || print_level > 12)
     throw InvalidArgument("IpoptSettings.print_level", fmt::format("{}", print_level), "must lie in [0, 12]");
   if (hessian != IpoptHessian::exact_if_available && hessian != IpoptHessian::limited_memory)
@@ -495,6 +498,9 @@ struct IpoptSolver::Impl {
     ok &= o.SetStringValue("hessian_approximation", exact_hessian ? "exact" : "limited-memory");
     ok &= o.SetStringValue("mu_strategy", s.mu_strategy == IpoptMuStrategy::adaptive ? "adaptive" : "monotone");
     ok &= o.SetStringValue("warm_start_init_point", warm_multipliers ? "yes" : "no");
+    ok &= o.SetNumericValue("mu_init", s.mu_init);
+    ok &= o.SetNumericValue(warm_multipliers ? "warm_start_bound_push" : "bound_push", s.bound_push);
+    ok &= o.SetNumericValue(warm_multipliers ? "warm_start_bound_frac" : "bound_frac", s.bound_push);
     // NlpProblem's "no bound" is +-kInf; Ipopt's default threshold is 1e19.
     ok &= o.SetNumericValue("nlp_lower_bound_inf", -kInf);
     ok &= o.SetNumericValue("nlp_upper_bound_inf", kInf);

@@ -490,6 +490,22 @@ TEST(IpoptSolver, PrimalOnlyStartIsUsedWithoutMultipliers) {
 
 // ---- Settings ----
 
+TEST(IpoptSolver, RestartAtTheSolutionWithASmallBarrierStaysThere) {
+  // From HS071's solution, Ipopt's default start (mu 0.1, bound push 1e-2) first moves to the
+  // central path and takes several iterations back; mu_init and bound_push small keep it there.
+  Hs071 p;
+  IpoptSettings is;
+  is.tolerance = 1e-9;
+  const IpoptResult cold = IpoptSolver(is).solve(p, IpoptWarmStart{kHs071X, {}, {}, {}});
+  is.mu_init = 1e-9;
+  is.bound_push = 1e-9;
+  const IpoptResult tight = IpoptSolver(is).solve(p, IpoptWarmStart{kHs071X, {}, {}, {}});
+  ASSERT_TRUE(cold.converged()) << cold.message;
+  ASSERT_TRUE(tight.converged()) << tight.message;
+  expect_hs071_solution(tight, 1e-6);
+  EXPECT_LT(tight.iterations, cold.iterations);
+}
+
 TEST(IpoptSettings, DefaultsAreValid) {
   const IpoptSettings s;
   EXPECT_NO_THROW(s.validate());
@@ -518,6 +534,9 @@ TEST(IpoptSettings, ValidateNamesTheBadField) {
   with("IpoptSettings.print_level", [](IpoptSettings& s) { s.print_level = 13; });
   with("IpoptSettings.hessian", [](IpoptSettings& s) { s.hessian = static_cast<IpoptHessian>(7); });
   with("IpoptSettings.mu_strategy", [](IpoptSettings& s) { s.mu_strategy = static_cast<IpoptMuStrategy>(-1); });
+  with("IpoptSettings.mu_init", [](IpoptSettings& s) { s.mu_init = 0.0; });
+  with("IpoptSettings.bound_push", [](IpoptSettings& s) { s.bound_push = 0.6; });
+  with("IpoptSettings.bound_push", [](IpoptSettings& s) { s.bound_push = kNaN; });
   for (const Bad& c : cases) {
     try {
       c.s.validate();

@@ -43,6 +43,12 @@ struct IpoptSettings {
   IpoptHessian hessian = IpoptHessian::exact_if_available;  ///< [-] see IpoptHessian
   IpoptMuStrategy mu_strategy = IpoptMuStrategy::monotone;  ///< [-] see IpoptMuStrategy
   bool warm_start = false;  ///< [-] solve(p, IpoptWarmStart) also passes the multipliers (warm_start_init_point)
+  /// [-] Ipopt "mu_init": the first barrier parameter. A start at a solution (a restart to
+  /// check it) keeps its place with a small one; Ipopt's 0.1 first moves to the central path.
+  double mu_init = 0.1;
+  /// [-] Ipopt "bound_push" and "bound_frac" (and their warm_start_ forms): how far the start is
+  /// moved into the interior of its bounds, absolute and relative, in (0, 0.5].
+  double bound_push = 1e-2;
 
   /// Throws InvalidArgument naming the first bad field, e.g. "IpoptSettings.tolerance = -1: must be > 0".
   void validate() const;
