@@ -7,6 +7,8 @@
 #include <limits>
 #include <random>
 
+#include <Eigen/Eigenvalues>
+
 #include "sightline/diff/derivative_checker.hpp"
 #include "sightline/models/quadrotor_model.hpp"
 #include "sightline/models/rk4.hpp"
@@ -901,6 +903,97 @@ TEST(Condenser, RiccatiFactorFlagsANonConvexOrNonFiniteStage) {
     else
       EXPECT_TRUE((d.array() == 0.0).any()) << d.transpose();
   }
+}
+
+// Convexification (solvers/convexification.hpp): the stage changes make the factor positive
+// definite, leave data without inputs at a bound alone, and add to H's diagonal at exactly the
+// inputs at a bound, so that the QP with them held has the same step.
+TEST(Condenser, ConvexifiedInputsChangeOnlyTheBoundDiagonalAndGiveAPositiveDefiniteFactor) {
+  std::mt19937 rng(31);
+  const int N = 6;
+  CondenserCase<9, 4, 3> c(N);
+  c.fill(rng, N, true, true);
+  auto& cd = c.structured;
+  cd.form_factor = true;
+  cd.condense(c.u);
+  ASSERT_TRUE(cd.factor_ok());
+  const auto untouched = cd.quad;
+  EXPECT_EQ(cd.convexify_inputs(1e-8, 10.0), 0) << "positive definite data was changed";
+  for (int k = 0; k <= N; ++k) EXPECT_TRUE(cd.quad[k].R == untouched[k].R) << k;
+  // Input 3 made strongly indefinite at nodes 1..3, and held at a bound there.
+  for (int k = 1; k <= 3; ++k) cd.quad[k].R(3, 3) -= 1e3;
+  cd.condense(c.u);
+  const Eigen::MatrixXd H0 = cd.H.topLeftCorner(cd.num_inputs(), cd.num_inputs());
+  ASSERT_FALSE(cd.factor_ok());
+  std::vector<double> at_bound(static_cast<std::size_t>(4 * N), 0.0);
+  for (int k = 1; k <= 3; ++k) at_bound[static_cast<std::size_t>(4 * k + 3)] = 1.0;
+  const auto before = cd.quad;
+  EXPECT_EQ(cd.convexify_inputs(1e-8, 10.0, at_bound), 3);
+  for (int k = 0; k <= N; ++k) {
+    EXPECT_TRUE(cd.quad[k].Q == before[k].Q && cd.quad[k].S == before[k].S) << "node " << k;
+    const Matrix<4, 4> dR = cd.quad[k].R - before[k].R;
+    const Matrix<4, 4> expected = (k >= 1 && k <= 3 ? 1.0 : 0.0) * dR(3, 3) * Vector<4>::Unit(3) * Vector<4>::Unit(3).transpose();
+    EXPECT_TRUE(dR == expected) << "node " << k << ":\n" << dR;
+    if (k >= 1 && k <= 3) {
+      EXPECT_GT(dR(3, 3), 1e3) << k;
+    }
+  }
+  cd.recondense_quadratic();
+  EXPECT_TRUE(cd.factor_ok());
+  // H changes on the bound inputs' diagonal alone: the QP with them held keeps H_ff, H_fb, g.
+  Eigen::MatrixXd dH = cd.H.topLeftCorner(cd.num_inputs(), cd.num_inputs()) - H0;
+  for (int k = 1; k <= 3; ++k) dH(4 * k + 3, 4 * k + 3) = 0.0;
+  EXPECT_LE(dH.cwiseAbs().maxCoeff(), 1e-9 * H0.cwiseAbs().maxCoeff());
+}
+
+TEST(Condenser, ConvexifyingRefusesAnIndefiniteFreeBlock) {
+  // Negative curvature on inputs that are not at a bound is left to the caller (Gauss-Newton):
+  // -1, whether or not other inputs of the stage are at a bound; and -1 on non-finite data.
+  std::mt19937 rng(32);
+  const int N = 5;
+  for (bool other_bound : {false, true}) {
+    CondenserCase<9, 4, 3> c(N);
+    c.fill(rng, N, true, true);
+    auto& cd = c.structured;
+    cd.quad[2].R -= 50.0 * Matrix<4, 4>::Identity();
+    std::vector<double> at_bound(static_cast<std::size_t>(4 * N), 0.0);
+    if (other_bound) at_bound[4 * 2 + 3] = 1.0;
+    EXPECT_EQ(cd.convexify_inputs(1e-8, 10.0, at_bound), -1) << other_bound;
+  }
+  CondenserCase<9, 4, 3> c(N);
+  c.fill(rng, N, true, true);
+  c.structured.quad[1].R(0, 0) = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_EQ(c.structured.convexify_inputs(1e-8, 10.0), -1);
+}
+
+TEST(Condenser, ConvexifiedActiveRowAddsItsSquaredSensitivityToH) {
+  // Q_k += w J_r' J_r condenses to H += w C_r' C_r on the inputs (C_r: the row's QP row).
+  std::mt19937 rng(33);
+  const int N = 5;
+  CondenserCase<9, 4, 3> c(N);
+  c.fill(rng, N, true, true);
+  auto& cd = c.structured;
+  cd.condense(c.u);
+  const int nU = cd.num_inputs();
+  const Eigen::MatrixXd H0 = cd.H.topLeftCorner(nU, nU);
+  std::vector<std::array<double, kTestRows>> y(static_cast<std::size_t>(N + 1));
+  for (auto& yk : y) yk.fill(0.0);
+  const int node = 3, row = 1;
+  y[node][row] = 2.5;
+  const Matrix<9, 9> Q0 = cd.quad[node].Q;
+  ASSERT_TRUE(cd.convexify_active_rows(0.7, y));
+  const double w = 0.7 * std::max(1.0, Q0.cwiseAbs().maxCoeff()) / cd.rows[node].J.row(row).squaredNorm();
+  EXPECT_LE((cd.quad[node].Q - Q0 - w * cd.rows[node].J.row(row).transpose() * cd.rows[node].J.row(row)).cwiseAbs().maxCoeff(), 1e-12 * w);
+  cd.recondense_quadratic();
+  int qp_row = -1;
+  for (int i = 0; i < cd.rows_used(); ++i)
+    if (cd.row_node(i) == node && cd.row_index(i) == row) qp_row = i;
+  ASSERT_GE(qp_row, 0);
+  const Eigen::RowVectorXd Cr = cd.C.row(qp_row).head(nU);
+  const Eigen::MatrixXd expected = w * Cr.transpose() * Cr;
+  EXPECT_LE((cd.H.topLeftCorner(nU, nU) - H0 - expected).cwiseAbs().maxCoeff(), 1e-9 * expected.cwiseAbs().maxCoeff());
+  for (auto& yk : y) yk.fill(0.0);
+  EXPECT_FALSE(cd.convexify_active_rows(0.7, y)) << "no active row, nothing to add";
 }
 
 // A condenser reused with fewer path rows (and no rate rows) clears what the last call left:

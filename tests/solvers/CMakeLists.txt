@@ -1,8 +1,10 @@
 # Tests for include/sightline/solvers/
 if(SIGHTLINE_WITH_IPOPT)
   sightline_add_test(test_ipopt_solver test_ipopt_solver.cpp)
+  sightline_add_test(test_sqp_convergence test_sqp_convergence.cpp)
 endif()
 sightline_add_test(test_dense_qp test_dense_qp.cpp)
+sightline_add_test(test_merit_line_search test_merit_line_search.cpp)
 sightline_add_test(test_upper_triangular test_upper_triangular.cpp)
 sightline_add_test(test_rti_solver test_rti_solver.cpp)
 sightline_add_test(test_rti_threads test_rti_threads.cpp)

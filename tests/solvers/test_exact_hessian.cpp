@@ -342,18 +342,28 @@ TEST(RtiSolver, ExactHessianSolveWithRateAndFieldOfViewRows) {
   EXPECT_LT(exact_total, gn_total);
 }
 
-TEST(RtiSolver, IndefiniteExactHessianFallsBackToGaussNewtonAndStillConverges) {
-  // Three obstacles across the path from hover: some of the first exact condensed Hessians are
-  // not positive definite (perception and avoidance curvature far from the solution).
-  int fallbacks = 0;
-  for (unsigned seed = 1; seed <= 6 && fallbacks == 0; ++seed) {
+TEST(RtiSolver, IndefiniteExactHessianIsConvexifiedOrReplacedAndStillConverges) {
+  // Three obstacles across the path from hover: some of the exact condensed Hessians are not
+  // positive definite. Convexified where the active set allows (the default, Gauss-Newton
+  // elsewhere) or replaced by Gauss-Newton throughout, solve() converges to the same point.
+  int convexified = 0, replaced = 0;
+  for (unsigned seed = 1; seed <= 6 && (convexified == 0 || replaced == 0); ++seed) {
     const auto in = sightline_test::paper_instance(300 + seed, 3, {}, 1.5);
-    Solver s(in.ocp);
-    const auto& r = s.solve(in.x0);
-    ASSERT_EQ(r.status, SolverStatus::solved) << "seed " << seed;
-    fallbacks += r.gauss_newton_fallbacks;
+    Solver a(in.ocp);
+    const auto& ra = a.solve(in.x0);
+    ASSERT_EQ(ra.status, SolverStatus::solved) << "seed " << seed;
+    RtiSettings rs;
+    rs.convexification.method = Convexification::gauss_newton;
+    Solver b(in.ocp, rs);
+    const auto& rb = b.solve(in.x0);
+    ASSERT_EQ(rb.status, SolverStatus::solved) << "seed " << seed;
+    EXPECT_EQ(rb.convexified_hessians, 0) << "seed " << seed;
+    EXPECT_NEAR(ra.objective, rb.objective, 1e-6 * std::abs(rb.objective)) << "seed " << seed;
+    convexified += ra.convexified_hessians;
+    replaced += rb.gauss_newton_fallbacks;
   }
-  EXPECT_GT(fallbacks, 0) << "no instance exercised the fallback";
+  EXPECT_GT(convexified, 0) << "no instance exercised the convexification";
+  EXPECT_GT(replaced, 0) << "no instance exercised the Gauss-Newton fallback";
 }
 
 TEST(RtiSolver, ExactHessianSolveDoesNotAllocate) {

@@ -346,7 +346,7 @@ TEST(RtiSolver, MeritFromTheLinearizationIsTheDirectEvaluation) {
       EXPECT_TRUE(c.same) << v.name << ", " << cap << " iterations: " << c.where;
       // A full step was rejected somewhere (so the shorter steps' path ran) when the iterates
       // differ from those of full steps.
-      rs.line_search = false;
+      rs.line_search.enabled = false;
       Solver undamped(in.ocp, rs);
       undamped.solve(in.x0);
       backtracked = backtracked || undamped.states().back() != sqp.states().back();

@@ -37,12 +37,16 @@
 // so F = U Fhat with the rows W_k Phi_k of Fhat (docs/solver.md section 3). A condense() that
 // forms only U therefore skips the cost-to-go P_k and M_k: they serve H and F alone.
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <limits>
+#include <span>
 #include <vector>
 
+#include <Eigen/Cholesky>
 #include <Eigen/Core>
+#include <Eigen/Eigenvalues>
 
 #include "sightline/constraints/path_constraint.hpp"
 #include "sightline/costs/cost_term.hpp"
@@ -194,6 +198,102 @@ class Condenser {
   void recondense_quadratic() {
     if ((form_hessian && H.rows() != n_) || (form_factor && U.rows() != n_)) size_formed();
     quadratic_part();
+  }
+
+  // ---- convexification of an indefinite Hessian (solvers/convexification.hpp, docs/solver.md,
+  //      "Convexification"): they change quad so that the next condense() or
+  //      recondense_quadratic() gives a positive definite H. Dense products: they run only after
+  //      a factorisation failed. Allocation-free.
+
+  /// Adds weight * max(1, |Q_k|_max) / |J_r|^2 * J_r' J_r to quad[k].Q for every path row r of
+  /// node k (1..N) with a non-zero multiplier y[k][r] (the last QP's active rows). Returns
+  /// whether anything was added.
+  bool convexify_active_rows(double weight, const std::vector<std::array<double, Rows::capacity>>& y) {
+    bool any = false;
+    for (int k = 1; k <= N_; ++k) {
+      const Rows& R = rows[k];
+      const auto& yk = y[static_cast<std::size_t>(k)];
+      const double scale = std::max(1.0, quad[k].Q.cwiseAbs().maxCoeff());
+      for (int r = 0; r < R.count; ++r) {
+        const double jn = R.J.row(r).squaredNorm();
+        if (yk[static_cast<std::size_t>(r)] == 0.0 || !(jn > 0.0)) continue;
+        quad[k].Q.noalias() += (weight * scale / jn) * R.J.row(r).transpose() * R.J.row(r);
+        any = true;
+      }
+    }
+    return any;
+  }
+
+  /// The backward Riccati recursion of the factor (top of the file) on quad, A and B as they
+  /// are, with the inputs split into bound ones (`at_bound[NU k + i]` non-zero: the last QP's
+  /// bound multipliers) and free ones. At each stage, with the pivot block Re_k = R_k + B_k'
+  /// Pr_{k+1} B_k (+ levenberg_marquardt) of H's factorisation and scale_k = max(1,
+  /// |Re_k|_max), the free inputs' block of Re_k must be positive definite (Cholesky pivots at
+  /// least floor * scale_k), and the bound inputs' diagonal in R_k gets the smallest shift
+  /// that leaves their Schur complement at bound_shift * scale_k: the recursion then nearly
+  /// eliminates the free inputs alone, as it would with the bound inputs held, and H is
+  /// positive definite. Q_k, S_k, the gradient, the model and the rows never change. Returns
+  /// the number of stages changed, or -1 where the Hessian cannot be made positive definite
+  /// so: non-finite data, or a stage whose free block is not positive definite (quad then holds
+  /// the changes made before it).
+  int convexify_inputs(double floor, double bound_shift, std::span<const double> at_bound = {}) {
+    using Block = Matrix<NU, NU>;
+    int changed = 0;
+    StateMat Pr = quad[N_].Q;
+    // Positive definite by floor * scale: every pivot of the Cholesky factorisation.
+    const auto definite = [](const Eigen::LLT<Block>& llt, double delta) {
+      return llt.info() == Eigen::Success && llt.matrixLLT().diagonal().cwiseAbs2().minCoeff() >= delta;
+    };
+    for (int k = N_ - 1; k >= 0; --k) {
+      const Matrix<NU, NX> BtP = B[k].transpose().lazyProduct(Pr);
+      Block Re = quad[k].R;
+      Re.noalias() += BtP.lazyProduct(B[k]);
+      Re = 0.5 * (Re + Re.transpose());
+      Re.diagonal().array() += levenberg_marquardt;
+      if (!Re.allFinite() || !Pr.allFinite()) return -1;
+      const double scale = std::max(1.0, Re.cwiseAbs().maxCoeff());
+      // free[i] = 1 for a free input, 0 for one at a bound. The blocks are worked on in
+      // fixed-size matrices in which the other inputs' rows and columns are decoupled.
+      Vector<NU> free;
+      for (int i = 0; i < NU; ++i)
+        free[i] = !at_bound.empty() && at_bound[static_cast<std::size_t>(NU * k + i)] != 0.0 ? 0.0 : 1.0;
+      const Vector<NU> bound = Vector<NU>::Ones() - free;
+      Block Mff = free.asDiagonal() * Re * free.asDiagonal();
+      Mff.diagonal() += scale * bound;
+      const Eigen::LLT<Block> llt(Mff);
+      if (!definite(llt, floor * scale)) return -1;
+      Block added = Block::Zero();
+      if (bound.any()) {
+        // The Schur complement of the free block, Re_bb - Re_bf Re_ff^-1 Re_fb, in the bound
+        // block of T, whose free block's diagonal is at the target.
+        const double target = bound_shift * scale;
+        const Block Rfb = free.asDiagonal() * Re * bound.asDiagonal();
+        Block T = bound.asDiagonal() * Re * bound.asDiagonal();
+        T.noalias() -= Rfb.transpose() * llt.solve(Rfb);
+        T.diagonal() += target * free;
+        const Eigen::SelfAdjointEigenSolver<Block> es(T, Eigen::EigenvaluesOnly);
+        if (es.info() != Eigen::Success) return -1;
+        const double shift = target - es.eigenvalues().minCoeff();
+        if (shift > 0.0) added.diagonal() = shift * bound;
+      }
+      if (!added.isZero(0.0)) {
+        quad[k].R += added;
+        Re += added;
+        ++changed;
+      }
+      if (k == 0) break;
+      Matrix<NU, NX> L = quad[k].S;
+      L.noalias() += BtP.lazyProduct(A[k]);
+      const Eigen::LLT<Block> re(Re);
+      if (re.info() != Eigen::Success) return -1;
+      const Matrix<NU, NX> ReinvL = re.solve(L);
+      const StateMat PrA = Pr.lazyProduct(A[k]);
+      Pr = quad[k].Q;
+      Pr.noalias() += A[k].transpose().lazyProduct(PrA);
+      Pr.noalias() -= L.transpose().lazyProduct(ReinvL);
+      Pr = 0.5 * (Pr + Pr.transpose());
+    }
+    return changed;
   }
 
  private:

@@ -24,7 +24,9 @@
 #include "sightline/config.hpp"
 #include "sightline/ocp/ocp.hpp"
 #include "sightline/solvers/condensing.hpp"
+#include "sightline/solvers/convexification.hpp"
 #include "sightline/solvers/dense_qp.hpp"
+#include "sightline/solvers/merit_line_search.hpp"
 #include "sightline/solvers/solver_status.hpp"
 #if SIGHTLINE_HAS_IPOPT
 #include "sightline/solvers/ipopt_solver.hpp"
@@ -61,15 +63,18 @@ struct RtiSettings {
                                      ///< of the Lagrangian, in the problem's units [-]
   int max_iterations = 200;          ///< solve(): SQP iterations [-]
   /// solve(): exact converges locally quadratically. The first QP of a call (no multipliers
-  /// yet) and any whose exact condensed Hessian is not positive definite take the Gauss-Newton
-  /// one instead. The real-time steps (prepare/feedback) always use Gauss-Newton.
+  /// yet) takes the Gauss-Newton one; an exact condensed Hessian that is not positive definite
+  /// is convexified (below). The real-time steps (prepare/feedback) always use Gauss-Newton.
   HessianModel solve_hessian = HessianModel::exact;
+  /// solve(): what an exact condensed Hessian that is not positive definite becomes
+  /// (solvers/convexification.hpp, docs/solver.md "Convexification"). Where it stays
+  /// indefinite (non-finite data), the QP takes the Gauss-Newton Hessian.
+  ConvexificationSettings convexification{};
   double time_budget_us = 0.0;       ///< solve(): wall-clock budget [us]; 0 = none. feedback() and
                                      ///< solve() skip the Ipopt fallback when it would not fit
-  bool line_search = true;           ///< solve(): backtracking on the L1 merit function
-  double armijo = 1e-4;              ///< sufficient-decrease constant of the line search [-]
-  double backtrack = 0.5;            ///< step reduction per backtrack [-]
-  int max_backtracks = 30;           ///< backtracks before the step is taken anyway [-]
+  /// solve(): the L1-merit line search (solvers/merit_line_search.hpp, docs/solver.md
+  /// "Globalisation").
+  LineSearchSettings line_search{};
   double levenberg_marquardt = 1e-8; ///< added to the condensed Hessian's input diagonal [-]
   /// The same H either way, to rounding; riccati is the faster, increasingly so with N.
   QpFactorization qp_factorization = QpFactorization::riccati;
@@ -92,12 +97,9 @@ struct RtiSettings {
     if (max_iterations < 1)
       throw InvalidArgument("RtiSettings.max_iterations", fmt::format("{}", max_iterations), "must be >= 1");
     check::non_negative("RtiSettings.time_budget_us", time_budget_us);
-    check::in_range("RtiSettings.armijo", armijo, 0.0, 0.5);
-    if (!(backtrack > 0.0 && backtrack < 1.0))
-      throw InvalidArgument("RtiSettings.backtrack", fmt::format("{}", backtrack), "must lie in (0, 1)");
-    if (max_backtracks < 0)
-      throw InvalidArgument("RtiSettings.max_backtracks", fmt::format("{}", max_backtracks), "must be >= 0");
+    line_search.validate("RtiSettings.line_search");
     check::non_negative("RtiSettings.levenberg_marquardt", levenberg_marquardt);
+    convexification.validate("RtiSettings.convexification");
     if (solve_hessian != HessianModel::gauss_newton && solve_hessian != HessianModel::exact)
       throw InvalidArgument("RtiSettings.solve_hessian", fmt::format("{}", static_cast<int>(solve_hessian)),
                             "must be gauss_newton or exact");
@@ -126,6 +128,10 @@ struct RtiSummary {
   /// positive definite, so they were condensed again with Gauss-Newton (the last one, at the
   /// returned point, counts too though no QP follows it).
   int gauss_newton_fallbacks = 0;
+  /// solve() with the exact Hessian: linearisations whose exact condensed Hessian was not
+  /// positive definite and was convexified (RtiSettings::convexification; the last one, at the
+  /// returned point, counts too).
+  int convexified_hessians = 0;
   // KKT figures. solve(): at the returned trajectory, with the last QP's multipliers.
   // feedback(): at the trajectory this step's QP was linearised at (computed in prepare(), so
   // they cost the feedback phase nothing), stationarity with the previous QP's multipliers.
@@ -320,10 +326,13 @@ class RtiSolver {
   }
 
   /// Condenses the last linearize() and gives the QP its matrices. An exact Hessian that is not
-  /// positive definite on the condensed variables falls back to Gauss-Newton for this QP.
-  /// Timed as linearize().
+  /// positive definite on the condensed variables is convexified (RtiSettings::convexification)
+  /// or, where that fails, replaced by Gauss-Newton for this QP. Timed as linearize().
   Clock::time_point condense(SolverTimings& tm, Clock::time_point start) {
     condense_once();
+    if (matrix_status_ == QpStatus::not_convex && curvature_added_ &&
+        s_.convexification.method == Convexification::active_set)
+      convexify();
     if (matrix_status_ == QpStatus::not_convex && curvature_added_) {
       // The same linearisation with the Gauss-Newton models: only what depends on them is
       // condensed again (the sensitivities and the rows stay).
@@ -337,6 +346,21 @@ class RtiSolver {
     tm.condense_us += us_between(start, end);
     return end;
   }
+
+  /// Convexification::active_set (solvers/convexification.hpp) by the last QP's active set:
+  /// curvature along its active path rows (yrow_) and its inputs at a bound (yb_), condensed
+  /// again once; nothing (matrix_status_ stays not_convex, and the Gauss-Newton Hessian
+  /// follows) where the Hessian is indefinite on the free inputs.
+  void convexify() {
+    const ConvexificationSettings& c = s_.convexification;
+    cond_.convexify_active_rows(c.row_weight, yrow_);
+    const std::span<const double> at_bound(yb_.data(), static_cast<std::size_t>(cond_.num_inputs()));
+    if (cond_.convexify_inputs(c.pivot_floor, c.bound_shift, at_bound) < 0) return;
+    cond_.recondense_quadratic();
+    load_qp();
+    if (matrix_status_ == QpStatus::solved) ++sum_.convexified_hessians;
+  }
+
   void condense(SolverTimings& tm) { condense(tm, Clock::now()); }
 
   void condense_once() {
@@ -484,16 +508,15 @@ class RtiSolver {
     return v;
   }
 
-  /// Armijo backtracking on phi = f + nu |c|_1 along the QP step, and the step. phi(0) comes
-  /// from the linearisation at the current point. The full step is evaluated by linearising
-  /// there (phi(1) from that data): when it is accepted, as it is near the solution, that is
-  /// the next iteration's linearisation. Otherwise the current point comes back and the
-  /// shorter steps are evaluated directly (objective_of(), infeasibility_l1(): the same
-  /// numbers, without the sensitivities). Returns true when the new point is linearised.
-  bool line_search(double& nu_merit) {
+  /// Backtracking along the QP step on the L1 merit function (merit_, merit_line_search.hpp).
+  /// phi(0) comes from the linearisation at the current point. The full step is evaluated by
+  /// linearising there (phi(1) from that data): when it is accepted, as it is near the
+  /// solution, that is the next iteration's linearisation. Otherwise the current point comes
+  /// back and the shorter steps are evaluated directly (objective_of(), infeasibility_l1(): the
+  /// same numbers, without the sensitivities). Returns true when the new point is linearised.
+  bool line_search() {
     const DenseQpResults& r = qp_.results();
     const double ymax = std::max(r.y_row.size() ? r.y_row.cwiseAbs().maxCoeff() : 0.0, store_multipliers());
-    nu_merit = std::max(nu_merit, 1.5 * ymax + 1.0);
     // Directional derivative of f along the step: the GN model's gradient is exact.
     double df = 0.0;
     for (int k = 0; k < N_; ++k)
@@ -502,32 +525,25 @@ class RtiSolver {
     for (int s = 0; s < ns; ++s)
       if (cond_.slack_used[s])
         df += (cond_.slack_l1[s] + 2.0 * cond_.slack_l2[s] * sl_[s]) * (z_[cond_.num_inputs() + s] - sl_[s]);
-    const double c0 = infeasibility_l1_at_linearization();
-    const double phi0 = objective_at_linearization() + nu_merit * c0;
-    const double D = df - nu_merit * c0;
-    // The slack term keeps round-off in phi from rejecting the tiny steps near convergence.
-    const double noise = 1e-12 * (1.0 + std::abs(phi0));
-    const auto accepted = [&](double phi, double alpha) {
-      return std::isfinite(phi) && phi <= phi0 + s_.armijo * alpha * std::min(D, 0.0) + noise;
-    };
+    merit_.begin_step(objective_at_linearization(), infeasibility_l1_at_linearization(), df, ymax);
+    const LineSearchSettings& ls = s_.line_search;
     // alpha = 1: the current point moves to xt_/ut_/s0 and the full step becomes the iterate.
     std::swap(x_, xt_);
     std::swap(u_, ut_);
     const Slacks s0 = sl_;
     step_from(1.0, xt_, ut_, s0, x_, u_, sl_);
     linearize(sum_.timing);
-    if (s_.max_backtracks == 0 ||
-        accepted(objective_at_linearization() + nu_merit * infeasibility_l1_at_linearization(), 1.0))
+    if (ls.max_backtracks == 0 || merit_.accepts(objective_at_linearization(), infeasibility_l1_at_linearization(), 1.0))
       return true;
     std::swap(x_, xt_);
     std::swap(u_, ut_);
     sl_ = s0;
-    double alpha = s_.backtrack;
-    for (int i = 1; i < s_.max_backtracks; ++i) {
+    double alpha = ls.backtrack;
+    for (int i = 1; i < ls.max_backtracks; ++i) {
       Slacks st;
       step_from(alpha, x_, u_, sl_, xt_, ut_, st);
-      if (accepted(objective_of(xt_, ut_, st) + nu_merit * infeasibility_l1(xt_, ut_, st), alpha)) break;
-      alpha *= s_.backtrack;
+      if (merit_.accepts(objective_of(xt_, ut_, st), infeasibility_l1(xt_, ut_, st), alpha)) break;
+      alpha *= ls.backtrack;
     }
     apply_step(alpha);
     return false;
@@ -784,6 +800,7 @@ class RtiSolver {
   // solve()'s exact Hessian: on for its linearisations; the multipliers it uses; the
   // Gauss-Newton models to fall back on.
   bool exact_hessian_ = false;
+  L1MeritLineSearch merit_;  // solve()'s globalisation
   bool curvature_added_ = false;
   std::vector<State> lam_;
   std::vector<typename OcpT::RowMultipliers> yrow_;
@@ -807,7 +824,7 @@ class RtiSolver {
 template <class OcpT>
 RtiSolver<OcpT>::RtiSolver(OcpT ocp, const RtiSettings& settings)
     : ocp_(std::move(ocp)), s_(validated(settings)), N_(ocp_.horizon()), cond_(N_),
-      qp_(cond_.num_variables(), cond_.num_rows(), s_.qp) {
+      qp_(cond_.num_variables(), cond_.num_rows(), s_.qp), merit_(s_.line_search) {
   x_.assign(N_ + 1, State::Zero());
   u_.assign(N_, ocp_.hover());
   dx_.assign(N_ + 1, State::Zero());
@@ -952,7 +969,7 @@ auto RtiSolver<OcpT>::solve(const State& x0) -> const Summary& {
     step_pending_ = false;
   }
   x_[0] = x0;
-  double nu_merit = 1.0;
+  merit_.start();
   sum_.status = SolverStatus::max_iterations;
   // The exact Hessian needs multipliers: the first QP of a call has none and is Gauss-Newton.
   exact_hessian_ = false;
@@ -996,8 +1013,8 @@ auto RtiSolver<OcpT>::solve(const State& x0) -> const Summary& {
     cond_.expand(dx0_, z_, dx_);
     sum_.step_norm = step_norm();
     const double linearize_us = sum_.timing.linearize_us;
-    if (s_.line_search) {
-      linearized = line_search(nu_merit);
+    if (s_.line_search.enabled) {
+      linearized = line_search();
     } else {
       if (exact_hessian_) store_multipliers();
       apply_step(1.0);
