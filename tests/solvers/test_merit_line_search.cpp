@@ -16,14 +16,14 @@ TEST(L1MeritLineSearch, PenaltyExceedsTheMultipliersAndFollowsThemDownAgain) {
   L1MeritLineSearch m;
   m.start();
   m.begin_step(10.0, 1.0, -1.0, 1000.0);
-  EXPECT_DOUBLE_EQ(m.penalty(), 1.5 * 1000.0 + 1.0);  // the first step: the need itself
+  EXPECT_DOUBLE_EQ(m.penalty(), 1.2 * 1000.0 + 1.0);  // the first step: the need itself
   m.begin_step(10.0, 1.0, -1.0, 2000.0);
-  EXPECT_DOUBLE_EQ(m.penalty(), 3001.0);  // up at once
+  EXPECT_DOUBLE_EQ(m.penalty(), 2401.0);  // up at once
   m.begin_step(10.0, 1.0, -1.0, 10.0);
-  EXPECT_DOUBLE_EQ(m.penalty(), 0.5 * (3001.0 + 16.0));  // down halfway to the need
+  EXPECT_DOUBLE_EQ(m.penalty(), 0.5 * (2401.0 + 13.0));  // down halfway to the need
   for (int i = 0; i < 60; ++i) m.begin_step(10.0, 1.0, -1.0, 10.0);
-  EXPECT_NEAR(m.penalty(), 16.0, 1e-9);
-  EXPECT_GE(m.penalty(), 16.0);
+  EXPECT_NEAR(m.penalty(), 13.0, 1e-9);
+  EXPECT_GE(m.penalty(), 13.0);
   m.start();
   m.begin_step(10.0, 1.0, -1.0, 0.0);
   EXPECT_DOUBLE_EQ(m.penalty(), 1.0);
@@ -63,8 +63,9 @@ TEST(L1MeritLineSearch, NonMonotoneTestLooksBackOverItsMemory) {
   L1MeritLineSearch w(s);
   w.start();
   w.begin_step(1.0, 2.0, -1.0, 0.0);    // nu 1: phi 3
-  w.begin_step(1.0, 0.0, -1.0, 10.0);   // nu 16: the first iterate's merit is now 33
-  EXPECT_TRUE(w.accepts(30.0, 0.0, 1.0));
+  w.begin_step(1.0, 0.0, -1.0, 10.0);   // nu 13: the first iterate's merit is now 27
+  EXPECT_TRUE(w.accepts(26.0, 0.0, 1.0));
+  EXPECT_FALSE(w.accepts(28.0, 0.0, 1.0));
 }
 
 template <class Settings>

@@ -34,7 +34,7 @@ struct LineSearchSettings {
   double backtrack = 0.5;    ///< step reduction per backtrack [-], in (0, 1)
   int max_backtracks = 30;   ///< backtracks before the step is taken anyway [-]
   int memory = 4;            ///< iterates the non-monotone test looks back over, 1..max_memory (1: monotone) [-]
-  double penalty_margin = 1.5;  ///< nu >= penalty_margin |y|_inf + 1 [-], >= 1
+  double penalty_margin = 1.2;  ///< nu >= penalty_margin |y|_inf + 1 [-], >= 1
 
   /// Throws InvalidArgument naming the field (prefix.armijo, ...).
   void validate(std::string_view prefix = "LineSearchSettings") const {
