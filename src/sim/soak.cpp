@@ -21,6 +21,7 @@
 #include "sightline/sim/attitude_controller.hpp"
 #include "sightline/sim/flight.hpp"
 #include "sightline/sim/multirotor_plant.hpp"
+#include "sightline/solvers/fault_injection.hpp"
 #include "sightline/solvers/paper_rti_solver.hpp"
 
 namespace sightline {
@@ -264,10 +265,10 @@ struct Soak::Impl {
       }
       case SoakFault::tiny_budget:
         solver_.set_time_budget_us(1.0);
-        solver_.inject_failures(1, 0);
+        inject_failures(solver_, 1, 0);
         break;
-      case SoakFault::qp_failure: solver_.inject_failures(steps, 0); break;
-      case SoakFault::qp_and_fallback_failure: solver_.inject_failures(steps, steps); break;
+      case SoakFault::qp_failure: inject_failures(solver_, steps, 0); break;
+      case SoakFault::qp_and_fallback_failure: inject_failures(solver_, steps, steps); break;
       default: break;
     }
   }

@@ -21,6 +21,7 @@
 #include "sightline/ocp/paper_problem.hpp"
 #include "sightline/solvers/ocp_nlp.hpp"
 #include "sightline/sim/flight.hpp"
+#include "sightline/solvers/fault_injection.hpp"
 #include "sightline/solvers/paper_rti_solver.hpp"
 #if SIGHTLINE_HAS_IPOPT
 #include "sightline/solvers/ipopt_solver.hpp"
@@ -747,7 +748,7 @@ TEST(SoakRegression, InjectedFailuresTakeTheFallbackChain) {
   const M::State x = hover_state(Vector3(0.0, 0.0, 1.0));
   solver.prepare();
   ASSERT_TRUE(normal(solver.feedback(x)));
-  solver.inject_failures(2);
+  inject_failures(solver, 2);
   for (int i = 0; i < 2; ++i) {
     solver.prepare();
     const auto& s = solver.feedback(x);
@@ -774,11 +775,11 @@ TEST(SoakRegression, FallbackSkippedWhenTheBudgetCannotHoldIt) {
   solver.prepare();
   ASSERT_TRUE(normal(solver.feedback(x)));
   solver.set_time_budget_us(1.0);  // far below what the fallback needs
-  solver.inject_failures(1);
+  inject_failures(solver, 1);
   solver.prepare();
   EXPECT_EQ(solver.feedback(x).source, CommandSource::previous_plan);
   EXPECT_EQ(solver.fallback_solves(), 0);
-  solver.inject_failures(1, 1);  // no budget, but the fallback is forced to fail
+  inject_failures(solver, 1, 1);  // no budget, but the fallback is forced to fail
   solver.set_time_budget_us(0.0);
   solver.prepare();
   EXPECT_EQ(solver.feedback(x).source, CommandSource::previous_plan);
@@ -786,7 +787,7 @@ TEST(SoakRegression, FallbackSkippedWhenTheBudgetCannotHoldIt) {
   // A budget that holds it: Ipopt runs (whether it converges within its CPU-time limit
   // depends on the machine, so only the attempt and a sane command are checked).
   solver.set_time_budget_us(1e9);
-  solver.inject_failures(1);
+  inject_failures(solver, 1);
   solver.prepare();
   const auto& sum = solver.feedback(x);
   EXPECT_EQ(solver.fallback_solves(), 1);

@@ -43,7 +43,7 @@ enum class SoakFault {
   target_at_camera,       ///< the target exactly at the camera centre of the linearisation point
   teleport,               ///< the plant jumps to a random pose and velocity (one step)
   tiny_budget,            ///< the solver's time budget is 1 us and the first QP fails
-  qp_failure,             ///< every QP reports failure (RtiSolver::inject_failures)
+  qp_failure,             ///< every QP reports failure (inject_failures, solvers/fault_injection.hpp)
   qp_and_fallback_failure,///< every QP and every Ipopt fallback report failure
 };
 inline constexpr int kSoakFaultKinds = 14;

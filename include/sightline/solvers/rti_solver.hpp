@@ -35,6 +35,10 @@
 
 namespace sightline {
 
+namespace detail {
+struct FaultInjection;  // solvers/fault_injection.hpp
+}  // namespace detail
+
 /// How the condensed QP's Hessian is factorised (docs/solver.md, section 3).
 enum class QpFactorization {
   riccati,  ///< backward Riccati recursion over the stages: O(N) + O(N^2) small blocks (default)
@@ -198,7 +202,7 @@ class RtiSolver {
   /// construction, then the longest seen); 0 without the fallback.
   [[nodiscard]] double fallback_need_us() const noexcept { return fallback_setup_us_ + 2.0 * fallback_iteration_us_; }
   /// Ipopt fallback solves started so far (not counting those skipped for the budget or
-  /// forced to fail by inject_failures, nor the timing solves at construction).
+  /// forced to fail by fault injection (solvers/fault_injection.hpp), nor the timing solves at construction).
   [[nodiscard]] std::int64_t fallback_solves() const noexcept { return fallback_solves_; }
 
   /// Changes RtiSettings::time_budget_us from the next call on (0 = none); throws
@@ -208,15 +212,9 @@ class RtiSolver {
     s_.time_budget_us = us;
   }
 
-  /// Fault injection, for robustness tests only (sim/soak.hpp, docs/reliability.md): the next
-  /// `qp` QP solves report QpStatus::max_iterations whatever they computed, and the next
-  /// `fallback` Ipopt fallback stages report failure without running. Counts add up.
-  void inject_failures(int qp, int fallback = 0) noexcept {
-    forced_qp_failures_ += std::max(0, qp);
-    forced_fallback_failures_ += std::max(0, fallback);
-  }
-
  private:
+  friend struct detail::FaultInjection;  // solvers/fault_injection.hpp
+
   using Clock = std::chrono::steady_clock;
   static double us_between(Clock::time_point t0, Clock::time_point t1) {
     return std::chrono::duration<double, std::micro>(t1 - t0).count();
@@ -411,7 +409,7 @@ class RtiSolver {
     ub_.segment(nU, na - nU).setConstant(kInf);
     QpStatus qs = factored ? qp_.solve_factored(g_.head(na), lb_.head(na), ub_.head(na), cl_.head(mu), cu_.head(mu))
                            : qp_.solve(g_.head(na), lb_.head(na), ub_.head(na), cl_.head(mu), cu_.head(mu));
-    if (forced_qp_failures_ > 0) {  // inject_failures()
+    if (forced_qp_failures_ > 0) {  // solvers/fault_injection.hpp
       --forced_qp_failures_;
       if (qs == QpStatus::solved) qs = QpStatus::max_iterations;
     }
@@ -696,7 +694,7 @@ class RtiSolver {
   bool fallback_solve(const State& x0, Clock::time_point t0, double spent_us = 0.0) {
 #if SIGHTLINE_HAS_IPOPT
     if (!ipopt_) return false;
-    if (forced_fallback_failures_ > 0) {  // inject_failures()
+    if (forced_fallback_failures_ > 0) {  // solvers/fault_injection.hpp
       --forced_fallback_failures_;
       return false;
     }
@@ -809,8 +807,8 @@ class RtiSolver {
   bool initialized_ = false;
   bool prepared_ = false;
   bool step_pending_ = false;
-  int forced_qp_failures_ = 0;        // inject_failures()
-  int forced_fallback_failures_ = 0;  // inject_failures()
+  int forced_qp_failures_ = 0;        // solvers/fault_injection.hpp
+  int forced_fallback_failures_ = 0;  // solvers/fault_injection.hpp
   double fallback_setup_us_ = 0.0;      // longest fallback set-up measured [us]
   double fallback_iteration_us_ = 0.0;  // longest fallback Ipopt iteration measured [us]
   std::int64_t fallback_solves_ = 0;    // fallback_solves()

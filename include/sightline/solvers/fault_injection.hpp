@@ -1,0 +1,31 @@
+#pragma once
+// Fault injection for robustness tests and the soak (sim/soak.hpp, docs/reliability.md):
+// forces an RtiSolver's next QPs and Ipopt fallback stages to fail, so that the failure policy
+// (last plan, fallback, hover) can be exercised on purpose. Not part of the solver's API: the
+// solver only keeps the two counters and lets this header at them.
+
+#include <algorithm>
+
+#include "sightline/solvers/rti_solver.hpp"
+
+namespace sightline {
+
+namespace detail {
+struct FaultInjection {
+  template <class OcpT>
+  static void inject(RtiSolver<OcpT>& s, int qp, int fallback) noexcept {
+    s.forced_qp_failures_ += std::max(0, qp);
+    s.forced_fallback_failures_ += std::max(0, fallback);
+  }
+};
+}  // namespace detail
+
+/// The next `qp` QP solves of `solver` report QpStatus::max_iterations whatever they computed,
+/// and its next `fallback` Ipopt fallback stages report failure without running. Counts add up;
+/// negative counts add nothing. Allocation-free.
+template <class OcpT>
+void inject_failures(RtiSolver<OcpT>& solver, int qp, int fallback = 0) noexcept {
+  detail::FaultInjection::inject(solver, qp, fallback);
+}
+
+}  // namespace sightline
