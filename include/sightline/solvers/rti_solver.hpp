@@ -71,8 +71,8 @@ struct RtiSettings {
   /// is convexified (below). The real-time steps (prepare/feedback) always use Gauss-Newton.
   HessianModel solve_hessian = HessianModel::exact;
   /// solve(): what an exact condensed Hessian that is not positive definite becomes
-  /// (solvers/convexification.hpp, docs/solver.md "Convexification"). Where it stays
-  /// indefinite (non-finite data), the QP takes the Gauss-Newton Hessian.
+  /// (solvers/convexification.hpp, docs/solver.md "Convexification"). Where the free inputs'
+  /// block is indefinite too (or the data is not finite), the QP takes the Gauss-Newton Hessian.
   ConvexificationSettings convexification{};
   double time_budget_us = 0.0;       ///< solve(): wall-clock budget [us]; 0 = none. feedback() and
                                      ///< solve() skip the Ipopt fallback when it would not fit
@@ -128,13 +128,11 @@ struct RtiSummary {
   int sqp_iterations = 0;        ///< QPs solved in this call
   int qp_iterations = 0;         ///< active-set iterations, summed
   int active_set_changes = 0;    ///< active-set changes, summed
-  /// solve() with the exact Hessian: linearisations whose exact condensed Hessian was not
-  /// positive definite, so they were condensed again with Gauss-Newton (the last one, at the
-  /// returned point, counts too though no QP follows it).
+  /// solve() with the exact Hessian: QPs whose exact condensed Hessian was not positive
+  /// definite and could not be convexified, so they were condensed again with Gauss-Newton.
   int gauss_newton_fallbacks = 0;
-  /// solve() with the exact Hessian: linearisations whose exact condensed Hessian was not
-  /// positive definite and was convexified (RtiSettings::convexification; the last one, at the
-  /// returned point, counts too).
+  /// solve() with the exact Hessian: QPs whose exact condensed Hessian was not positive
+  /// definite and was convexified by the last QP's active set (RtiSettings::convexification).
   int convexified_hessians = 0;
   // KKT figures. solve(): at the returned trajectory, with the last QP's multipliers.
   // feedback(): at the trajectory this step's QP was linearised at (computed in prepare(), so
@@ -202,7 +200,8 @@ class RtiSolver {
   /// construction, then the longest seen); 0 without the fallback.
   [[nodiscard]] double fallback_need_us() const noexcept { return fallback_setup_us_ + 2.0 * fallback_iteration_us_; }
   /// Ipopt fallback solves started so far (not counting those skipped for the budget or
-  /// forced to fail by fault injection (solvers/fault_injection.hpp), nor the timing solves at construction).
+  /// forced to fail by fault injection (solvers/fault_injection.hpp), nor the timing solves
+  /// at construction).
   [[nodiscard]] std::int64_t fallback_solves() const noexcept { return fallback_solves_; }
 
   /// Changes RtiSettings::time_budget_us from the next call on (0 = none); throws
@@ -795,10 +794,10 @@ class RtiSolver {
   Kkt prep_kkt_{};
   double plan_age_ = 0.0;
   bool plan_valid_ = false;
+  L1MeritLineSearch merit_;  // solve()'s globalisation
   // solve()'s exact Hessian: on for its linearisations; the multipliers it uses; the
   // Gauss-Newton models to fall back on.
   bool exact_hessian_ = false;
-  L1MeritLineSearch merit_;  // solve()'s globalisation
   bool curvature_added_ = false;
   std::vector<State> lam_;
   std::vector<typename OcpT::RowMultipliers> yrow_;
