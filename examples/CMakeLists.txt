@@ -87,3 +87,41 @@ if(SIGHTLINE_BUILD_TESTS AND (NOT DEFINED BUILD_TESTING OR BUILD_TESTING))
   add_test(NAME example.soak_help COMMAND sightline_soak --help)
   set_tests_properties(example.soak_help PROPERTIES LABELS "example")
 endif()
+
+# ---- Bad command-line numbers (issue 27): exit 3 with a message naming the option. Each of
+# these was accepted before (a NaN ignored, -1 wrapped to 2^64 - 1 or read as "all cores", a
+# shard's trailing garbage dropped) or rejected with a 309-digit range.
+if(SIGHTLINE_BUILD_TESTS AND (NOT DEFINED BUILD_TESTING OR BUILD_TESTING))
+  function(sightline_bad_flag name regex)
+    add_test(NAME example.bad_flag.${name}
+             COMMAND ${CMAKE_COMMAND} -DEXIT=3 "-DREGEX=${regex}" -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake --
+                     ${ARGN})
+    set_tests_properties(example.bad_flag.${name} PROPERTIES LABELS "example")
+  endfunction()
+  set(out ${CMAKE_CURRENT_BINARY_DIR}/bad_flag)
+  sightline_bad_flag(fly_seed_negative "--seed: -1 must be >= 0" $<TARGET_FILE:sightline_fly> --no-plots -o ${out} --seed -1)
+  sightline_bad_flag(fly_goals_zero "--goals: 0 must be >= 1" $<TARGET_FILE:sightline_fly> --no-plots -o ${out} --goals 0)
+  sightline_bad_flag(fly_dynamic_delay_nan "--dynamic-delay: nan is not a finite number"
+                     $<TARGET_FILE:sightline_fly> --no-plots -o ${out} --dynamic-delay nan)
+  sightline_bad_flag(fly_dynamic_speed_nan "--dynamic-speed: nan is not a finite number"
+                     $<TARGET_FILE:sightline_fly> --no-plots -o ${out} --dynamic-speed nan)
+  sightline_bad_flag(fly_compute_delay_nan "--compute-delay: nan is not a finite number"
+                     $<TARGET_FILE:sightline_fly> --no-plots -o ${out} --compute-delay nan)
+  sightline_bad_flag(campaign_shard_garbage "--shard 1/2x: must be K/N"
+                     $<TARGET_FILE:sightline_campaign> -q -o ${out} --shard 1/2x)
+  sightline_bad_flag(campaign_shard_beyond "--shard 3/2: must be K/N"
+                     $<TARGET_FILE:sightline_campaign> -q -o ${out} --shard 3/2)
+  sightline_bad_flag(campaign_threads_negative "--threads: -1 must be >= 0"
+                     $<TARGET_FILE:sightline_campaign> -q -o ${out} -j -1)
+  sightline_bad_flag(campaign_flights_fraction "--flights: 2.5 is not an integer"
+                     $<TARGET_FILE:sightline_campaign> -q -o ${out} -n 2.5)
+  sightline_bad_flag(soak_fault_rate_nan "--fault-rate: nan is not a finite number"
+                     $<TARGET_FILE:sightline_soak> -o ${out} --fault-rate nan)
+  sightline_bad_flag(soak_seed_negative "--seed: -5 must be >= 0" $<TARGET_FILE:sightline_soak> -o ${out} --seed -5)
+  foreach(tool IN ITEMS sightline_fly sightline_campaign sightline_soak)
+    add_test(NAME example.exit_codes_in_help.${tool}
+             COMMAND ${CMAKE_COMMAND} -DEXIT=0 "-DREGEX=Exit codes: 0 ok; 1 a flight.*3 bad input"
+                     -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake -- $<TARGET_FILE:${tool}> --help)
+    set_tests_properties(example.exit_codes_in_help.${tool} PROPERTIES LABELS "example")
+  endforeach()
+endif()

@@ -20,6 +20,7 @@
 
 #include <sightline/sim/campaign.hpp>
 
+#include "cli_checks.hpp"
 #include "write_file.hpp"
 
 namespace {
@@ -188,6 +189,18 @@ std::vector<RowSummary> row_summaries(std::size_t n_rows, const std::vector<Flig
   return sums;
 }
 
+/// --shard K/N: two integers written in digits, 1 <= K <= N, nothing else.
+void parse_shard(const std::string& text, int& k, int& n) {
+  const auto slash = text.find('/');
+  const auto part = [&](const std::string& p) { return sightline_tools::whole_integer(p); };
+  const std::optional<long long> a = slash == std::string::npos ? std::nullopt : part(text.substr(0, slash));
+  const std::optional<long long> b = slash == std::string::npos ? std::nullopt : part(text.substr(slash + 1));
+  if (!a || !b || *b < 1 || *b > 1000000 || *a < 1 || *a > *b)
+    throw std::runtime_error(fmt::format("--shard {}: must be K/N with integers 1 <= K <= N <= 1000000", text));
+  k = static_cast<int>(*a);
+  n = static_cast<int>(*b);
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -201,8 +214,12 @@ int main(int argc, char** argv) {
   bool quiet = false, plots = false;
   app.add_option("-s,--scenario", scenario_file, "YAML scenario (default: the built-in paper scene)")
       ->check(CLI::ExistingFile);
-  app.add_option("-n,--flights", flights, "flights per row")->capture_default_str()->check(CLI::NonNegativeNumber);
-  app.add_option("-j,--threads", threads, "worker threads (0: all cores)")->capture_default_str();
+  app.add_option("-n,--flights", flights, "flights per row")
+      ->capture_default_str()
+      ->check(sightline_tools::integer_at_least(0));
+  app.add_option("-j,--threads", threads, "worker threads (0: all cores)")
+      ->capture_default_str()
+      ->check(sightline_tools::integer_at_least(0));
   app.add_option("--table", table, "rows of the paper's Table 1 or 2 (default: the scenario as one row)")
       ->check(CLI::IsMember({1, 2}));
   app.add_option("-o,--out", out_dir, "output folder")->capture_default_str();
@@ -213,7 +230,7 @@ int main(int argc, char** argv) {
   app.add_flag("--plots", plots, "plot compute time per phase (compute_time.png)");
   app.add_option("--python", python, "Python interpreter with matplotlib")->capture_default_str();
   app.add_option("--plot-script", plot_script, "the plotting script")->capture_default_str();
-  CLI11_PARSE(app, argc, argv);
+  if (const auto code = sightline_tools::parse(app, argc, argv)) return *code;
 
   try {
     const Scenario base = scenario_file.empty() ? default_scenario() : load_scenario(scenario_file);
@@ -222,8 +239,7 @@ int main(int argc, char** argv) {
     CampaignOptions o;
     o.flights = flights;
     o.threads = threads;
-    if (std::sscanf(shard.c_str(), "%d/%d", &o.shard_index, &o.shard_count) != 2)
-      throw std::runtime_error(fmt::format("--shard {}: expected K/N", shard));
+    parse_shard(shard, o.shard_index, o.shard_count);
     const std::filesystem::path dir(out_dir);
     std::filesystem::create_directories(dir);
 

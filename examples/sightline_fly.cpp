@@ -13,6 +13,7 @@
 
 #include <sightline/sim/flight.hpp>
 
+#include "cli_checks.hpp"
 #include "write_file.hpp"
 
 namespace {
@@ -54,21 +55,23 @@ int main(int argc, char** argv) {
   app.add_option("-s,--scenario", scenario_file, "YAML scenario file (default: the built-in paper scene)")
       ->check(CLI::ExistingFile);
   app.add_option("-o,--out", out_dir, "output folder (created if missing)")->capture_default_str();
-  app.add_option("--seed", seed, "flight seed (default: the scenario's seed)");
-  app.add_option("--goals", goals, "number of random goals (overrides goals.count)")->check(CLI::PositiveNumber);
+  app.add_option("--seed", seed, "flight seed (default: the scenario's seed)")
+      ->check(sightline_tools::integer_at_least(0));
+  app.add_option("--goals", goals, "number of random goals (overrides goals.count)")
+      ->check(sightline_tools::integer_at_least(1));
   app.add_option("--dynamic-delay", dynamic_delay, "enable the dynamic obstacle with this delay [s]")
-      ->check(CLI::NonNegativeNumber);
+      ->check(sightline_tools::finite_number(0.0));
   app.add_option("--dynamic-speed", dynamic_speed, "speed of the dynamic obstacle [m/s]")
-      ->check(CLI::NonNegativeNumber);
+      ->check(sightline_tools::finite_number(0.0));
   app.add_option("--compute-delay", compute_delay,
                  "simulated compute delay between measurement and command [s] (overrides controller.compute_delay)")
-      ->check(CLI::NonNegativeNumber);
+      ->check(sightline_tools::finite_number(0.0));
   app.add_flag("--delay-compensation", delay_compensation,
                "predict the state over the compute delay before solving (controller.delay_compensation)");
   app.add_flag("--no-plots", no_plots, "write the CSV and summary only");
   app.add_option("--python", python, "Python interpreter with matplotlib")->capture_default_str();
   app.add_option("--plot-script", plot_script, "the plotting script")->capture_default_str();
-  CLI11_PARSE(app, argc, argv);
+  if (const auto code = sightline_tools::parse(app, argc, argv)) return *code;
 
   try {
     sightline::Scenario s = scenario_file.empty() ? sightline::default_scenario() : sightline::load_scenario(scenario_file);

@@ -14,6 +14,7 @@
 
 #include <sightline/sim/soak.hpp>
 
+#include "cli_checks.hpp"
 #include "write_file.hpp"
 
 using sightline_tools::write_file;
@@ -24,23 +25,27 @@ int main(int argc, char** argv) {
   sightline::SoakSettings s;
   std::string out_dir = "sightline_soak";
   bool no_ipopt = false;
-  app.add_option("-n,--steps", s.steps, "control steps (10 ms each)")->capture_default_str()->check(CLI::PositiveNumber);
-  app.add_option("--seed", s.seed, "seed of faults, goals, noise and teleports")->capture_default_str();
+  app.add_option("-n,--steps", s.steps, "control steps (10 ms each)")
+      ->capture_default_str()
+      ->check(sightline_tools::integer_at_least(1));
+  app.add_option("--seed", s.seed, "seed of faults, goals, noise and teleports")
+      ->capture_default_str()
+      ->check(sightline_tools::integer_at_least(0));
   app.add_option("--fault-rate", s.fault_rate, "probability that a fault starts at a normal step")
       ->capture_default_str()
-      ->check(CLI::Range(0.0, 1.0));
+      ->check(sightline_tools::finite_number(0.0, 1.0));
   app.add_option("--max-fault-steps", s.max_fault_steps, "a fault lasts 1..this many steps")
       ->capture_default_str()
-      ->check(CLI::PositiveNumber);
+      ->check(sightline_tools::integer_at_least(1));
   app.add_option("--recovery-bound", s.recovery_bound, "steps after a fault clears within which the step must be normal")
       ->capture_default_str()
-      ->check(CLI::NonNegativeNumber);
+      ->check(sightline_tools::integer_at_least(0));
   app.add_option("--budget-us", s.budget_us, "wall-clock budget per control step [us]; 0 = none")
       ->capture_default_str()
-      ->check(CLI::NonNegativeNumber);
+      ->check(sightline_tools::finite_number(0.0));
   app.add_flag("--no-ipopt", no_ipopt, "leave the Ipopt fallback off (it is on when built with Ipopt)");
   app.add_option("-o,--out", out_dir, "output folder (created if missing)")->capture_default_str();
-  CLI11_PARSE(app, argc, argv);
+  if (const auto code = sightline_tools::parse(app, argc, argv)) return *code;
 
   try {
     if (no_ipopt) s.ipopt_fallback = false;

@@ -1,0 +1,20 @@
+# cmake -DEXIT=<code> -DREGEX=<regex> -P expect_exit.cmake -- <command> [args...]
+# Runs the command and fails unless it exits with EXIT and its output (stdout and stderr)
+# matches REGEX: the tools' bad-input tests check the exit code, which PASS_REGULAR_EXPRESSION
+# alone would ignore.
+set(cmd)
+set(after_dashes FALSE)
+foreach(i RANGE ${CMAKE_ARGC})
+  if(after_dashes)
+    list(APPEND cmd "${CMAKE_ARGV${i}}")
+  elseif("${CMAKE_ARGV${i}}" STREQUAL "--")
+    set(after_dashes TRUE)
+  endif()
+endforeach()
+execute_process(COMMAND ${cmd} RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE err)
+if(NOT "${rc}" STREQUAL "${EXIT}")
+  message(FATAL_ERROR "exit code ${rc}, expected ${EXIT}\n${out}${err}")
+endif()
+if(NOT "${out}${err}" MATCHES "${REGEX}")
+  message(FATAL_ERROR "output does not match '${REGEX}':\n${out}${err}")
+endif()
