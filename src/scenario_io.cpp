@@ -45,9 +45,16 @@ class Reader {
   /// A mapping whose keys all belong to `allowed`.
   void mapping(const YAML::Node& n, const std::string& path, std::initializer_list<std::string_view> allowed) const {
     if (!n.IsMap()) fail(path.empty() ? "(top level)" : path, n, "a mapping");
-    for (const auto& kv : n) {
+    for (auto it = n.begin(); it != n.end(); ++it) {
+      const auto& kv = *it;
       if (!kv.first.IsScalar()) fail(path, kv.first, "a plain key");
       const std::string k = kv.first.Scalar();
+      // yaml-cpp keeps a repeated key's first value and drops the rest without a word.
+      for (auto prev = n.begin(); prev != it; ++prev)
+        if (prev->first.IsScalar() && prev->first.Scalar() == k)
+          throw ScenarioError(file_, join(path, k),
+                              fmt::format("{}{}: {}: repeated key (first at line {})", file_, line(kv.first),
+                                          join(path, k), prev->first.Mark().line + 1));
       bool known = false;
       for (std::string_view a : allowed) known = known || a == k;
       if (!known) {

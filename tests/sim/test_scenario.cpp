@@ -137,6 +137,24 @@ TEST(Scenario, BadFilesNameTheKey) {
   EXPECT_EQ(key, "vehicle.max_rotor_speed");
   error_of("- just\n- a list\n", &key);
   EXPECT_EQ(key, "(top level)");
+  // Issue 27: each of these was accepted, or failed later without naming its key.
+  m = error_of("target:\n  position: [10, 0, 1]\ntarget:\n  position: [5, 0, 1]\n", &key);
+  EXPECT_EQ(key, "target");
+  EXPECT_NE(m.find("repeated key (first at line 1)"), std::string::npos) << m;
+  error_of("goals: {period: 1, period: 2}\n", &key);
+  EXPECT_EQ(key, "goals.period");
+  error_of("goals: {x_range: [-4, .inf]}\n", &key);  // only the minimum was checked
+  EXPECT_EQ(key, "goals.x_range[1]");
+  error_of("goals: {y_range: [-4, .nan]}\n", &key);
+  EXPECT_EQ(key, "goals.y_range[1]");
+  m = error_of("goals: {period: 3e7}\n", &key);  // wrapped to a timeout at the first step
+  EXPECT_EQ(key, "goals.period");
+  EXPECT_NE(m.find("at most 1e+07 control periods"), std::string::npos) << m;
+  error_of("goals: {count: 1000000}\n", &key);  // bad_alloc, naming nothing
+  EXPECT_EQ(key, "goals.count");
+  m = error_of("durations: {plant_dt: 0.003}\n", &key);  // flown as 0.00333 before
+  EXPECT_EQ(key, "durations.plant_dt");
+  EXPECT_NE(m.find("must divide controller.control_period"), std::string::npos) << m;
   m = error_of("vehicle: [unclosed\n", &key);
   EXPECT_NE(m.find("not valid YAML"), std::string::npos) << m;
 }

@@ -73,6 +73,10 @@ struct TargetSettings {
   double size = 0.81;                ///< [m] tag edge (plots only)
 };
 
+/// The longest flight a scenario may ask for, in control steps (goals x goals.period /
+/// controller.control_period): 1e7, a day at 100 Hz. The flight's log is held in memory.
+inline constexpr double kMaxFlightSteps = 1e7;
+
 /// Hover goals: an explicit list, or `count` goals drawn from the flight's seed.
 /// Either way each goal's height and yaw are derived from the target (goal_facing_target).
 struct GoalSettings {
@@ -338,8 +342,8 @@ inline void Scenario::validate() const {
   }
   if (goals.count < 1) throw InvalidArgument("goals.count", fmt::format("{}", goals.count), "must be >= 1");
   for (std::size_t i = 0; i < goals.list.size(); ++i) check::finite(fmt::format("goals.list[{}]", i), goals.list[i]);
-  check::finite("goals.x_range", goals.x_min);
-  check::finite("goals.y_range", goals.y_min);
+  check::finite("goals.x_range", Vector2(goals.x_min, goals.x_max));
+  check::finite("goals.y_range", Vector2(goals.y_min, goals.y_max));
   if (!(goals.x_max >= goals.x_min))
     throw InvalidArgument("goals.x_range", fmt::format("[{}, {}]", goals.x_min, goals.x_max), "must be [min, max] with min <= max");
   if (!(goals.y_max >= goals.y_min))
@@ -395,6 +399,22 @@ inline void Scenario::validate() const {
   if (durations.plant_dt > c.control_period)
     throw InvalidArgument("durations.plant_dt", fmt::format("{}", durations.plant_dt),
                           "must not exceed controller.control_period");
+  // The loop takes round(control_period / plant_dt) plant steps per control step: a plant_dt
+  // that does not divide the control period would be flown as another one.
+  if (const double r = c.control_period / durations.plant_dt; std::abs(r - std::round(r)) > 1e-9 * r)
+    throw InvalidArgument("durations.plant_dt", fmt::format("{}", durations.plant_dt),
+                          fmt::format("must divide controller.control_period = {} exactly", c.control_period));
+  // A flight's steps are counted in an int and its log is held in memory: a period of 3e7 s
+  // wrapped to a timeout at the first step, 1e9 s or a million goals ended in bad_alloc.
+  if (goals.period / c.control_period > kMaxFlightSteps)
+    throw InvalidArgument("goals.period", fmt::format("{}", goals.period),
+                          fmt::format("must be at most {:g} control periods ({:g} s)", kMaxFlightSteps,
+                                      kMaxFlightSteps * c.control_period));
+  if (const double n = goals.list.empty() ? goals.count : static_cast<double>(goals.list.size());
+      n * std::round(goals.period / c.control_period) > kMaxFlightSteps)
+    throw InvalidArgument(goals.list.empty() ? "goals.count" : "goals.list", fmt::format("{:g} goals", n),
+                          fmt::format("times goals.period = {} s must be at most {:g} control periods ({:g} s)",
+                                      goals.period, kMaxFlightSteps, kMaxFlightSteps * c.control_period));
   check::non_negative("durations.planning_window", durations.planning_window);
   check::non_negative("durations.emergency_window", durations.emergency_window);
 }
