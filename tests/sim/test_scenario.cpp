@@ -155,6 +155,22 @@ TEST(Scenario, BadFilesNameTheKey) {
   m = error_of("durations: {plant_dt: 0.003}\n", &key);  // flown as 0.00333 before
   EXPECT_EQ(key, "durations.plant_dt");
   EXPECT_NE(m.find("must divide controller.control_period"), std::string::npos) << m;
+  // Scenes that cannot be flown (issue 27): they passed and failed at 0.00 s.
+  m = error_of("goals: {start_at_random_goal: false}\nvehicle: {start: [3, 0, 1]}\n"
+               "obstacles:\n  - {center: [3, 0, 1], size: [1, 1, 2]}\n", &key);
+  EXPECT_EQ(key, "vehicle.start");
+  EXPECT_NE(m.find("clear of obstacles[0]"), std::string::npos) << m;
+  error_of("goals: {start_at_random_goal: false}\nvehicle: {start: [3, 0, -1]}\nobstacles: []\n", &key);
+  EXPECT_EQ(key, "vehicle.start");
+  error_of("goals: {list: [[0, 0], [4, 0]]}\nobstacles:\n  - {center: [4, 0, 2], size: [1, 1, 6]}\n", &key);
+  EXPECT_EQ(key, "goals.list[1]");
+  m = error_of("camera: {pitch: -0.5}\n", &key);
+  EXPECT_EQ(key, "camera.pitch");
+  EXPECT_NE(m.find("under ground"), std::string::npos) << m;
+  error_of("target: {position: [10, 0, -20]}\n", &key);
+  EXPECT_EQ(key, "camera.pitch");
+  error_of("target: {position: [10, 0, -20]}\ngoals: {list: [[0, 0]]}\n", &key);
+  EXPECT_EQ(key, "goals.list[0]");
   m = error_of("vehicle: [unclosed\n", &key);
   EXPECT_NE(m.find("not valid YAML"), std::string::npos) << m;
 }

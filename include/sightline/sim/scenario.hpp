@@ -197,6 +197,8 @@ struct Scenario {
 
   /// Throws InvalidArgument naming the bad key by its YAML path (e.g. "vehicle.body_radius").
   void validate() const;
+  /// The part of validate() that checks the scene can be flown (start, goals, ground, boxes).
+  void validate_feasibility() const;
 };
 
 /// The paper's reference scene: two poles, two bars, the target at (10, 0, 1), start near
@@ -417,6 +419,50 @@ inline void Scenario::validate() const {
                                       goals.period, kMaxFlightSteps, kMaxFlightSteps * c.control_period));
   check::non_negative("durations.planning_window", durations.planning_window);
   check::non_negative("durations.emergency_window", durations.emergency_window);
+  validate_feasibility();
+}
+
+/// What can be flown at all (issue 27): the start and the listed goals above ground and clear
+/// of every box by the body radius, and random goals, whose height follows from the target and
+/// the camera pitch, above ground over the whole sampling range. Such scenes used to pass and
+/// fail at 0.00 s.
+inline void Scenario::validate_feasibility() const {
+  const auto clear_of_boxes = [&](const std::string& field, const Vector3& p) {
+    for (std::size_t i = 0; i < obstacles.size(); ++i)
+      if (box_distance(obstacles[i], p) < vehicle.body_radius)
+        throw InvalidArgument(field, fmt::format("({}, {}, {})", p.x(), p.y(), p.z()),
+                              fmt::format("must be clear of obstacles[{}] by vehicle.body_radius = {} m", i,
+                                          vehicle.body_radius));
+  };
+  if (!goals.start_at_random_goal) {
+    if (vehicle.start.z() < 0.0)
+      throw InvalidArgument("vehicle.start", fmt::format("z = {}", vehicle.start.z()), "must be >= 0 (above ground)");
+    clear_of_boxes("vehicle.start", vehicle.start);
+  }
+  for (std::size_t i = 0; i < goals.list.size(); ++i) {
+    const Goal g = goal_facing_target(goals.list[i], target.position, camera.pitch);
+    const std::string field = fmt::format("goals.list[{}]", i);
+    if (!(g.position.z() > 0.0))
+      throw InvalidArgument(field, fmt::format("z = {} m (from target.position and camera.pitch)", g.position.z()),
+                            "must be above ground");
+    clear_of_boxes(field, g.position);
+  }
+  if (goals.list.empty()) {
+    // Height = target z + distance * tan(pitch): extreme at the range's nearest and farthest
+    // points from the target.
+    const Vector2 t = target.position.head<2>();
+    const Vector2 nearest(std::clamp(t.x(), goals.x_min, goals.x_max), std::clamp(t.y(), goals.y_min, goals.y_max));
+    const Vector2 farthest(std::abs(goals.x_min - t.x()) > std::abs(goals.x_max - t.x()) ? goals.x_min : goals.x_max,
+                           std::abs(goals.y_min - t.y()) > std::abs(goals.y_max - t.y()) ? goals.y_min : goals.y_max);
+    for (const Vector2& xy : {nearest, farthest}) {
+      const double z = goal_facing_target(xy, target.position, camera.pitch).position.z();
+      if (!(z > 0.0))
+        throw InvalidArgument("camera.pitch", fmt::format("{}", camera.pitch),
+                              fmt::format("puts the goal at ({}, {}) of goals.x_range/y_range at z = {} m, under "
+                                          "ground (the goal's height is target.position.z + distance * tan(pitch))",
+                                          xy.x(), xy.y(), z));
+    }
+  }
 }
 
 }  // namespace sightline
