@@ -406,6 +406,14 @@ class NlpAdapter final : public Ipopt::TNLP {
         result_.constraint_violation = ip_cq->unscaled_curr_nlp_constraint_violation(Ipopt::NORM_MAX);
         result_.dual_infeasibility = ip_cq->unscaled_curr_dual_infeasibility(Ipopt::NORM_MAX);
       }
+      // Ipopt's obj_value is of its iterate before honor_original_bounds moves x back inside
+      // the original bounds (up to 2.5e-8 relative apart on the paper's NLP): objective is f at
+      // the returned w, as documented. Not after a callback threw (the problem is not called
+      // again then), and Ipopt's value stays where f is not finite.
+      if (x != nullptr && !threw_) {
+        const double f = problem_.objective(result_.w);
+        if (std::isfinite(f)) result_.objective = f;
+      }
     } catch (...) {  // Ipopt exceptions do not derive from std::exception; the NaN defaults stay
     }
   }

@@ -411,6 +411,9 @@ TEST(IpoptSolver, ExactHessianReachesTheSqpSolutionInFewerIterations) {
   EXPECT_NEAR(b.objective, s.objective, 1e-6 * std::abs(s.objective));
   EXPECT_NEAR(a.objective, b.objective, 1e-6 * std::abs(s.objective));
   EXPECT_LT(b.iterations, a.iterations);
+  // IpoptResult::objective is the NLP's objective at the returned point, bit for bit.
+  EXPECT_EQ(a.objective, gn.objective(a.w));
+  EXPECT_EQ(b.objective, ex.objective(b.w));
 }
 #endif
 

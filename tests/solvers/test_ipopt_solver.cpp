@@ -240,6 +240,9 @@ TEST(IpoptSolver, Hs071ExactHessian) {
   EXPECT_NEAR(r.z_lower[0], 1.08787121, 1e-6);
   EXPECT_TRUE((r.z_lower.array() >= 0).all() && (r.z_upper.array() >= 0).all());
   EXPECT_LT(kkt_stationarity(p, r), 1e-6);
+  // The objective is f at the returned w, bit for bit (Ipopt's own value is of its iterate
+  // before the final move into the original bounds).
+  EXPECT_EQ(r.objective, p.objective(r.w));
 }
 
 TEST(IpoptSolver, Hs071LimitedMemoryNeverCallsTheHessian) {
