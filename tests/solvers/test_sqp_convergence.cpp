@@ -1,5 +1,5 @@
 // solve() against Ipopt on the solver's random test set (tests/support/random_start.hpp;
-// docs/solver.md, "Convergence"): the convergence rate of the exact-Hessian SQP on the
+// docs/solver.md, section 5b): the convergence rate of the exact-Hessian SQP on the
 // instances Ipopt solves, its iterations, and its objective against Ipopt's, with an Ipopt
 // restart from the SQP's point deciding where the two found different local minima.
 #include "support/allocation_counter.hpp"  // first: before anything includes Eigen
@@ -157,7 +157,8 @@ Outcome run(const sightline_test::RandomStart& in) {
   return o;
 }
 
-/// SIGHTLINE_CONVERGENCE_INSTANCES overrides the 200 (the sanitizer pass runs fewer).
+/// SIGHTLINE_CONVERGENCE_INSTANCES overrides the 200, for a larger set by hand; every CI pass,
+/// the sanitizer one included, runs the 200 (6.5 s in the normal build, 86 s under ASan+UBSan).
 int instances() {
   const char* e = std::getenv("SIGHTLINE_CONVERGENCE_INSTANCES");
   return e ? std::max(1, std::atoi(e)) : 200;

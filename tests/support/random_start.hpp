@@ -1,5 +1,5 @@
 #pragma once
-// The solver's random test set (docs/solver.md, "Convergence"): the paper's default problem
+// The solver's random test set (docs/solver.md, section 5b): the paper's default problem
 // from starts a flight can hand it. The goal is the default scenario's, level at
 // goal_facing_target((0, 0), (10, 0, 1), 0.21); the vehicle starts up to 3 m away from it,
 // its heading off the target's bearing by any angle in [0, pi] (either side), moving at up to
