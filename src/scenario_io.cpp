@@ -305,8 +305,8 @@ void read_durations(const Reader& r, const YAML::Node& n, DurationSettings& d) {
 Scenario read(const Reader& r, const YAML::Node& root) {
   Scenario s = default_scenario();
   r.mapping(root, "",
-            {"name", "seed", "vehicle", "camera", "target", "obstacles", "goals", "dynamic_obstacle", "noise",
-             "controller", "durations"});
+            {"name", "seed", "vehicle", "camera", "target", "volume", "obstacles", "goals", "dynamic_obstacle",
+             "noise", "controller", "durations"});
   r.opt(root, "name", "", [&](const auto& x, const auto& k) { s.name = r.text(x, k); });
   r.opt(root, "seed", "", [&](const auto& x, const auto& k) { s.seed = r.seed(x, k); });
   r.opt(root, "vehicle", "", [&](const auto& x, const auto&) { read_vehicle(r, x, s.vehicle); });
@@ -315,6 +315,11 @@ Scenario read(const Reader& r, const YAML::Node& root) {
     r.mapping(x, k, {"position", "size"});
     r.opt(x, "position", k, [&](const auto& y, const auto& kk) { s.target.position = r.vec<3>(y, kk); });
     r.opt(x, "size", k, [&](const auto& y, const auto& kk) { s.target.size = r.number(y, kk); });
+  });
+  r.opt(root, "volume", "", [&](const YAML::Node& x, const std::string& k) {
+    r.mapping(x, k, {"min", "max"});
+    r.opt(x, "min", k, [&](const auto& y, const auto& kk) { s.volume.min = r.vec<3>(y, kk); });
+    r.opt(x, "max", k, [&](const auto& y, const auto& kk) { s.volume.max = r.vec<3>(y, kk); });
   });
   r.opt(root, "obstacles", "", [&](const auto& x, const auto&) { read_obstacles(r, x, s.obstacles); });
   r.opt(root, "goals", "", [&](const auto& x, const auto&) { read_goals(r, x, s.goals); });
@@ -436,6 +441,9 @@ std::string to_yaml(const Scenario& s) {
   line("target:");
   line(fmt::format("  position: {}            # [m]", seq<3>(s.target.position)));
   line(fmt::format("  size: {}                      # [m]", s.target.size));
+  line("volume:                          # the start and every goal lie inside");
+  line(fmt::format("  min: {}          # [m]", seq<3>(s.volume.min)));
+  line(fmt::format("  max: {}             # [m]", seq<3>(s.volume.max)));
   line(s.obstacles.empty() ? "obstacles: []" : "obstacles:                       # boxes: centre and full extents [m]");
   for (const BoxObstacle& b : s.obstacles)
     line(fmt::format("  - {{name: {}, center: {}, size: {}}}", scalar(b.name), seq<3>(b.center), seq<3>(b.size)));

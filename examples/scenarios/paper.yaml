@@ -31,6 +31,9 @@ camera:
 target:
   position: [10, 0, 1]           # [m]
   size: 0.81                     # [m]
+volume:                          # the start and every goal lie inside
+  min: [-50, -50, 0]             # [m]
+  max: [50, 50, 10]              # [m]
 obstacles:                       # boxes: centre and full extents [m]
   - {name: pole_left, center: [1, 0.45, 2], size: [0.15, 0.15, 4]}
   - {name: pole_right, center: [2, -0.45, 2], size: [0.15, 0.15, 4]}

@@ -175,6 +175,46 @@ TEST(Scenario, BadFilesNameTheKey) {
   EXPECT_NE(m.find("not valid YAML"), std::string::npos) << m;
 }
 
+// Issue 27: a stated flight volume and the target in view from every goal. Each of these was
+// accepted before (pitch 1.5 sent the vehicle 71-94 m up; a goal on the target, or a range
+// around it, left the target behind the camera).
+TEST(Scenario, GoalsInsideTheVolumeAndFacingTheTarget) {
+  std::string key;
+  std::string m = error_of("camera: {pitch: 1.5}\n", &key);
+  EXPECT_EQ(key, "camera.pitch");
+  EXPECT_NE(m.find("outside the volume"), std::string::npos) << m;
+  m = error_of("goals: {list: [[0, 0]]}\nvolume: {max: [50, 50, 3]}\n", &key);  // the goal is 3.13 m up
+  EXPECT_EQ(key, "goals.list[0]");
+  EXPECT_NE(m.find("outside the volume"), std::string::npos) << m;
+  error_of("goals: {x_range: [-60, 5]}\n", &key);
+  EXPECT_EQ(key, "goals.x_range");
+  error_of("goals: {start_at_random_goal: false}\nvehicle: {start: [80, 0, 1]}\n", &key);
+  EXPECT_EQ(key, "vehicle.start");
+  m = error_of("volume: {min: [0, 0, 0], max: [10, -1, 5]}\n", &key);
+  EXPECT_EQ(key, "volume.min[1]");
+  EXPECT_NE(m.find("must be below volume.max[1] = -1"), std::string::npos) << m;
+  error_of("volume: {max: [50, 50, .inf]}\n", &key);
+  EXPECT_EQ(key, "volume.max[2]");
+  m = error_of("goals: {list: [[10, 0]]}\n", &key);  // on the target itself
+  EXPECT_EQ(key, "goals.list[0]");
+  EXPECT_NE(m.find("behind the camera"), std::string::npos) << m;
+  m = error_of("goals: {x_range: [5, 15]}\n", &key);  // the target inside the sampling range
+  EXPECT_EQ(key, "goals.x_range");
+  EXPECT_NE(m.find("nearest target.position"), std::string::npos) << m;
+  // Close, but beside the optical axis by more than the image: the camera's offset from the
+  // body centre (p_BC) at 0.2 m from the target.
+  m = error_of("camera: {p_BC: [0.1, 0.15, -0.05]}\ngoals: {list: [[9.8, 0]]}\n", &key);
+  EXPECT_EQ(key, "goals.list[0]");
+  EXPECT_NE(m.find("outside the 752 x 480 px image"), std::string::npos) << m;
+
+  // The paper's scene and a stated volume round-trip.
+  const Scenario s = parse_scenario("volume: {min: [-6, -4, 0.5], max: [6, 4, 5]}\n");
+  EXPECT_EQ(s.volume.min, Vector3(-6, -4, 0.5));
+  EXPECT_EQ(s.volume.max, Vector3(6, 4, 5));
+  EXPECT_EQ(to_yaml(parse_scenario(to_yaml(s))), to_yaml(s));
+  EXPECT_NO_THROW(default_scenario().validate());
+}
+
 TEST(Scenario, MissingFileIsNamed) {
   try {
     (void)sightline::load_scenario("/nonexistent/dir/scene.yaml");

@@ -12,6 +12,7 @@
 #include <stdexcept>
 #include <string>
 #include <string_view>
+#include <tuple>
 #include <vector>
 
 #include <fmt/format.h>
@@ -19,6 +20,7 @@
 #include "sightline/core/camera.hpp"
 #include "sightline/core/environment.hpp"
 #include "sightline/core/error.hpp"
+#include "sightline/core/projection.hpp"
 #include "sightline/core/types.hpp"
 #include "sightline/constraints/path_constraint.hpp"
 #include "sightline/models/quadrotor_model.hpp"
@@ -73,8 +75,13 @@ struct TargetSettings {
   double size = 0.81;                ///< [m] tag edge (plots only)
 };
 
+/// [rad] The extension angle of the target's projection as flights log it and as
+/// Scenario::validate_feasibility checks it (inside the image the projection is the pinhole one).
+inline constexpr double kTargetProjectionExtension = 1.2;
+
 /// The longest flight a scenario may ask for, in control steps (goals x goals.period /
-/// controller.control_period): 1e7, a day at 100 Hz. The flight's log is held in memory.
+/// controller.control_period): 1e7, a day at 100 Hz. Held, its log would take 2.6 GB (256 bytes
+/// a step); sightline_fly streams logs of more than 2e5 steps (FlightRunOptions::keep_steps).
 inline constexpr double kMaxFlightSteps = 1e7;
 
 /// Hover goals: an explicit list, or `count` goals drawn from the flight's seed.
@@ -182,12 +189,22 @@ struct VehicleSettings {
   double start_yaw = 0.0;               ///< [rad]
 };
 
+/// The space the vehicle may be sent to: the start and every goal must lie inside it.
+struct FlightVolume {
+  Vector3 min{-50.0, -50.0, 0.0};  ///< [m] world frame
+  Vector3 max{50.0, 50.0, 10.0};   ///< [m]
+  [[nodiscard]] bool contains(const Vector3& p) const {
+    return (p.array() >= min.array()).all() && (p.array() <= max.array()).all();
+  }
+};
+
 struct Scenario {
   std::string name = "paper";
   std::uint64_t seed = 1;   ///< base seed of goals, spawns and noise
   VehicleSettings vehicle{};
   CameraSettings camera{};
   TargetSettings target{};
+  FlightVolume volume{};
   std::vector<BoxObstacle> obstacles;
   GoalSettings goals{};
   DynamicObstacleSettings dynamic_obstacle{};
@@ -197,7 +214,8 @@ struct Scenario {
 
   /// Throws InvalidArgument naming the bad key by its YAML path (e.g. "vehicle.body_radius").
   void validate() const;
-  /// The part of validate() that checks the scene can be flown (start, goals, ground, boxes).
+  /// The part of validate() that checks the scene can be flown: the start and the goals above
+  /// ground, clear of the boxes, inside the volume, and the target in view from every goal.
   void validate_feasibility() const;
 };
 
@@ -335,6 +353,12 @@ inline void Scenario::validate() const {
   check::finite("camera.p_BC", camera.p_BC);
   check::in_range("camera.pitch", camera.pitch, -1.5, 1.5);
   check::finite("target.position", target.position);
+  check::finite("volume.min", volume.min);
+  check::finite("volume.max", volume.max);
+  for (int i = 0; i < 3; ++i)
+    if (!(volume.min[i] < volume.max[i]))
+      throw InvalidArgument(fmt::format("volume.min[{}]", i), fmt::format("{}", volume.min[i]),
+                            fmt::format("must be below volume.max[{}] = {}", i, volume.max[i]));
   check::positive("target.size", target.size);
   check::at_most("obstacles", static_cast<long>(obstacles.size()) + (dynamic_obstacle.enabled ? 1 : 0),
                  kMaxObstacles);
@@ -422,46 +446,86 @@ inline void Scenario::validate() const {
   validate_feasibility();
 }
 
-/// What can be flown at all (issue 27): the start and the listed goals above ground and clear
-/// of every box by the body radius, and random goals, whose height follows from the target and
-/// the camera pitch, above ground over the whole sampling range. Such scenes used to pass and
-/// fail at 0.00 s.
+/// What can be flown at all (issue 27): the start and the listed goals above ground, clear of
+/// every box by the body radius and inside the volume; random goals, whose height follows from
+/// the target and the camera pitch, above ground and inside the volume over the whole sampling
+/// range; and the target in the image from every goal. Such scenes used to pass and fail at
+/// 0.00 s, or fly to a goal 94 m up.
 inline void Scenario::validate_feasibility() const {
+  const auto xyz = [](const Vector3& p) { return fmt::format("({:.6g}, {:.6g}, {:.6g})", p.x(), p.y(), p.z()); };
+  const std::string box_text = fmt::format("volume [{}, {}]", xyz(volume.min), xyz(volume.max));
   const auto clear_of_boxes = [&](const std::string& field, const Vector3& p) {
     for (std::size_t i = 0; i < obstacles.size(); ++i)
       if (box_distance(obstacles[i], p) < vehicle.body_radius)
-        throw InvalidArgument(field, fmt::format("({}, {}, {})", p.x(), p.y(), p.z()),
+        throw InvalidArgument(field, xyz(p),
                               fmt::format("must be clear of obstacles[{}] by vehicle.body_radius = {} m", i,
                                           vehicle.body_radius));
+  };
+  const auto inside_volume = [&](const std::string& field, const std::string& what, const Vector3& p) {
+    if (!volume.contains(p))
+      throw InvalidArgument(field, what, fmt::format("puts the vehicle at {}, outside the {}", xyz(p), box_text));
+  };
+  // At a goal the vehicle hovers level, yawed to the target: the target must be in front of
+  // the camera and inside the image there.
+  const CameraParams cam = camera.params();
+  const auto target_in_view = [&](const std::string& field, const std::string& what, const Goal& g) {
+    QuadrotorModel::State x = QuadrotorModel::State::Zero();
+    x.segment<3>(QuadrotorModel::kPx) = g.position;
+    x[QuadrotorModel::kYaw] = g.yaw;
+    const TargetProjection pr = project_target(cam, x, target.position, kTargetProjectionExtension);
+    if (!(pr.p_CL.z() > 0.0))
+      throw InvalidArgument(field, what,
+                            fmt::format("leaves target.position behind the camera (depth {:.3g} m) at the goal {}",
+                                        pr.p_CL.z(), xyz(g.position)));
+    if (!(std::abs(pr.s.x()) <= 0.5 * camera.cols && std::abs(pr.s.y()) <= 0.5 * camera.rows))
+      throw InvalidArgument(field, what,
+                            fmt::format("puts target.position outside the {} x {} px image (at ({:.0f}, {:.0f}) px "
+                                        "from its centre) at the goal {}",
+                                        camera.cols, camera.rows, pr.s.x(), pr.s.y(), xyz(g.position)));
   };
   if (!goals.start_at_random_goal) {
     if (vehicle.start.z() < 0.0)
       throw InvalidArgument("vehicle.start", fmt::format("z = {}", vehicle.start.z()), "must be >= 0 (above ground)");
     clear_of_boxes("vehicle.start", vehicle.start);
+    inside_volume("vehicle.start", xyz(vehicle.start), vehicle.start);
   }
   for (std::size_t i = 0; i < goals.list.size(); ++i) {
     const Goal g = goal_facing_target(goals.list[i], target.position, camera.pitch);
     const std::string field = fmt::format("goals.list[{}]", i);
+    const std::string what = fmt::format("({}, {})", goals.list[i].x(), goals.list[i].y());
     if (!(g.position.z() > 0.0))
       throw InvalidArgument(field, fmt::format("z = {} m (from target.position and camera.pitch)", g.position.z()),
                             "must be above ground");
     clear_of_boxes(field, g.position);
+    inside_volume(field, what, g.position);
+    target_in_view(field, what, g);
   }
   if (goals.list.empty()) {
+    for (const auto& [field, lo, hi, axis] : {std::tuple{"goals.x_range", goals.x_min, goals.x_max, 0},
+                                               std::tuple{"goals.y_range", goals.y_min, goals.y_max, 1}})
+      if (lo < volume.min[axis] || hi > volume.max[axis])
+        throw InvalidArgument(field, fmt::format("[{}, {}]", lo, hi),
+                              fmt::format("must lie inside the {}", box_text));
     // Height = target z + distance * tan(pitch): extreme at the range's nearest and farthest
-    // points from the target.
+    // points from the target. The camera's offset from the body centre matters most nearest.
     const Vector2 t = target.position.head<2>();
     const Vector2 nearest(std::clamp(t.x(), goals.x_min, goals.x_max), std::clamp(t.y(), goals.y_min, goals.y_max));
     const Vector2 farthest(std::abs(goals.x_min - t.x()) > std::abs(goals.x_max - t.x()) ? goals.x_min : goals.x_max,
                            std::abs(goals.y_min - t.y()) > std::abs(goals.y_max - t.y()) ? goals.y_min : goals.y_max);
     for (const Vector2& xy : {nearest, farthest}) {
-      const double z = goal_facing_target(xy, target.position, camera.pitch).position.z();
-      if (!(z > 0.0))
-        throw InvalidArgument("camera.pitch", fmt::format("{}", camera.pitch),
-                              fmt::format("puts the goal at ({}, {}) of goals.x_range/y_range at z = {} m, under "
-                                          "ground (the goal's height is target.position.z + distance * tan(pitch))",
-                                          xy.x(), xy.y(), z));
+      const Goal g = goal_facing_target(xy, target.position, camera.pitch);
+      const double z = g.position.z();
+      const std::string where = fmt::format(
+          "puts the goal at ({}, {}) of goals.x_range/y_range at z = {:.6g} m, {} (the goal's height is "
+          "target.position.z + distance * tan(pitch))",
+          xy.x(), xy.y(), z, z > 0.0 ? fmt::format("outside the {}", box_text) : std::string("under ground"));
+      if (!(z > 0.0) || z < volume.min.z() || z > volume.max.z())
+        throw InvalidArgument("camera.pitch", fmt::format("{}", camera.pitch), where);
     }
+    target_in_view("goals.x_range",
+                   fmt::format("({}, {}), the point of goals.x_range/y_range nearest target.position", nearest.x(),
+                               nearest.y()),
+                   goal_facing_target(nearest, target.position, camera.pitch));
   }
 }
 

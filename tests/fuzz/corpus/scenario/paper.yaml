@@ -31,6 +31,9 @@ camera:
 target:
   position: [10, 0, 1]           # [m]
   size: 0.81                     # [m]
+volume:                          # the start and every goal lie inside
+  min: [-50, -50, 0]             # [m]
+  max: [50, 50, 10]              # [m]
 obstacles:                       # boxes: centre and full extents [m]
   - {name: pole_left, center: [1, 0.45, 2], size: [0.15, 0.15, 4]}
   - {name: pole_right, center: [2, -0.45, 2], size: [0.15, 0.15, 4]}
@@ -67,6 +70,8 @@ controller:
   dt: 0.2                        # [s]
   control_period: 0.01           # [s]
   iterations_per_step: 1         # 1: one RTI
+  compute_delay: 0               # [s] measurement to command
+  delay_compensation: false      # predict the state over compute_delay
   q_stage: [100, 100, 100, 100, 100, 100, 100, 100, 100]
   q_terminal: [100, 100, 100, 100, 100, 100, 100, 100, 100]
   r_input: [0, 100, 100, 100]    # (t, roll, pitch, yaw rate)
@@ -76,6 +81,7 @@ controller:
   u_ub: [20, 0.45, 0.45, 1]
   obstacle_mode: soft            # off, hard or soft
   obstacle_penalty: {l1: 1000, l2: 100}
+  obstacle_sweep: true           # rows bound the closest approach between nodes
   d_min: 1                       # d'Wd >= d_min
   static_weight: 5               # avoidance-cost weight of each box
   shaping: {box_scale: 1.7320508075688772, body_radius: 0.32, uncertainty_gain: 3, velocity_time: 0.5}
