@@ -7,9 +7,12 @@
 #include <chrono>
 #include <cmath>
 #include <cstdint>
+#include <cstdio>
+#include <iterator>
 #include <limits>
 #include <memory>
 #include <span>
+#include <stdexcept>
 #include <string>
 #include <utility>
 #include <vector>
@@ -51,7 +54,7 @@ struct Flight::Impl {
   }
 
   /// Flies every goal; stops at the first failure. Returns the log with its metrics.
-  FlightLog run() {
+  FlightLog run(const FlightRunOptions& options) {
     using M = QuadrotorModel;
     FlightLog log;
     log.seed = seed_;
@@ -63,17 +66,22 @@ struct Flight::Impl {
     delay_substeps_ = std::min(sub, static_cast<int>(std::lround(s_.controller.compute_delay / h)));
     delay_ = delay_substeps_ * h;
 
-    // Goals: the start (optionally one more sampled goal), then the list or the sampler.
+    // Goals: the start (optionally one more sampled goal), then the list or the sampler, each
+    // made when it is given (the goal stream draws nothing else, so the order is the same as
+    // drawing them all first, and a flight of a million goals does not hold them).
     Goal start{s_.vehicle.start, s_.vehicle.start_yaw};
     if (s_.goals.start_at_random_goal) start = sample_goal(s_, goal_rng_);
-    std::vector<Goal> goals;
-    if (!s_.goals.list.empty()) {
-      for (const Vector2& xy : s_.goals.list)
-        goals.push_back(goal_facing_target(xy, s_.target.position, s_.camera.pitch));
-    } else {
-      for (int i = 0; i < s_.goals.count; ++i) goals.push_back(sample_goal(s_, goal_rng_));
-    }
-    log.steps.reserve(goals.size() * static_cast<std::size_t>(steps_per_goal));
+    std::size_t goals_made = 0;
+    const auto next_goal = [&] {
+      const std::size_t i = goals_made++;
+      return s_.goals.list.empty() ? sample_goal(s_, goal_rng_)
+                                   : goal_facing_target(s_.goals.list[i], s_.target.position, s_.camera.pitch);
+    };
+    Goal goal = next_goal();
+    const std::int64_t planned = planned_steps();
+    const std::int64_t total = options.max_steps >= 0 ? std::min(planned, options.max_steps) : planned;
+    if (options.keep_steps) log.steps.reserve(static_cast<std::size_t>(total));
+    MetricsAccumulator metrics(log.body_radius);
 
     plant_.reset(plant_.hover_state(start.position, start.yaw));
     const int n_static = static_cast<int>(s_.obstacles.size());
@@ -82,7 +90,7 @@ struct Flight::Impl {
       for (int i = 0; i < n_static; ++i) detections_[static_cast<std::size_t>(i)] = detect_static(i);
       Observation first;
       first.state = estimate();
-      first.goal = goals.front();
+      first.goal = goal;
       first.new_goal = true;
       first.target = s_.target.position;
       first.obstacles = std::span<const Obstacle>(detections_.data(), static_cast<std::size_t>(n_static));
@@ -95,22 +103,21 @@ struct Flight::Impl {
     Vector3 dyn_pos = Vector3::Zero(), dyn_vel = Vector3::Zero();
     Vector3 dyn_pending_pos = Vector3::Zero(), dyn_pending_vel = Vector3::Zero();
     Vector3 previous_goal = start.position;
-    const std::int64_t total = static_cast<std::int64_t>(goals.size()) * steps_per_goal;
     for (std::int64_t step = 0; step < total; ++step) {
       const double t = static_cast<double>(step) * tc;
       const int gi = static_cast<int>(step / steps_per_goal);
       if (step % steps_per_goal == 0) {  // a new goal
-        const Goal& g = goals[static_cast<std::size_t>(gi)];
-        log.goals.push_back(GoalRecord{g, t});
+        if (step > 0) goal = next_goal();
+        log.goals.push_back(GoalRecord{goal, t});
         for (FlightObserver* o : observers_) o->on_goal(log.goals.back());
         t_goal = t;
         if (s_.dynamic_obstacle.enabled &&
-            (g.position - previous_goal).norm() >= s_.dynamic_obstacle.min_goal_jump) {
+            (goal.position - previous_goal).norm() >= s_.dynamic_obstacle.min_goal_jump) {
           dyn_scheduled = true;
           t_spawn = t + s_.dynamic_obstacle.delay;
-          spawn_point(g.position - previous_goal, dyn_pending_pos, dyn_pending_vel);
+          spawn_point(goal.position - previous_goal, dyn_pending_pos, dyn_pending_vel);
         }
-        previous_goal = g.position;
+        previous_goal = goal.position;
       }
       if (dyn_scheduled && t >= t_spawn - 1e-9) {
         dyn_scheduled = false;
@@ -135,7 +142,7 @@ struct Flight::Impl {
       const M::State x_true = true_state();
       Observation obs;
       obs.t = t;
-      obs.goal = goals[static_cast<std::size_t>(gi)];
+      obs.goal = goal;
       obs.new_goal = step % steps_per_goal == 0;
       obs.target = s_.target.position;
       obs.obstacles = std::span<const Obstacle>(detections_.data(), static_cast<std::size_t>(n_static + dyn_present));
@@ -151,7 +158,7 @@ struct Flight::Impl {
       r.position = x_true.segment<3>(M::kPx);
       r.velocity = x_true.segment<3>(M::kVx);
       r.euler = x_true.segment<3>(M::kRoll);
-      const TargetProjection pr = project_target(camera_, x_true, s_.target.position, 1.2);
+      const TargetProjection pr = project_target(camera_, x_true, s_.target.position, kTargetProjectionExtension);
       r.pixel = pr.s;
       r.target_depth = pr.p_CL.z();
       r.thrust_g = r.command[M::kThrust] / kGravity;
@@ -160,8 +167,7 @@ struct Flight::Impl {
         r.dynamic_distance = box_distance(dyn_pos, Vector3::Constant(s_.dynamic_obstacle.size), r.position);
         r.dynamic_position = dyn_pos;
       }
-      const Goal& g = goals[static_cast<std::size_t>(gi)];
-      r.goal_distance = (r.position - g.position).norm();
+      r.goal_distance = (r.position - goal.position).norm();
       GoalRecord& gr = log.goals.back();
       if (!std::isfinite(gr.t_reached) && r.goal_distance <= s_.goals.reach_tolerance) gr.t_reached = t;
 
@@ -181,8 +187,9 @@ struct Flight::Impl {
         r.torque_norm = torque / sub;
         applied_ = r.command;
       }
-      log.steps.push_back(r);
-      for (FlightObserver* o : observers_) o->on_step(log.steps.back());
+      metrics.add(r);
+      if (options.keep_steps) log.steps.push_back(r);
+      for (FlightObserver* o : observers_) o->on_step(r);
       if (fail == FailureReason::none && (step + 1) % steps_per_goal == 0 && !std::isfinite(gr.t_reached))
         fail = FailureReason::goal_timeout;
       if (fail != FailureReason::none) {
@@ -191,10 +198,16 @@ struct Flight::Impl {
         break;
       }
     }
-    log.metrics = compute_metrics(log, s_.goals.period);
+    log.metrics = metrics.finish(log.goals, s_.goals.period, log.failure, log.failure_time);
     return log;
   }
 
+  [[nodiscard]] std::int64_t planned_steps() const noexcept {
+    const double tc = s_.controller.control_period;
+    const std::int64_t n_goals =
+        s_.goals.list.empty() ? s_.goals.count : static_cast<std::int64_t>(s_.goals.list.size());
+    return n_goals * std::max(1, static_cast<int>(std::lround(s_.goals.period / tc)));
+  }
   [[nodiscard]] const Scenario& scenario() const noexcept { return s_; }
   [[nodiscard]] Controller& controller() noexcept { return *controller_; }
   void add_observer(FlightObserver& o) { observers_.push_back(&o); }
@@ -327,7 +340,8 @@ Flight::Flight(const Scenario& scenario, std::uint64_t seed, std::unique_ptr<Con
 Flight::~Flight() = default;
 Flight::Flight(Flight&&) noexcept = default;
 Flight& Flight::operator=(Flight&&) noexcept = default;
-FlightLog Flight::run() { return impl_->run(); }
+FlightLog Flight::run(const FlightRunOptions& options) { return impl_->run(options); }
+std::int64_t Flight::planned_steps() const noexcept { return impl_->planned_steps(); }
 const Scenario& Flight::scenario() const noexcept { return impl_->scenario(); }
 Controller& Flight::controller() noexcept { return impl_->controller(); }
 void Flight::add_observer(FlightObserver& observer) { impl_->add_observer(observer); }
@@ -341,25 +355,86 @@ FlightLog fly(const Scenario& scenario, std::uint64_t seed, const ControllerFact
   return Flight(scenario, seed, factory(scenario)).run();
 }
 
+std::string flight_csv_header() {
+  return "t,goal,phase,px,py,pz,vx,vy,vz,roll,pitch,yaw,cmd_thrust,cmd_roll,cmd_pitch,cmd_yaw_rate,status,source,"
+         "qp_iterations,compute_us,pixel_u,pixel_v,pixel_error,target_depth,torque_norm,thrust_g,static_distance,"
+         "dynamic_distance,goal_distance,goal_x,goal_y,goal_z,dyn_x,dyn_y,dyn_z\n";
+}
+
+void append_flight_csv_row(std::string& o, const StepRecord& s, const Goal& g) {
+  fmt::format_to(
+      std::back_inserter(o),
+      "{:.3f},{},{},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{},{},"
+      "{},{:.1f},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},"
+      "{:.6g}\n",
+      s.t, s.goal, to_string(s.phase), s.position.x(), s.position.y(), s.position.z(), s.velocity.x(), s.velocity.y(),
+      s.velocity.z(), s.euler.x(), s.euler.y(), s.euler.z(), s.command[0], s.command[1], s.command[2], s.command[3],
+      to_string(s.status), to_string(s.source), s.qp_iterations, s.compute_us, s.pixel.x(), s.pixel.y(),
+      s.pixel.norm(), s.target_depth, s.torque_norm, s.thrust_g, s.static_distance, s.dynamic_distance,
+      s.goal_distance, g.position.x(), g.position.y(), g.position.z(), s.dynamic_position.x(),
+      s.dynamic_position.y(), s.dynamic_position.z());
+}
+
 std::string flight_csv(const FlightLog& log) {
-  std::string o =
-      "t,goal,phase,px,py,pz,vx,vy,vz,roll,pitch,yaw,cmd_thrust,cmd_roll,cmd_pitch,cmd_yaw_rate,status,source,"
-      "qp_iterations,compute_us,pixel_u,pixel_v,pixel_error,target_depth,torque_norm,thrust_g,static_distance,"
-      "dynamic_distance,goal_distance,goal_x,goal_y,goal_z,dyn_x,dyn_y,dyn_z\n";
-  for (const StepRecord& s : log.steps) {
-    const Goal& g = log.goals[static_cast<std::size_t>(s.goal)].goal;
-    o += fmt::format(
-        "{:.3f},{},{},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{},{},"
-        "{},{:.1f},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},"
-        "{:.6g}\n",
-        s.t, s.goal, to_string(s.phase), s.position.x(), s.position.y(), s.position.z(), s.velocity.x(),
-        s.velocity.y(), s.velocity.z(), s.euler.x(), s.euler.y(), s.euler.z(), s.command[0], s.command[1],
-        s.command[2], s.command[3], to_string(s.status), to_string(s.source), s.qp_iterations, s.compute_us,
-        s.pixel.x(), s.pixel.y(), s.pixel.norm(), s.target_depth, s.torque_norm, s.thrust_g, s.static_distance,
-        s.dynamic_distance, s.goal_distance, g.position.x(), g.position.y(), g.position.z(), s.dynamic_position.x(),
-        s.dynamic_position.y(), s.dynamic_position.z());
-  }
+  std::string o = flight_csv_header();
+  for (const StepRecord& s : log.steps) append_flight_csv_row(o, s, log.goals[static_cast<std::size_t>(s.goal)].goal);
   return o;
+}
+
+FlightCsvWriter::FlightCsvWriter(const std::string& path) : path_(path), file_(std::fopen(path.c_str(), "wb")) {
+  if (file_ == nullptr) throw std::runtime_error(fmt::format("cannot write {}", path_));
+  buffer_ = flight_csv_header();
+  buffer_.reserve(kFlushBytes + 1024);
+}
+FlightCsvWriter::~FlightCsvWriter() {
+  if (file_ != nullptr) std::fclose(file_);
+}
+void FlightCsvWriter::on_goal(const GoalRecord& goal) { goals_.push_back(goal.goal); }
+void FlightCsvWriter::on_step(const StepRecord& step) {
+  append_flight_csv_row(buffer_, step, goals_.at(static_cast<std::size_t>(step.goal)));
+  if (buffer_.size() >= kFlushBytes) flush();
+}
+void FlightCsvWriter::flush() {
+  if (file_ != nullptr && !buffer_.empty() && std::fwrite(buffer_.data(), 1, buffer_.size(), file_) != buffer_.size())
+    failed_ = true;
+  buffer_.clear();
+}
+void FlightCsvWriter::close() {
+  flush();
+  if (file_ != nullptr && std::fclose(file_) != 0) failed_ = true;
+  file_ = nullptr;
+  if (failed_) throw std::runtime_error(fmt::format("writing {} failed", path_));
+}
+
+std::vector<std::string> tuning_warnings(const Scenario& s, const FlightMetrics& m) {
+  std::vector<std::string> w;
+  if (m.steps > 0 && m.fallback_count > kFallbackWarnFraction * m.steps)
+    w.push_back(fmt::format("{} of {} control steps ({:.1f} %) did not come from their own QP (fallbacks): check the "
+                            "controller weights (controller.q_stage, r_input, perception_h) and controller.dt",
+                            m.fallback_count, m.steps, 100.0 * m.fallback_count / m.steps));
+  const double half_diagonal = 0.5 * std::hypot(s.camera.cols, s.camera.rows);
+  if (m.steps > 0 && m.avg_pixel_error > half_diagonal)
+    w.push_back(fmt::format("the target's average image error {:.0f} px exceeds the image's half-diagonal {:.0f} px: "
+                            "it was out of view most of the time; check controller.perception_h against the other "
+                            "weights (controller.static_weight, dynamic_obstacle.weight)",
+                            m.avg_pixel_error, half_diagonal));
+  return w;
+}
+
+std::vector<std::string> preflight_warnings(const Scenario& s, std::uint64_t seed, const ControllerFactory& factory) {
+  s.validate();
+  Flight flight = factory ? Flight(s, seed, factory(s)) : Flight(s, seed);
+  const FlightLog log = flight.run({.keep_steps = true, .max_steps = kPreflightSteps});
+  std::vector<std::string> w;
+  for (const StepRecord& r : log.steps)
+    if (r.source != CommandSource::optimal) {
+      w.push_back(fmt::format("control step {} of the first {} (t = {:.2f} s) did not come from its own QP (status "
+                              "{}, command from {}): a weight or controller.dt may make the problem unsolvable",
+                              static_cast<int>(std::lround(r.t / s.controller.control_period)), kPreflightSteps, r.t,
+                              to_string(r.status), to_string(r.source)));
+      break;
+    }
+  return w;
 }
 
 std::string flight_summary(const FlightLog& log) {

@@ -1,8 +1,11 @@
 // The flight loop and its metrics: a short closed-loop flight, the collision geometry,
 // metrics on a hand-made log, reproducibility from the seed.
 #include <cmath>
+#include <fstream>
+#include <iterator>
 #include <limits>
 #include <string>
+#include <vector>
 
 #include <gtest/gtest.h>
 
@@ -241,6 +244,88 @@ TEST(Flight, CsvHasOneLinePerStep) {
   const std::string csv = flight_csv(log);
   EXPECT_EQ(static_cast<std::size_t>(std::count(csv.begin(), csv.end(), '\n')), log.steps.size() + 1);
   EXPECT_EQ(csv.rfind("t,goal,phase,", 0), 0u);
+}
+
+// Bounded resources (issue 27): a flight that does not hold its steps is measured the same,
+// and its streamed log is the held log's bytes.
+TEST(Flight, StreamedLogIsTheHeldLogAndMetricsDoNotNeedTheSteps) {
+  Scenario s = short_flight();
+  s.goals.period = 1.0;
+  s.goals.reach_tolerance = 100.0;
+  s.dynamic_obstacle.enabled = true;
+  const std::string path = ::testing::TempDir() + "streamed_log.csv";
+  Flight held(s, 3);
+  FlightCsvWriter writer(path);
+  held.add_observer(writer);
+  const FlightLog a = held.run();
+  writer.close();
+  std::ifstream f(path, std::ios::binary);
+  const std::string streamed{std::istreambuf_iterator<char>(f), std::istreambuf_iterator<char>()};
+  EXPECT_EQ(streamed, flight_csv(a));
+  EXPECT_EQ(a.steps.size(), 100u);
+
+  Flight lean(s, 3);
+  EXPECT_EQ(lean.planned_steps(), 100);
+  const FlightLog b = lean.run({.keep_steps = false});
+  EXPECT_TRUE(b.steps.empty());
+  ASSERT_EQ(b.spawns.size(), 1u);
+  EXPECT_EQ(b.goals.size(), a.goals.size());
+  const FlightMetrics &ma = a.metrics, &mb = b.metrics;
+  EXPECT_EQ(mb.steps, ma.steps);
+  EXPECT_EQ(mb.failure, ma.failure);
+  EXPECT_EQ(mb.avg_pixel_error, ma.avg_pixel_error);
+  EXPECT_EQ(mb.max_pixel_error, ma.max_pixel_error);
+  EXPECT_EQ(mb.avg_torque, ma.avg_torque);
+  EXPECT_EQ(mb.min_clearance, ma.min_clearance);
+  EXPECT_EQ(mb.fallback_count, ma.fallback_count);
+  for (int p = 0; p < kNumFlightPhases; ++p) EXPECT_EQ(mb.timing[p].steps, ma.timing[p].steps);
+  // The loop's metrics are compute_metrics() of its log, compute times included.
+  const FlightMetrics mc = compute_metrics(a, s.goals.period);
+  EXPECT_EQ(mc.avg_pixel_error, ma.avg_pixel_error);
+  EXPECT_EQ(mc.timing[1].median_us, ma.timing[1].median_us);
+  EXPECT_EQ(mc.goals_reached, ma.goals_reached);
+}
+
+TEST(Flight, StopsAfterMaxStepsAndMakesGoalsAsTheyAreGiven) {
+  Scenario s = default_scenario();
+  s.goals.count = 1'000'000;  // 10^6 steps of 10 ms: held, some 300 MB; flown here for 30 steps
+  s.goals.period = 0.01;
+  s.goals.reach_tolerance = 100.0;
+  Flight f(s, 2);
+  EXPECT_EQ(f.planned_steps(), 1'000'000);
+  const FlightLog log = f.run({.keep_steps = true, .max_steps = 30});
+  EXPECT_EQ(log.steps.size(), 30u);
+  EXPECT_EQ(log.goals.size(), 30u);  // one per step, each sampled when given
+  EXPECT_FALSE(log.metrics.failed()) << flight_summary(log);
+  // The same goals as a flight that flies them all: goal k does not depend on when it is made.
+  s.goals.count = 3;
+  const FlightLog all = fly(s, 2);
+  for (std::size_t k = 0; k < 3; ++k) EXPECT_EQ(all.goals[k].goal.position, log.goals[k].goal.position);
+}
+
+// Legal but suspicious tunings are warned of (issue 27): they flew to "ok" silently.
+TEST(Flight, SuspiciousTuningsAreWarnedOf) {
+  EXPECT_TRUE(preflight_warnings(default_scenario(), 1).empty());
+  Scenario s = default_scenario();
+  s.controller.perception_h = 1e12;
+  const std::vector<std::string> w = preflight_warnings(s, 1);
+  ASSERT_EQ(w.size(), 1u);
+  EXPECT_NE(w[0].find("did not come from its own QP"), std::string::npos) << w[0];
+  s = default_scenario();
+  s.controller.dt = 10.0;  // a 100 s horizon
+  EXPECT_EQ(preflight_warnings(s, 1).size(), 1u);
+
+  FlightMetrics m;
+  m.steps = 1000;
+  m.fallback_count = 50;
+  m.avg_pixel_error = 400.0;
+  EXPECT_TRUE(tuning_warnings(default_scenario(), m).empty());  // 5 %, and inside the 446 px half-diagonal
+  m.fallback_count = 51;
+  m.avg_pixel_error = 2105.0;
+  const std::vector<std::string> v = tuning_warnings(default_scenario(), m);
+  ASSERT_EQ(v.size(), 2u);
+  EXPECT_NE(v[0].find("51 of 1000 control steps (5.1 %)"), std::string::npos) << v[0];
+  EXPECT_NE(v[1].find("2105 px exceeds the image's half-diagonal 446 px"), std::string::npos) << v[1];
 }
 
 }  // namespace

@@ -51,6 +51,20 @@ struct FlightResult {
   std::array<std::vector<float>, kNumFlightPhases> compute_us;  ///< every step's compute time, by phase
 };
 
+namespace detail {
+/// Collects a campaign flight's compute times as its steps fly.
+class ComputeTimes final : public FlightObserver {
+ public:
+  explicit ComputeTimes(FlightResult& r) : r_(r) {}
+  void on_step(const StepRecord& s) override {
+    r_.compute_us[static_cast<std::size_t>(s.phase)].push_back(static_cast<float>(s.compute_us));
+  }
+
+ private:
+  FlightResult& r_;
+};
+}  // namespace detail
+
 /// Flies every (row, flight) of this shard; results ordered by row, then flight.
 [[nodiscard]] inline std::vector<FlightResult> run_campaign(const std::vector<CampaignRow>& rows,
                                                             const CampaignOptions& o) {
@@ -79,10 +93,12 @@ struct FlightResult {
     try {
       for (int k = next++; k < total && !failed; k = next++) {
         FlightResult& j = jobs[static_cast<std::size_t>(k)];
-        const FlightLog log = fly(rows[static_cast<std::size_t>(j.row)].scenario, j.seed, o.controller);
-        j.metrics = log.metrics;
-        for (const StepRecord& s : log.steps)
-          j.compute_us[static_cast<std::size_t>(s.phase)].push_back(static_cast<float>(s.compute_us));
+        const Scenario& scene = rows[static_cast<std::size_t>(j.row)].scenario;
+        Flight flight = o.controller ? Flight(scene, j.seed, o.controller(scene)) : Flight(scene, j.seed);
+        detail::ComputeTimes times(j);
+        flight.add_observer(times);
+        // The steps are not held: a flight costs 12 bytes a step (its compute times, twice).
+        j.metrics = flight.run({.keep_steps = false}).metrics;
         ++done;
       }
     } catch (const std::exception& e) {

@@ -9,8 +9,10 @@
 // instantiate the solver.
 
 #include <cstdint>
+#include <cstdio>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "sightline/sim/controller.hpp"
 #include "sightline/sim/metrics.hpp"
@@ -26,6 +28,18 @@ class FlightObserver {
   virtual void on_goal(const GoalRecord& goal) { (void)goal; }
   virtual void on_spawn(const SpawnRecord& spawn) { (void)spawn; }
   virtual void on_step(const StepRecord& step) { (void)step; }
+};
+
+/// How run() keeps what it records.
+struct FlightRunOptions {
+  /// Hold every StepRecord in FlightLog::steps (256 bytes a step). Without, the steps
+  /// go to the observers only (e.g. FlightCsvWriter streaming them to a file) and the log
+  /// keeps the goals, the spawns and the metrics, which are the same either way; the flight
+  /// then holds 8 bytes a step (the compute times, for the percentiles).
+  bool keep_steps = true;
+  /// Stop after this many control steps (< 0: fly every goal). The metrics are those of the
+  /// steps flown; a goal whose period was not over is not a timeout.
+  std::int64_t max_steps = -1;
 };
 
 /// One flight of a scenario with a seed. Construct, then run() once.
@@ -44,7 +58,9 @@ class Flight {
   /// `observer` is told of every goal, spawn and step of run(); it must outlive run().
   void add_observer(FlightObserver& observer);
   /// Flies every goal; stops at the first failure. Returns the log with its metrics.
-  FlightLog run();
+  FlightLog run(const FlightRunOptions& options = {});
+  /// Control steps run() flies when nothing fails: goals x goals.period / control_period.
+  [[nodiscard]] std::int64_t planned_steps() const noexcept;
   [[nodiscard]] const Scenario& scenario() const noexcept;
   [[nodiscard]] Controller& controller() noexcept;
 
@@ -61,6 +77,49 @@ class Flight {
 /// The per-step log as CSV (one header line, one line per step). Compute times make it
 /// differ between runs; everything else is a function of the scenario and the seed.
 [[nodiscard]] std::string flight_csv(const FlightLog& log);
+
+/// Legal but suspicious tunings, told apart by what a flight measured: more than
+/// kFallbackWarnFraction of the steps not from their own QP, or the target's average image
+/// error beyond the image's half-diagonal (out of view most of the time). One sentence each,
+/// naming the fields to look at; empty when nothing stands out. Not errors: the flight is legal.
+[[nodiscard]] std::vector<std::string> tuning_warnings(const Scenario& scenario, const FlightMetrics& metrics);
+inline constexpr double kFallbackWarnFraction = 0.05;
+
+/// Flies the first kPreflightSteps control steps of the flight `seed` (the paper's NMPC, or
+/// `factory`'s controller) and warns if any of them did not come from its own QP: a weight or
+/// a step length that makes the first solves fail shows before a long flight or campaign.
+[[nodiscard]] std::vector<std::string> preflight_warnings(const Scenario& scenario, std::uint64_t seed,
+                                                          const ControllerFactory& factory = {});
+inline constexpr std::int64_t kPreflightSteps = 10;
+
+/// The header line of flight_csv() (with its newline).
+[[nodiscard]] std::string flight_csv_header();
+/// Appends one step's line of flight_csv() to `out`; `goal` is the step's goal.
+void append_flight_csv_row(std::string& out, const StepRecord& step, const Goal& goal);
+
+/// Streams the per-step log to a file as the flight runs: the same bytes as flight_csv(),
+/// for flights too long to hold (FlightRunOptions::keep_steps = false). Throws
+/// std::runtime_error naming the path when it cannot be opened or written.
+class FlightCsvWriter final : public FlightObserver {
+ public:
+  explicit FlightCsvWriter(const std::string& path);
+  ~FlightCsvWriter() override;
+  FlightCsvWriter(const FlightCsvWriter&) = delete;
+  FlightCsvWriter& operator=(const FlightCsvWriter&) = delete;
+  void on_goal(const GoalRecord& goal) override;
+  void on_step(const StepRecord& step) override;
+  /// Writes what is buffered and closes the file; throws if any write failed.
+  void close();
+
+ private:
+  static constexpr std::size_t kFlushBytes = std::size_t{1} << 20;
+  std::string path_;
+  std::FILE* file_ = nullptr;
+  std::string buffer_;
+  std::vector<Goal> goals_;
+  bool failed_ = false;
+  void flush();
+};
 
 /// One line: the flight's verdict and metrics.
 [[nodiscard]] std::string flight_summary(const FlightLog& log);

@@ -186,61 +186,88 @@ struct FlightLog {
   return t;
 }
 
-/// Metrics of a flight from its log alone. Failure: the first of a collision in the steps
-/// (see collision_of), a non-finite command, or a goal given at least goals_period before the
-/// end of the log (or before a recorded failure) and never reached; the flight loop's own
-/// verdict (log.failure) is taken when the steps show none (e.g. a collision between records).
-[[nodiscard]] inline FlightMetrics compute_metrics(const FlightLog& log, double goal_period) {
-  FlightMetrics m;
-  m.steps = static_cast<int>(log.steps.size());
-  m.goals_given = static_cast<int>(log.goals.size());
-  bool airborne = false;
-  std::array<std::vector<double>, kNumFlightPhases> times;
-  double pix = 0.0, torque = 0.0, thrust = 0.0;
-  for (const StepRecord& s : log.steps) {
-    if (m.failure == FailureReason::none) {
-      if (!s.command.allFinite()) m.failure = FailureReason::non_finite_command;
-      else m.failure = collision_of(s, log.body_radius, airborne);
-      if (m.failure != FailureReason::none) m.failure_time = s.t;
+/// The metrics of a flight built up one step at a time, so that a flight whose steps are not
+/// kept (Flight with FlightRunOptions::keep_steps = false, campaigns) is measured exactly like
+/// one whose log is: compute_metrics() is this over the log's steps. It holds the compute time
+/// of every step (8 bytes a step) for the percentiles, nothing else per step.
+class MetricsAccumulator {
+ public:
+  explicit MetricsAccumulator(double body_radius) : radius_(body_radius) {}
+
+  void add(const StepRecord& s) {
+    if (m_.steps == 0) t_first_ = s.t;
+    else if (m_.steps == 1) dt_ = s.t - t_first_;
+    t_last_ = s.t;
+    ++m_.steps;
+    if (m_.failure == FailureReason::none) {
+      if (!s.command.allFinite()) m_.failure = FailureReason::non_finite_command;
+      else m_.failure = collision_of(s, radius_, airborne_);
+      if (m_.failure != FailureReason::none) m_.failure_time = s.t;
     }
-    airborne = airborne || s.position.z() > log.body_radius;
+    airborne_ = airborne_ || s.position.z() > radius_;
     const double e = s.pixel.norm();
-    pix += e;
-    m.max_pixel_error = std::max(m.max_pixel_error, e);
-    torque += s.torque_norm;
-    thrust += s.thrust_g;
-    m.min_clearance = std::min({m.min_clearance, s.static_distance - log.body_radius,
-                                s.dynamic_distance - log.body_radius});
-    m.fallback_count += s.source != CommandSource::optimal;
-    m.failed_qp_count += s.status == SolverStatus::qp_failed || s.status == SolverStatus::infeasible ||
-                         s.status == SolverStatus::invalid_input;
-    times[static_cast<std::size_t>(s.phase)].push_back(s.compute_us);
+    pix_ += e;
+    m_.max_pixel_error = std::max(m_.max_pixel_error, e);
+    torque_ += s.torque_norm;
+    thrust_ += s.thrust_g;
+    m_.min_clearance = std::min({m_.min_clearance, s.static_distance - radius_, s.dynamic_distance - radius_});
+    m_.fallback_count += s.source != CommandSource::optimal;
+    m_.failed_qp_count += s.status == SolverStatus::qp_failed || s.status == SolverStatus::infeasible ||
+                          s.status == SolverStatus::invalid_input;
+    times_[static_cast<std::size_t>(s.phase)].push_back(s.compute_us);
   }
-  if (m.steps > 0) {
-    const double n = m.steps;
-    m.avg_pixel_error = pix / n;
-    m.avg_torque = torque / n;
-    m.avg_thrust_g = thrust / n;
-  }
-  for (int p = 0; p < kNumFlightPhases; ++p)
-    m.timing[static_cast<std::size_t>(p)] = phase_timing(std::move(times[static_cast<std::size_t>(p)]));
-  for (const GoalRecord& g : log.goals) m.goals_reached += std::isfinite(g.t_reached);
-  if (m.failure == FailureReason::none && !log.steps.empty()) {
-    const double t_end = log.steps.back().t + (log.steps.size() > 1 ? log.steps[1].t - log.steps[0].t : 0.0);
-    for (const GoalRecord& g : log.goals) {
-      const double deadline = g.t_given + goal_period;
-      if (!std::isfinite(g.t_reached) && deadline <= t_end + 1e-9) {
-        m.failure = FailureReason::goal_timeout;
-        m.failure_time = deadline;
-        break;
+  /// Steps added so far.
+  [[nodiscard]] int steps() const noexcept { return m_.steps; }
+
+  /// The metrics, given the flight's goals and the loop's own verdict. Failure: the first of
+  /// a collision in the steps (see collision_of), a non-finite command, or a goal given at
+  /// least goal_period before the end of the steps (or before a recorded failure) and never
+  /// reached; the loop's verdict is taken when the steps show none (e.g. a collision between
+  /// records).
+  [[nodiscard]] FlightMetrics finish(const std::vector<GoalRecord>& goals, double goal_period,
+                                     FailureReason loop_failure, double loop_failure_time) const {
+    FlightMetrics m = m_;
+    m.goals_given = static_cast<int>(goals.size());
+    if (m.steps > 0) {
+      const double n = m.steps;
+      m.avg_pixel_error = pix_ / n;
+      m.avg_torque = torque_ / n;
+      m.avg_thrust_g = thrust_ / n;
+    }
+    for (int p = 0; p < kNumFlightPhases; ++p) m.timing[static_cast<std::size_t>(p)] = phase_timing(times_[static_cast<std::size_t>(p)]);
+    for (const GoalRecord& g : goals) m.goals_reached += std::isfinite(g.t_reached);
+    if (m.failure == FailureReason::none && m.steps > 0) {
+      const double t_end = t_last_ + dt_;
+      for (const GoalRecord& g : goals) {
+        const double deadline = g.t_given + goal_period;
+        if (!std::isfinite(g.t_reached) && deadline <= t_end + 1e-9) {
+          m.failure = FailureReason::goal_timeout;
+          m.failure_time = deadline;
+          break;
+        }
       }
     }
+    if (m.failure == FailureReason::none && loop_failure != FailureReason::none) {
+      m.failure = loop_failure;
+      m.failure_time = loop_failure_time;
+    }
+    return m;
   }
-  if (m.failure == FailureReason::none && log.failure != FailureReason::none) {
-    m.failure = log.failure;
-    m.failure_time = log.failure_time;
-  }
-  return m;
+
+ private:
+  double radius_;
+  FlightMetrics m_{};
+  bool airborne_ = false;
+  double pix_ = 0.0, torque_ = 0.0, thrust_ = 0.0;
+  double t_first_ = 0.0, t_last_ = 0.0, dt_ = 0.0;  // [s] for the end of the flight
+  std::array<std::vector<double>, kNumFlightPhases> times_;
+};
+
+/// Metrics of a flight from its log alone (MetricsAccumulator over log.steps).
+[[nodiscard]] inline FlightMetrics compute_metrics(const FlightLog& log, double goal_period) {
+  MetricsAccumulator acc(log.body_radius);
+  for (const StepRecord& s : log.steps) acc.add(s);
+  return acc.finish(log.goals, goal_period, log.failure, log.failure_time);
 }
 
 }  // namespace sightline
