@@ -72,6 +72,45 @@ if(SIGHTLINE_BUILD_TESTS AND (NOT DEFINED BUILD_TESTING OR BUILD_TESTING))
                        PASS_REGULAR_EXPRESSION "far_row.csv:2: row 3 is outside this table's 1 row")
   set_tests_properties(example.campaign_merge_other_table PROPERTIES
                        PASS_REGULAR_EXPRESSION "flights.csv:2: row 0 is '.*', but this table's row 0 is 'dynamic")
+  # --merge with a scenario of another scene (ended in std::bad_alloc before).
+  add_test(NAME example.campaign_merge_with_scenario
+           COMMAND ${CMAKE_COMMAND} -DEXIT=3 "-DREGEX=flights.csv:2: row 0 is 'static', but this table's row 0 is 'paper'"
+                   -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake -- $<TARGET_FILE:sightline_campaign>
+                   --merge ${merge_dir}/table1/flights.csv -s ${CMAKE_CURRENT_SOURCE_DIR}/scenarios/paper.yaml -q
+                   -o ${merge_dir}/with_scenario)
+  set_tests_properties(example.campaign_merge_with_scenario PROPERTIES LABELS "example" FIXTURES_REQUIRED sl_merge)
+  # A one-row campaign of the scenario merged as Table I: its 'paper' row is not Table I's
+  # 'static' row (it was tabled as "static" beside the paper's static numbers).
+  add_test(NAME example.campaign_merge_source_one_row
+           COMMAND sightline_campaign -n 1 -j 1 -q -o ${merge_dir}/one_row)
+  set_tests_properties(example.campaign_merge_source_one_row PROPERTIES LABELS "example" FIXTURES_SETUP sl_merge_one)
+  add_test(NAME example.campaign_merge_one_row_as_table1
+           COMMAND ${CMAKE_COMMAND} -DEXIT=3 "-DREGEX=flights.csv:2: row 0 is 'paper', but this table's row 0 is 'static'"
+                   -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake -- $<TARGET_FILE:sightline_campaign> --table 1
+                   --merge ${merge_dir}/one_row/flights.csv -q -o ${merge_dir}/one_row_as_table1)
+  set_tests_properties(example.campaign_merge_one_row_as_table1 PROPERTIES LABELS "example"
+                       FIXTURES_REQUIRED sl_merge_one)
+  # A flight longer than --stream-log-above streams its log and is not plotted (the threshold
+  # 0 makes the default flight one).
+  add_test(NAME example.fly_streamed
+           COMMAND ${CMAKE_COMMAND} -DEXIT=0 "-DREGEX=not plotted: 1000 steps, more than --stream-log-above 0"
+                   -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake -- $<TARGET_FILE:sightline_fly>
+                   --stream-log-above 0 -o ${CMAKE_CURRENT_BINARY_DIR}/fly_streamed)
+  set_tests_properties(example.fly_streamed PROPERTIES LABELS "example")
+  # Progress on stderr (by default for flights of more than 100,000 steps).
+  add_test(NAME example.fly_progress
+           COMMAND ${CMAKE_COMMAND} -DEXIT=0 "-DREGEX=sightline_fly: 10 % \\(100 of 1000 steps\\).*100 % \\(1000 of 1000 steps\\), goals reached: 1"
+                   -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake -- $<TARGET_FILE:sightline_fly> --no-plots --progress
+                   -o ${CMAKE_CURRENT_BINARY_DIR}/fly_progress)
+  set_tests_properties(example.fly_progress PROPERTIES LABELS "example")
+  # A legal tuning under which no step is solved flies, but not silently: it flew to "ok".
+  file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/huge_perception.yaml "controller: {perception_h: 1e12}\ngoals: {period: 2}\n")
+  add_test(NAME example.fly_warns_of_suspicious_tuning
+           COMMAND ${CMAKE_COMMAND} -DEXIT=1
+                   "-DREGEX=warning: control step 0 of the first 10 .*warning: 200 of 200 control steps \\(100.0 %\\)"
+                   -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake -- $<TARGET_FILE:sightline_fly> --no-plots
+                   -s ${CMAKE_CURRENT_BINARY_DIR}/huge_perception.yaml -o ${CMAKE_CURRENT_BINARY_DIR}/fly_warns)
+  set_tests_properties(example.fly_warns_of_suspicious_tuning PROPERTIES LABELS "example")
   # The full tables, 500 flights per row: minutes on two cores (`ctest -L heavy`).
   foreach(table IN ITEMS 1 2)
     add_test(NAME campaign.table${table}

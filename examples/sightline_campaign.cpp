@@ -189,6 +189,20 @@ std::vector<RowSummary> row_summaries(std::size_t n_rows, const std::vector<Flig
   return sums;
 }
 
+/// A row's steps, fallbacks and mean pixel error pooled over its flights, for tuning_warnings.
+FlightMetrics row_metrics(int row, const std::vector<FlightResult>& results) {
+  FlightMetrics m;
+  double pixel_sum = 0.0;
+  for (const FlightResult& f : results)
+    if (f.row == row) {
+      m.steps += f.metrics.steps;
+      m.fallback_count += f.metrics.fallback_count;
+      pixel_sum += f.metrics.avg_pixel_error * f.metrics.steps;
+    }
+  m.avg_pixel_error = m.steps > 0 ? pixel_sum / m.steps : 0.0;
+  return m;
+}
+
 /// --shard K/N: two integers written in digits, 1 <= K <= N, nothing else.
 void parse_shard(const std::string& text, int& k, int& n) {
   const auto slash = text.find('/');
@@ -244,6 +258,7 @@ int main(int argc, char** argv) {
     std::filesystem::create_directories(dir);
 
     std::vector<FlightResult> results;
+    bool plot_failed = false;
     if (!merge.empty()) {
       results = read_flights(merge, rows);
     } else {
@@ -257,6 +272,10 @@ int main(int argc, char** argv) {
                      total, total ? 100.0 * done / total : 100.0, rate, s, eta);
           if (done == total) fmt::print(stderr, "\n");
         };
+      // Legal but suspicious tunings show in each row's first flight (stderr, not errors).
+      for (const CampaignRow& r : rows)
+        for (const std::string& w : preflight_warnings(r.scenario, Rng::derive(r.scenario.seed, 0)))
+          fmt::print(stderr, "warning: row '{}': {}\n", r.label, w);
       results = run_campaign(rows, o);
     }
     write_file(dir / "flights.csv", campaign_csv(rows, results));
@@ -265,6 +284,9 @@ int main(int argc, char** argv) {
     if (o.shard_count > 1 && merge.empty())
       md += fmt::format("\nShard {}/{} only: merge all shards' flights.csv with --merge for the table.\n",
                         o.shard_index, o.shard_count);
+    for (std::size_t r = 0; r < rows.size(); ++r)
+      for (const std::string& w : tuning_warnings(rows[r].scenario, row_metrics(static_cast<int>(r), results)))
+        fmt::print(stderr, "warning: row '{}': {}\n", rows[r].label, w);
     write_file(dir / "table.md", md);
     fmt::print("{}\n", md);
 
@@ -294,11 +316,14 @@ int main(int argc, char** argv) {
       fmt::print("{}\n", tmd);
       if (plots) {
         const std::string cmd = fmt::format("\"{}\" \"{}\" --campaign \"{}\"", python, plot_script, dir.string());
-        if (std::system(cmd.c_str()) != 0) fmt::print(stderr, "plotting failed: {}\n", cmd);
+        if (std::system(cmd.c_str()) != 0) {
+          fmt::print(stderr, "plotting failed: {}\n", cmd);
+          plot_failed = true;
+        }
       }
     }
     fmt::print("wrote {}/flights.csv, table.md{}\n", dir.string(), merge.empty() ? ", timing.csv, timing.md" : "");
-    return 0;
+    return plot_failed ? 2 : 0;
   } catch (const std::exception& e) {
     fmt::print(stderr, "sightline_campaign: {}\n", e.what());
     return 3;

@@ -2,11 +2,17 @@
 // Writes into the output folder: log.csv (one line per 10 ms step), scene.csv (boxes,
 // target, goals, spawns), scenario.yaml (the scenario as flown), summary.txt, and the
 // plots of examples/plot_flight.py. Exit code 0 when the flight did not fail.
+// A flight of more than --stream-log-above steps streams log.csv to disk as it flies instead
+// of holding it (and is not plotted), and reports its progress on stderr.
+#include <algorithm>
 #include <cstdio>
+#include <cstdint>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <optional>
 #include <string>
+#include <vector>
 
 #include <CLI/CLI.hpp>
 #include <fmt/format.h>
@@ -14,11 +20,37 @@
 #include <sightline/sim/flight.hpp>
 
 #include "cli_checks.hpp"
+#include "fly_options.hpp"
 #include "write_file.hpp"
 
 namespace {
 
 using sightline_tools::write_file;
+
+constexpr std::int64_t kProgressAbove = 100'000;
+
+/// "sightline_fly: 40 % (400000 of 1000000 steps), goals reached: 12" on stderr at every 10 %.
+class Progress final : public sightline::FlightObserver {
+ public:
+  Progress(std::int64_t total, double reach_tolerance)
+      : total_(std::max<std::int64_t>(1, total)), reach_tolerance_(reach_tolerance) {}
+  void on_step(const sightline::StepRecord& s) override {
+    ++steps_;
+    if (s.goal_distance <= reach_tolerance_ && s.goal != last_reached_) {
+      last_reached_ = s.goal;
+      ++reached_;
+    }
+    if (steps_ * 10 >= next_ * total_) {
+      fmt::print(stderr, "sightline_fly: {} % ({} of {} steps), goals reached: {}\n", next_ * 10, steps_, total_,
+                 reached_);
+      ++next_;
+    }
+  }
+ private:
+  std::int64_t total_, steps_ = 0, next_ = 1;
+  double reach_tolerance_;
+  int reached_ = 0, last_reached_ = -1;
+};
 
 std::string scene_csv(const sightline::Scenario& s, const sightline::FlightLog& log) {
   std::string o = "kind,name,x,y,z,sx,sy,sz,vx,vy,vz,t\n";
@@ -45,65 +77,61 @@ std::string scene_csv(const sightline::Scenario& s, const sightline::FlightLog& 
 int main(int argc, char** argv) {
   CLI::App app{"Fly one closed-loop flight of a Sightline scenario and write its log, summary and plots.\n"
                "With no options: the paper's reference scene (examples/scenarios/paper.yaml), seed 1."};
-  std::string scenario_file, out_dir = "sightline_flight", python = "/usr/bin/python3",
-                             plot_script = SIGHTLINE_PLOT_SCRIPT;
-  std::uint64_t seed = 0;
-  bool no_plots = false;
-  int goals = 0;
-  double dynamic_delay = -1.0, dynamic_speed = -1.0, compute_delay = -1.0;
-  bool delay_compensation = false;
-  app.add_option("-s,--scenario", scenario_file, "YAML scenario file (default: the built-in paper scene)")
-      ->check(CLI::ExistingFile);
-  app.add_option("-o,--out", out_dir, "output folder (created if missing)")->capture_default_str();
-  app.add_option("--seed", seed, "flight seed (default: the scenario's seed)")
-      ->check(sightline_tools::integer_at_least(0));
-  app.add_option("--goals", goals, "number of random goals (overrides goals.count)")
-      ->check(sightline_tools::integer_at_least(1));
-  app.add_option("--dynamic-delay", dynamic_delay, "enable the dynamic obstacle with this delay [s]")
-      ->check(sightline_tools::finite_number(0.0));
-  app.add_option("--dynamic-speed", dynamic_speed, "speed of the dynamic obstacle [m/s]")
-      ->check(sightline_tools::finite_number(0.0));
-  app.add_option("--compute-delay", compute_delay,
-                 "simulated compute delay between measurement and command [s] (overrides controller.compute_delay)")
-      ->check(sightline_tools::finite_number(0.0));
-  app.add_flag("--delay-compensation", delay_compensation,
-               "predict the state over the compute delay before solving (controller.delay_compensation)");
-  app.add_flag("--no-plots", no_plots, "write the CSV and summary only");
-  app.add_option("--python", python, "Python interpreter with matplotlib")->capture_default_str();
-  app.add_option("--plot-script", plot_script, "the plotting script")->capture_default_str();
+  sightline_tools::FlyOptions opt;
+  opt.plot_script = SIGHTLINE_PLOT_SCRIPT;
+  sightline_tools::add_fly_options(app, opt);
   if (const auto code = sightline_tools::parse(app, argc, argv)) return *code;
 
   try {
-    sightline::Scenario s = scenario_file.empty() ? sightline::default_scenario() : sightline::load_scenario(scenario_file);
-    if (goals > 0) s.goals.count = goals;
-    if (dynamic_delay >= 0.0) {
-      s.dynamic_obstacle.enabled = true;
-      s.dynamic_obstacle.delay = dynamic_delay;
-    }
-    if (dynamic_speed >= 0.0) s.dynamic_obstacle.speed = dynamic_speed;
-    if (compute_delay >= 0.0) s.controller.compute_delay = compute_delay;
-    if (delay_compensation) s.controller.delay_compensation = true;
-    s.validate();
-    if (app.count("--seed") == 0) seed = s.seed;
+    const sightline::Scenario s = sightline_tools::apply_fly_options(
+        opt.scenario_file.empty() ? sightline::default_scenario() : sightline::load_scenario(opt.scenario_file), opt,
+        app.count("--seed") > 0);
+    const std::uint64_t seed = opt.seed;
+    const bool no_plots = opt.no_plots;
+    const long long stream_above = opt.stream_above;
+    const std::string& out_dir = opt.out_dir;
+    // Legal but suspicious tunings: warned of on stderr and in summary.txt, not errors.
+    std::vector<std::string> warnings = sightline::preflight_warnings(s, seed);
+    for (const std::string& w : warnings) fmt::print(stderr, "warning: {}\n", w);
 
-    const sightline::FlightLog log = sightline::fly(s, seed);
     const std::filesystem::path dir(out_dir);
     std::filesystem::create_directories(dir);
-    write_file(dir / "log.csv", sightline::flight_csv(log));
+    sightline::Flight flight(s, seed);
+    const bool stream = flight.planned_steps() > stream_above;
+    std::optional<sightline::FlightCsvWriter> writer;
+    if (stream) {
+      writer.emplace((dir / "log.csv").string());
+      flight.add_observer(*writer);
+    }
+    Progress progress(flight.planned_steps(), s.goals.reach_tolerance);
+    if (opt.progress || flight.planned_steps() > kProgressAbove) flight.add_observer(progress);
+    const sightline::FlightLog log = flight.run({.keep_steps = !stream});
+    if (writer) writer->close();
+    else write_file(dir / "log.csv", sightline::flight_csv(log));
     write_file(dir / "scene.csv", scene_csv(s, log));
     write_file(dir / "scenario.yaml", sightline::to_yaml(s));
+    for (const std::string& w : sightline::tuning_warnings(s, log.metrics)) {
+      fmt::print(stderr, "warning: {}\n", w);
+      warnings.push_back(w);
+    }
     const std::string summary = sightline::flight_summary(log);
-    write_file(dir / "summary.txt", summary + "\n");
+    std::string summary_file = summary + "\n";
+    for (const std::string& w : warnings) summary_file += "warning: " + w + "\n";
+    write_file(dir / "summary.txt", summary_file);
     fmt::print("{}\n", summary);
-    if (!no_plots) {
-      const std::string cmd = fmt::format("\"{}\" \"{}\" \"{}\"", python, plot_script, dir.string());
+    if (stream && !no_plots)
+      fmt::print("not plotted: {} steps, more than --stream-log-above {} (log.csv was streamed)\n",
+                 log.metrics.steps, stream_above);
+    const bool plotted = !no_plots && !stream;
+    if (plotted) {
+      const std::string cmd = fmt::format("\"{}\" \"{}\" \"{}\"", opt.python, opt.plot_script, dir.string());
       if (std::system(cmd.c_str()) != 0) {
         fmt::print(stderr, "plotting failed: {}\n", cmd);
         return 2;
       }
     }
     fmt::print("wrote {}/{{log.csv, scene.csv, scenario.yaml, summary.txt{}}}\n", dir.string(),
-               no_plots ? "" : ", trajectory.png, pixel_error.png, compute_time.png");
+               plotted ? ", trajectory.png, pixel_error.png, compute_time.png" : "");
     return log.metrics.failed() ? 1 : 0;
   } catch (const std::exception& e) {
     fmt::print(stderr, "sightline_fly: {}\n", e.what());
