@@ -105,7 +105,7 @@ tsan_pass() {
 fuzz_pass() {
   cmake -S . -B build-fuzz "${sanitizer_options[@]}" -DCMAKE_CXX_COMPILER=clang++-14 \
     -DSIGHTLINE_SANITIZE=address,undefined -DSIGHTLINE_BUILD_FUZZERS=ON
-  cmake --build build-fuzz --target fuzz_scenario fuzz_solver -j"${jobs}"
+  cmake --build build-fuzz --target fuzz_scenario fuzz_solver fuzz_tools -j"${jobs}"
   ctest --test-dir build-fuzz --output-on-failure -j"${jobs}" -L fuzz
 }
 

@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "fuzz/harness.hpp"
+#include "fuzz/tools_harness.hpp"
 
 namespace {
 
@@ -49,6 +50,21 @@ TEST(FuzzRegressions, ScenarioLoaderKeepsItsContract) {
 
 TEST(FuzzRegressions, SolverControlStepKeepsItsContract) {
   replay("solver", 4, sightline_fuzz::solver_one_input);
+}
+
+TEST(FuzzRegressions, ToolsKeepTheirContract) {
+  replay("tools", 12, sightline_fuzz::tools_one_input);
+}
+
+// The tools' harness sees a rejection that names no field, and checks the flight it flies.
+TEST(FuzzRegressions, ToolsHarnessTellsRejectionsFromFlights) {
+  const auto run = [](const std::string& text) {
+    return sightline_fuzz::tools_one_input(reinterpret_cast<const std::uint8_t*>(text.data()), text.size());
+  };
+  EXPECT_EQ(run("--seed -1\n"), "");                          // CLI11 names --seed
+  EXPECT_EQ(run("\ncamera: {pitch: 1.5}\n"), "");            // ScenarioError names camera.pitch
+  EXPECT_EQ(run("--goals 2 --dynamic-delay 0.2\n"), "");      // flies, every command finite
+  EXPECT_EQ(run("-s /nonexistent.yaml\n"), "");               // a file option (CLI11 rejects it anyway)
 }
 
 // The harness itself can fail: a command outside the bounds or an escaping exception is seen.
