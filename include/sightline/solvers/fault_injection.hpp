@@ -2,7 +2,8 @@
 // Fault injection for robustness tests and the soak (sim/soak.hpp, docs/reliability.md):
 // forces an RtiSolver's next QPs and Ipopt fallback stages to fail, so that the failure policy
 // (last plan, fallback, hover) can be exercised on purpose. Not part of the solver's API: the
-// solver only keeps the two counters and lets this header at them.
+// solver and its NlpFallback (solvers/failure_policy.hpp) each keep a counter and let this
+// header at them.
 
 #include <algorithm>
 
@@ -15,7 +16,7 @@ struct FaultInjection {
   template <class OcpT>
   static void inject(RtiSolver<OcpT>& s, int qp, int fallback) noexcept {
     s.forced_qp_failures_ += std::max(0, qp);
-    s.forced_fallback_failures_ += std::max(0, fallback);
+    s.nlp_fallback_.forced_failures_ += std::max(0, fallback);
   }
 };
 }  // namespace detail

@@ -8,15 +8,17 @@
 //    and a wall-clock budget.
 //  - Warm start: the trajectory is shifted by the control period between steps (one node when
 //    the control period equals dt) and the QP starts from the previous active set.
-//  - Failure policy (docs/solver.md): the QP's solution if it solved; else, when enabled, Ipopt
-//    on the full NLP within a CPU-time budget; else the last good plan advanced in time; else
-//    hover. The command is always finite and inside the input bounds.
+//  - Failure policy (docs/solver.md; its stages in solvers/failure_policy.hpp): the QP's
+//    solution if it solved; else, when enabled, Ipopt on the full NLP within a CPU-time budget
+//    (NlpFallback); else the last good plan advanced in time (PlanFallback); else hover. The
+//    command is always finite and inside the input bounds.
 
 #include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <span>
 #include <string_view>
 #include <vector>
@@ -26,12 +28,10 @@
 #include "sightline/solvers/condensing.hpp"
 #include "sightline/solvers/convexification.hpp"
 #include "sightline/solvers/dense_qp.hpp"
+#include "sightline/solvers/failure_policy.hpp"
+#include "sightline/solvers/kkt.hpp"
 #include "sightline/solvers/merit_line_search.hpp"
 #include "sightline/solvers/solver_status.hpp"
-#if SIGHTLINE_HAS_IPOPT
-#include "sightline/solvers/ipopt_solver.hpp"
-#include "sightline/solvers/ocp_nlp.hpp"
-#endif
 
 namespace sightline {
 
@@ -198,11 +198,11 @@ class RtiSolver {
   /// [us] what the Ipopt fallback needs of the time budget to run: its longest set-up (the NLP
   /// and Ipopt up to iteration 0) plus two of its longest iterations measured so far (timed at
   /// construction, then the longest seen); 0 without the fallback.
-  [[nodiscard]] double fallback_need_us() const noexcept { return fallback_setup_us_ + 2.0 * fallback_iteration_us_; }
+  [[nodiscard]] double fallback_need_us() const noexcept { return nlp_fallback_.need_us(); }
   /// Ipopt fallback solves started so far (not counting those skipped for the budget or
   /// forced to fail by fault injection (solvers/fault_injection.hpp), nor the timing solves
   /// at construction).
-  [[nodiscard]] std::int64_t fallback_solves() const noexcept { return fallback_solves_; }
+  [[nodiscard]] std::int64_t fallback_solves() const noexcept { return nlp_fallback_.solves(); }
 
   /// Changes RtiSettings::time_budget_us from the next call on (0 = none); throws
   /// InvalidArgument on a negative or non-finite value. Allocation-free.
@@ -229,8 +229,7 @@ class RtiSolver {
   /// slacks, no plan, a cold QP, nothing prepared or pending.
   void start_from_trajectory() {
     sl_.setZero();
-    plan_ = u_;
-    plan_valid_ = false;
+    plans_.forget();
     qp_.reset();
     initialized_ = true;
     prepared_ = false;
@@ -297,7 +296,7 @@ class RtiSolver {
   void linearize(SolverTimings& tm) { linearize(tm, Clock::now()); }
 
   /// linearize() with the exact Hessian: the Gauss-Newton models kept (gn_, to fall back on)
-  /// and the Lagrangian's curvature with the last QP's multipliers (lam_, yrow_) added to them.
+  /// and the Lagrangian's curvature with the last QP's multipliers (kkt_) added to them.
   void linearize_exact() {
     const State zero = State::Zero();
     for (int k = 0; k <= N_; ++k) {
@@ -305,7 +304,7 @@ class RtiSolver {
       set_zero(H);
       if (k < N_) {
         State xn;
-        ocp_.integrate(x_[k], u_[k], xn, cond_.A[k], cond_.B[k], lam_[k + 1], cws_, H);
+        ocp_.integrate(x_[k], u_[k], xn, cond_.A[k], cond_.B[k], kkt_.defect_multipliers()[k + 1], cws_, H);
         cond_.d[k] = xn - x_[k + 1];
       }
       const Input& u = k < N_ ? u_[k] : u_[N_ - 1];
@@ -313,7 +312,7 @@ class RtiSolver {
       ocp_.node_quadratic(k, x_[k], u, q);
       if (k > 0) ocp_.path_rows(k, x_[k], cond_.rows[k]);
       gn_[k] = q;
-      ocp_.add_curvature(k, x_[k], u, 1.0, zero, yrow_[k], cws_, H);
+      ocp_.add_curvature(k, x_[k], u, 1.0, zero, kkt_.row_multipliers()[k], cws_, H);
       q.Q += H.template topLeftCorner<nx, nx>();
       if (k < N_) {
         q.S += H.template bottomLeftCorner<nu, nx>();
@@ -345,13 +344,14 @@ class RtiSolver {
   }
 
   /// Convexification::active_set (solvers/convexification.hpp) by the last QP's active set:
-  /// curvature along its active path rows (yrow_) and its inputs at a bound (yb_), condensed
-  /// again once; nothing (matrix_status_ stays not_convex, and the Gauss-Newton Hessian
+  /// curvature along its active path rows and its inputs at a bound (kkt_'s multipliers),
+  /// condensed again once; nothing (matrix_status_ stays not_convex, and the Gauss-Newton Hessian
   /// follows) where the Hessian is indefinite on the free inputs.
   void convexify() {
     const ConvexificationSettings& c = s_.convexification;
-    cond_.convexify_active_rows(c.row_weight, yrow_);
-    const std::span<const double> at_bound(yb_.data(), static_cast<std::size_t>(cond_.num_inputs()));
+    cond_.convexify_active_rows(c.row_weight, kkt_.row_multipliers());
+    const std::span<const double> at_bound(kkt_.bound_multipliers().data(),
+                                           static_cast<std::size_t>(cond_.num_inputs()));
     if (cond_.convexify_inputs(c.pivot_floor, c.bound_shift, at_bound) < 0) return;
     cond_.recondense_quadratic();
     load_qp();
@@ -417,12 +417,7 @@ class RtiSolver {
     sum_.sqp_iterations += 1;
     sum_.qp_iterations += r.iterations;
     sum_.active_set_changes += r.active_set_changes;
-    // Back to the full layout: inputs, then every slack (those not in use are zero).
-    yb_.head(nU) = r.y_bound.head(nU);
-    for (int s = 0; s < ns; ++s) {
-      const int c = cond_.slack_column(s);
-      yb_[nU + s] = c >= 0 ? r.y_bound[nU + c] : 0.0;
-    }
+    kkt_.store_bound_multipliers(cond_, r);
     if (qs == QpStatus::solved) {
       if (!r.z.allFinite()) return sum_.qp_status = QpStatus::invalid_input;
       z_.head(nU) = r.z.head(nU);
@@ -546,111 +541,17 @@ class RtiSolver {
     return false;
   }
 
-  /// The last QP's multipliers in the full layout: lam_[k] of x_k = Phi(x_{k-1}, u_{k-1}) by
-  /// the backward recursion of the full QP's stationarity, lambda_k = Q dx + S' du + q +
-  /// A' lambda_{k+1} + J' y, and yrow_[k] of node k's path rows. Returns |lambda|_inf.
-  double store_multipliers() {
-    const DenseQpResults& r = qp_.results();
-    // Path rows only (rate rows, node -1, are linear); the two copies of a soft two-sided row
-    // add up.
-    for (auto& y : yrow_) y.fill(0.0);
-    for (int row = 0; row < cond_.rows_used(); ++row)
-      if (const int k = cond_.row_node(row); k >= 0)
-        yrow_[static_cast<std::size_t>(k)][static_cast<std::size_t>(cond_.row_index(row))] += r.y_row[row];
-    State lam = cond_.quad[N_].Q.lazyProduct(dx_[N_]) + cond_.quad[N_].q;
-    add_row_multipliers(N_, lam);
-    lam_[N_] = lam;
-    double m = lam.cwiseAbs().maxCoeff();
-    for (int k = N_ - 1; k >= 1; --k) {
-      State next = cond_.quad[k].Q.lazyProduct(dx_[k]) +
-                   cond_.quad[k].S.transpose().lazyProduct(z_.template segment<nu>(nu * k)) + cond_.quad[k].q +
-                   cond_.A[k].transpose().lazyProduct(lam);
-      add_row_multipliers(k, next);
-      lam = next;
-      lam_[k] = lam;
-      m = std::max(m, lam.cwiseAbs().maxCoeff());
-    }
-    return m;
-  }
-  /// lam += J_k' y_k with node k's row multipliers as store_multipliers() gathered them.
-  void add_row_multipliers(int k, State& lam) const {
-    const auto& R = cond_.rows[k];
-    const auto& y = yrow_[static_cast<std::size_t>(k)];
-    for (int r = 0; r < R.count; ++r) lam += y[static_cast<std::size_t>(r)] * R.J.row(r).transpose();
-  }
-
-  /// |reduced gradient of the Lagrangian|_inf at the current linearisation, with the last QP's
-  /// multipliers: g0 (+ the slack gradient) + C' y_row + y_bound over the inputs and slacks.
-  /// The condensed QP holds the slacks in use; a slack not in use now has g0 = 0 and no row,
-  /// so only its bound multiplier (kept in the full layout, yb_) counts.
-  double stationarity() {
-    const DenseQpResults& r = qp_.results();
-    if (r.y_row.size() != cond_.C.rows()) return kInf;
-    const int na = cond_.num_active_variables(), mu = cond_.rows_used();
-    auto res = resid_.head(na);
-    res = cond_.g0.head(na);
-    // C' y over the rows with a multiplier (the active ones, a few of the 30 to 40): C is
-    // row-major, so each is a contiguous row (the dense product spent most of its work on
-    // zero y).
-    for (int row = 0; row < mu; ++row)
-      if (const double y = r.y_row[row]; y != 0.0) res.noalias() += y * cond_.C.row(row).head(na).transpose();
-    return stationarity_from_resid();
-  }
-
-  /// stationarity() at a linearisation not yet condensed (the inputs of cond_ are new, its
-  /// QP the last one's): g0 + C' y by the condenser's adjoint recursion, O(N) instead of a
-  /// condensation. The same value to rounding (Condenser.MultiplierGradientEqualsTheCondensedOne).
-  double stationarity_before_condensing() {
-    const DenseQpResults& r = qp_.results();
-    if (r.y_row.size() != cond_.C.rows()) return kInf;
-    cond_.multiplier_gradient(r.y_row, resid_);
-    return stationarity_from_resid();
-  }
-
-  /// The rest of stationarity() once resid_ holds g0 + C' y: the bound multipliers and the
-  /// slacks' quadratic term.
-  double stationarity_from_resid() {
-    const int nU = cond_.num_inputs(), na = cond_.num_active_variables();
-    auto res = resid_.head(na);
-    res.head(nU) += yb_.head(nU);
-    double out = 0.0;
-    for (int s = 0; s < ns; ++s) {
-      const int c = cond_.slack_column(s);
-      if (c >= 0)
-        res[nU + c] += 2.0 * cond_.slack_l2[s] * sl_[s] + yb_[nU + s];
-      else
-        out = std::max(out, std::abs(yb_[nU + s]));
-    }
-    return std::max(out, res.cwiseAbs().maxCoeff());
-  }
-
-  struct Kkt {
-    double objective = 0.0, stationarity = 0.0, defect = 0.0, constraint_violation = 0.0;
-  };
-
-  /// KKT figures at the current linearisation, from the condenser's data (no re-evaluation);
-  /// `condensed`: the linearisation's QP is condensed (else stationarity_before_condensing()).
-  void kkt_at_linearization(Kkt& out, bool condensed = true) {
-    out.defect = 0.0;
-    for (int k = 0; k < N_; ++k) out.defect = std::max(out.defect, cond_.d[k].cwiseAbs().maxCoeff());
-    out.objective = ocp_.slack_cost(sl_);
-    for (int k = 0; k <= N_; ++k) out.objective += cond_.quad[k].cost;
-    out.constraint_violation = 0.0;
-    for (int k = 1; k <= N_; ++k) {
-      const auto& R = cond_.rows[k];
-      for (int r = 0; r < R.count; ++r) {
-        const double sv = R.slack[r] >= 0 ? sl_[R.slack[r]] : 0.0;
-        out.constraint_violation =
-            std::max({out.constraint_violation, R.lower[r] - sv - R.g[r], R.g[r] - R.upper[r] - sv});
-      }
-    }
-    out.stationarity = condensed ? stationarity() : stationarity_before_condensing();
+  /// The last QP's multipliers in the full layout (kkt_); returns |lambda|_inf.
+  double store_multipliers() { return kkt_.store_multipliers(cond_, qp_.results(), dx_, z_); }
+  /// KKT figures at the current linearisation (kkt.hpp); `condensed`: its QP is condensed.
+  void kkt_at_linearization(KktFigures& out, bool condensed = true) {
+    kkt_.figures(ocp_, cond_, qp_.results(), sl_, condensed, out);
   }
 
   /// Final KKT figures of solve(), at the last linearisation (the returned trajectory), which
   /// solve() leaves uncondensed.
   void finish_solve() {
-    Kkt k;
+    KktFigures k;
     kkt_at_linearization(k, false);
     sum_.objective = objective_at_linearization();  // summed as objective() is: the same double
     sum_.stationarity = k.stationarity;
@@ -660,9 +561,9 @@ class RtiSolver {
   }
 
   void record_plan() {
-    for (int k = 0; k < N_; ++k) plan_[k] = u_[k] + (step_pending_ ? Input(z_.template segment<nu>(nu * k)) : Input::Zero());
-    plan_valid_ = plan_[0].allFinite();
-    plan_age_ = 0.0;
+    plans_.record([&](int k) {
+      return Input(u_[k] + (step_pending_ ? Input(z_.template segment<nu>(nu * k)) : Input::Zero()));
+    });
   }
 
   /// After a failed QP: keep the trajectory if it is finite and the QP's data was, else restart
@@ -675,53 +576,18 @@ class RtiSolver {
     for (const auto& x : x_) finite = finite && x.allFinite();
     for (const auto& u : u_) finite = finite && u.allFinite();
     if (!finite || !sl_.allFinite()) {
-      std::swap(plan_, ut_);  // reset() overwrites the plan, which the fallback still needs
-      const bool had_plan = plan_valid_;
+      const PlanFallback<nu> plan = plans_;  // reset() forgets the plan, which the fallback still needs
       reset(x0);
-      std::swap(plan_, ut_);
-      plan_valid_ = had_plan;
+      plans_ = plan;
     }
     qp_.reset();
   }
 
-  /// The failure policy's second stage: Ipopt on the full NLP from the current trajectory. On
-  /// success its solution becomes the trajectory (the next RTI continues from it).
-  /// With a time budget (`spent_us` of it already used before t0, e.g. by prepare()), it runs
-  /// only if the longest set-up and two of the longest iterations measured so far fit in what
-  /// is left, and Ipopt stops where one more iteration would end past the budget
-  /// (IpoptSettings::max_wall_time_s and iteration_time_estimate_s).
+  /// The failure policy's second stage (NlpFallback): Ipopt on the full NLP from the current
+  /// trajectory, within the step's budget (`spent_us` of it used before t0, e.g. by
+  /// prepare()). On success its solution becomes the trajectory (the next RTI continues from it).
   bool fallback_solve(const State& x0, Clock::time_point t0, double spent_us = 0.0) {
-#if SIGHTLINE_HAS_IPOPT
-    if (!ipopt_) return false;
-    if (forced_fallback_failures_ > 0) {  // solvers/fault_injection.hpp
-      --forced_fallback_failures_;
-      return false;
-    }
-    const bool budgeted = s_.time_budget_us > 0.0;
-    if (budgeted && s_.time_budget_us - spent_us - us_since(t0) < fallback_need_us()) return false;
-    try {
-      const auto tn = Clock::now();
-      OcpNlp<OcpT> nlp(ocp_, x0, x_, u_);
-      const double nlp_us = us_since(tn);
-      const double left_us = s_.time_budget_us - spent_us - us_since(t0);
-      IpoptSettings is = ipopt_->settings();
-      is.max_wall_time_s = budgeted ? std::max(1e-6 * left_us, 1e-9) : 0.0;
-      is.iteration_time_estimate_s = 1e-6 * fallback_iteration_us_;
-      ipopt_->set_settings(is);
-      ++fallback_solves_;
-      const IpoptResult r = ipopt_->solve(nlp);
-      fallback_setup_us_ = std::max(fallback_setup_us_, nlp_us + r.setup_time_us);
-      fallback_iteration_us_ = std::max(fallback_iteration_us_, r.longest_iteration_us);
-      if (!r.converged() || !r.w.allFinite()) return false;
-      nlp.unpack(r.w, xt_, ut_);
-      std::swap(x_, xt_);
-      std::swap(u_, ut_);
-      xt_ = x_;  // keep the scratch trajectories sized
-      ut_ = u_;
-      sl_ = r.w.template tail<ns>();
-    } catch (const std::exception&) {
-      return false;  // e.g. bad_alloc: the plan/hover stages still answer
-    }
+    if (!nlp_fallback_.solve(ocp_, x0, x_, u_, sl_, xt_, ut_, s_.time_budget_us, spent_us, t0)) return false;
     qp_.reset();
     sum_.command = clamp_input(0, u_[0]);
     sum_.source = CommandSource::fallback_solver;
@@ -729,50 +595,15 @@ class RtiSolver {
     record_plan();
     ocp_.set_last_input(sum_.command);
     return true;
-#else
-    (void)x0;
-    (void)t0;
-    (void)spent_us;
-    return false;
-#endif
   }
-
-#if SIGHTLINE_HAS_IPOPT
-  /// Times two short fallback solves from hover at the origin (the first pays one-off costs),
-  /// so that the budget check has a measured set-up and iteration time from the first fallback
-  /// on; later fallbacks keep the longest seen.
-  void calibrate_fallback() {
-    std::vector<State> xs(N_ + 1, State::Zero());
-    std::vector<Input> us(N_, clamp_input(0, ocp_.hover()));
-    IpoptSettings is = ipopt_->settings();
-    IpoptSettings probe = is;
-    probe.max_iterations = 3;
-    ipopt_->set_settings(probe);
-    for (int pass = 0; pass < 2; ++pass) {
-      const auto tn = Clock::now();
-      OcpNlp<OcpT> nlp(ocp_, xs[0], xs, us);
-      const double nlp_us = us_since(tn);
-      const IpoptResult r = ipopt_->solve(nlp);
-      fallback_setup_us_ = nlp_us + r.setup_time_us;
-      fallback_iteration_us_ = r.longest_iteration_us;
-    }
-    ipopt_->set_settings(is);
-  }
-#endif
 
   /// The failure policy's command: the last good plan at its current age, else hover.
   void fall_back() {
-    const double pos = plan_age_ / ocp_.dt();
-    if (plan_valid_ && pos < N_) {
-      const int k = static_cast<int>(pos);
-      const double f = pos - k;
-      const Input u = k + 1 < N_ ? Input((1.0 - f) * plan_[k] + f * plan_[k + 1]) : plan_[k];
-      if (u.allFinite()) {
-        sum_.command = clamp_input(0, u);
-        sum_.source = CommandSource::previous_plan;
-        ocp_.set_last_input(sum_.command);
-        return;
-      }
+    if (const std::optional<Input> u = plans_.input()) {
+      sum_.command = clamp_input(0, *u);
+      sum_.source = CommandSource::previous_plan;
+      ocp_.set_last_input(sum_.command);
+      return;
     }
     sum_.command = clamp_input(0, ocp_.hover());
     sum_.source = CommandSource::hover;
@@ -786,34 +617,26 @@ class RtiSolver {
   DenseQp qp_;
   QpStatus matrix_status_ = QpStatus::invalid_input;
   std::vector<State> x_, xt_, dx_;
-  std::vector<Input> u_, ut_, plan_;
+  std::vector<Input> u_, ut_;
   Slacks sl_;
   State dx0_ = State::Zero();
-  Eigen::VectorXd g_, lb_, ub_, cl_, cu_, z_, yb_, resid_;  // z_, yb_: full layout (every slack)
+  Eigen::VectorXd g_, lb_, ub_, cl_, cu_, z_;  // z_: full layout (every slack)
   Summary sum_{};
-  Kkt prep_kkt_{};
-  double plan_age_ = 0.0;
-  bool plan_valid_ = false;
+  KktFigures prep_kkt_{};
+  PlanFallback<nu> plans_;          // the failure policy's last good plan
+  NlpFallback<OcpT> nlp_fallback_;  // and its optional Ipopt stage
   L1MeritLineSearch merit_;  // solve()'s globalisation
   // solve()'s exact Hessian: on for its linearisations; the multipliers it uses; the
   // Gauss-Newton models to fall back on.
   bool exact_hessian_ = false;
   bool curvature_added_ = false;
-  std::vector<State> lam_;
-  std::vector<typename OcpT::RowMultipliers> yrow_;
+  KktRecovery<OcpT, decltype(cond_)> kkt_;  // multipliers and KKT figures
   std::vector<typename OcpT::Quadratic> gn_;
   typename OcpT::CurvatureWorkspace cws_;
   bool initialized_ = false;
   bool prepared_ = false;
   bool step_pending_ = false;
-  int forced_qp_failures_ = 0;        // solvers/fault_injection.hpp
-  int forced_fallback_failures_ = 0;  // solvers/fault_injection.hpp
-  double fallback_setup_us_ = 0.0;      // longest fallback set-up measured [us]
-  double fallback_iteration_us_ = 0.0;  // longest fallback Ipopt iteration measured [us]
-  std::int64_t fallback_solves_ = 0;    // fallback_solves()
-#if SIGHTLINE_HAS_IPOPT
-  std::unique_ptr<IpoptSolver> ipopt_;
-#endif
+  int forced_qp_failures_ = 0;  // solvers/fault_injection.hpp
 };
 
 // Out of class, so that `extern template class RtiSolver<...>` (solvers/paper_rti_solver.hpp)
@@ -827,9 +650,7 @@ RtiSolver<OcpT>::RtiSolver(OcpT ocp, const RtiSettings& settings)
   dx_.assign(N_ + 1, State::Zero());
   xt_ = x_;
   ut_ = u_;
-  plan_ = u_;
-  lam_.assign(N_ + 1, State::Zero());
-  yrow_.assign(N_ + 1, typename OcpT::RowMultipliers{});
+  plans_ = PlanFallback<nu>(N_, ocp_.dt());
   gn_.resize(N_ + 1);
   cws_ = ocp_.curvature_workspace();
   cond_.form_hessian = s_.qp_factorization == QpFactorization::dense;
@@ -842,19 +663,9 @@ RtiSolver<OcpT>::RtiSolver(OcpT ocp, const RtiSettings& settings)
   cl_.setZero(m);
   cu_.setZero(m);
   z_.setZero(n);
-  yb_.setZero(n);
-  resid_.setZero(n);
+  kkt_ = KktRecovery<OcpT, decltype(cond_)>(N_, n);
   sl_.setZero();
-#if SIGHTLINE_HAS_IPOPT
-  if (s_.ipopt_fallback) {
-    IpoptSettings is;
-    is.tolerance = 1e-6;
-    is.acceptable_tolerance = 1e-4;
-    is.max_cpu_time_s = s_.ipopt_fallback_budget_s;
-    ipopt_ = std::make_unique<IpoptSolver>(is);
-    calibrate_fallback();
-  }
-#endif
+  if (s_.ipopt_fallback) nlp_fallback_ = NlpFallback<OcpT>(ocp_, s_.ipopt_fallback_budget_s);
 }
 
 template <class OcpT>
@@ -907,7 +718,7 @@ auto RtiSolver<OcpT>::feedback(const State& x0) -> const Summary& {
   const auto t0 = Clock::now();
   SolverTimings prep = sum_.timing;
   reset_summary();
-  plan_age_ += s_.control_period;
+  plans_.age_by(s_.control_period);
   if (!valid_state(x0)) {
     sum_.status = SolverStatus::invalid_input;
     fall_back();
@@ -983,7 +794,7 @@ auto RtiSolver<OcpT>::solve(const State& x0) -> const Summary& {
     // and one that max_iterations or the time budget ends at, is never condensed.
     if (have_multipliers && infeasibility_at_linearization() <= s_.tolerance) {
       const auto tc = Clock::now();
-      const double stat = stationarity_before_condensing();
+      const double stat = kkt_.stationarity_before_condensing(cond_, qp_.results(), sl_);
       sum_.timing.condense_us += us_since(tc);
       if (stat <= s_.tolerance) {
         sum_.status = SolverStatus::solved;
