@@ -164,6 +164,49 @@ TEST(Ocp, SqpOnAUserProblemConvergesAndMatchesIpopt) {
   }
 }
 
+/// A term that declares one row and appends three: a user's bug that used to write past the
+/// node's arrays.
+struct OverfullTerm {
+  static constexpr int max_rows = 1, max_slacks = 0, max_two_sided_rows = 0;
+  std::string_view name() const { return "overfull"; }
+  const SlackPenalty& slack_penalty() const { return penalty; }
+  int slacks_in_use() const { return 0; }
+  template <class Rows>
+  void append_rows(const NodeContext&, const Vector<4>& x, Rows& rows, int, bool jacobian) const {
+    for (int i = 0; i < 3; ++i) {
+      const int r = rows.add(x[0] - i, -kInf, 10.0, -1);
+      if (jacobian) rows.J.row(r) = Vector<4>::Unit(0).transpose();
+    }
+  }
+  SlackPenalty penalty{};
+};
+
+TEST(Ocp, ATermBeyondItsRowsPoisonsItsNodeInsteadOfWritingPastIt) {
+  using OverfullOcp = Ocp<PlanarIntegrator, Goal, OverfullTerm>;
+  static_assert(OverfullOcp::max_rows == 1);
+  OcpSettings<PlanarIntegrator> os;
+  os.horizon = 5;
+  os.dt = 0.2;
+  os.u_lb = Vector<2>::Constant(-2.0);
+  os.u_ub = Vector<2>::Constant(2.0);
+  const OverfullOcp ocp(PlanarIntegrator{},
+                        {Goal("goal", Vector<4>::Ones().asDiagonal(), Vector<4>::Ones().asDiagonal()), OverfullTerm{}},
+                        os);
+  OverfullOcp::Rows rows;
+  ocp.path_rows(1, Vector<4>(1.0, 0.0, 0.0, 0.0), rows);
+  EXPECT_EQ(rows.count, 1);
+  EXPECT_TRUE(rows.overflowed);
+  EXPECT_TRUE(std::isnan(rows.g[0]));
+  ocp.path_rows(1, Vector<4>(1.0, 0.0, 0.0, 0.0), rows);  // evaluated afresh: flagged again, not twice
+  EXPECT_EQ(rows.count, 1);
+  // The solver answers with a finite command from its failure policy.
+  RtiSolver<OverfullOcp> rti(ocp);
+  const auto& s = rti.feedback(Vector<4>(1.0, 0.0, 0.0, 0.0));
+  EXPECT_NE(s.status, SolverStatus::solved);
+  EXPECT_NE(s.source, CommandSource::optimal);
+  EXPECT_TRUE(s.command.allFinite());
+}
+
 TEST(Ocp, PaperRowsComeInTermOrderWithTheirSlacks) {
   PaperProblemSettings ps;
   ps.field_of_view.mode = ConstraintMode::soft;

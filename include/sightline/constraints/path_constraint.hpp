@@ -9,6 +9,7 @@
 #include <array>
 #include <cmath>
 #include <concepts>
+#include <limits>
 #include <span>
 #include <string_view>
 
@@ -54,13 +55,31 @@ template <int NX, int NR>
 struct PathRows {
   static constexpr int capacity = NR;
   int count = 0;
+  bool overflowed = false;  ///< a term appended beyond the capacity (see add)
   std::array<double, NR> g{}, lower{}, upper{};
   std::array<int, NR> slack{};  ///< slack index in the problem, -1 for hard rows
   Matrix<NR, NX> J;
 
+  /// No rows.
+  void clear() noexcept {
+    count = 0;
+    overflowed = false;
+  }
+
   /// Appends a row (the term fills J.row(index) when the Jacobian is asked for); returns its index.
+  /// A term that appends more rows than declared (its max_rows) gets the last row again, made
+  /// NaN, and `overflowed` is set: every write stays inside the arrays, and the node's rows are
+  /// non-finite, so the QP reports invalid_input and the failure policy answers.
   int add(double value, double lo, double up, int slack_index) noexcept {
-    const int r = count++;
+    static_assert(NR >= 1, "PathRows::add needs room for a row");
+    int r = count;
+    if (r < NR) {
+      ++count;
+    } else {
+      overflowed = true;
+      r = NR - 1;
+      value = std::numeric_limits<double>::quiet_NaN();
+    }
     g[static_cast<std::size_t>(r)] = value;
     lower[static_cast<std::size_t>(r)] = lo;
     upper[static_cast<std::size_t>(r)] = up;

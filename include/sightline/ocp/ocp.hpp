@@ -285,7 +285,7 @@ class Ocp {
   /// Path rows at node k (1..N), every constraint term's in order, with their Jacobian when
   /// `jacobian`.
   void path_rows(int k, const State& x, Rows& rows, bool jacobian = true) const {
-    rows.count = 0;
+    rows.clear();
     if constexpr (num_constraint_terms > 0) {
       const NodeContext c = node(k);
       for_each_constraint(
@@ -410,7 +410,7 @@ class Ocp {
     else if constexpr (requires { t.rows_in_use(c); }) return t.rows_in_use(c);
     else {
       Rows rows;
-      rows.count = 0;
+      rows.clear();
       detail::append_rows(t, c, env_, x, rows, 0, false);
       return rows.count;
     }
