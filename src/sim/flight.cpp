@@ -389,9 +389,9 @@ FlightCsvWriter::FlightCsvWriter(const std::string& path) : path_(path), file_(s
 FlightCsvWriter::~FlightCsvWriter() {
   if (file_ != nullptr) std::fclose(file_);
 }
-void FlightCsvWriter::on_goal(const GoalRecord& goal) { goals_.push_back(goal.goal); }
+void FlightCsvWriter::on_goal(const GoalRecord& goal) { goal_ = goal.goal; }
 void FlightCsvWriter::on_step(const StepRecord& step) {
-  append_flight_csv_row(buffer_, step, goals_.at(static_cast<std::size_t>(step.goal)));
+  append_flight_csv_row(buffer_, step, goal_);
   if (buffer_.size() >= kFlushBytes) flush();
 }
 void FlightCsvWriter::flush() {

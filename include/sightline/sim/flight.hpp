@@ -57,7 +57,8 @@ class Flight {
 
   /// `observer` is told of every goal, spawn and step of run(); it must outlive run().
   void add_observer(FlightObserver& observer);
-  /// Flies every goal; stops at the first failure. Returns the log with its metrics.
+  /// Flies every goal (or options.max_steps); stops at the first failure. Returns the log
+  /// with its metrics (and its steps, unless options.keep_steps is off).
   FlightLog run(const FlightRunOptions& options = {});
   /// Control steps run() flies when nothing fails: goals x goals.period / control_period.
   [[nodiscard]] std::int64_t planned_steps() const noexcept;
@@ -116,7 +117,7 @@ class FlightCsvWriter final : public FlightObserver {
   std::string path_;
   std::FILE* file_ = nullptr;
   std::string buffer_;
-  std::vector<Goal> goals_;
+  Goal goal_{};  // the goal given last: every step is of it
   bool failed_ = false;
   void flush();
 };
