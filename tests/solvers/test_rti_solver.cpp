@@ -12,6 +12,7 @@
 #include <optional>
 #include <random>
 #include <string>
+#include <string_view>
 #include <type_traits>
 #include <utility>
 #include <vector>
@@ -628,6 +629,49 @@ TEST(RtiSolver, MovedSolverFeedsBackLikeItsTwin) {
   Solver moved(std::move(*first));
   first.reset();
   for (int i = 5; i < 60; ++i) step(twin, moved, i);
+}
+
+/// Declares one row and appends two: every linearisation is poisoned (PathRows::add), so every
+/// QP fails on its data and the solver restarts from hover, step after step.
+struct OverfullRows {
+  static constexpr int max_rows = 1, max_slacks = 0, max_two_sided_rows = 0;
+  SlackPenalty penalty{};
+  std::string_view name() const { return "overfull"; }
+  const SlackPenalty& slack_penalty() const { return penalty; }
+  int slacks_in_use() const { return 0; }
+  template <class Rows>
+  void append_rows(const NodeContext&, const Vector<4>& x, Rows& rows, int, bool jacobian) const {
+    for (int i = 0; i < 2; ++i) {
+      const int r = rows.add(x[0], -kInf, 10.0, -1);
+      if (jacobian) rows.J.row(r) = Vector<4>::Unit(0).transpose();
+    }
+  }
+};
+
+// The failure path that restarts from hover keeps the plan without copying it (it used to be
+// swapped through a scratch trajectory; a copy would allocate in the control step).
+TEST(RtiSolver, RestartFromHoverAfterBadQpDataDoesNotAllocate) {
+  using Term = AutoDiffCost<LqTracking, DoubleIntegrator>;
+  using BadOcp = Ocp<DoubleIntegrator, Term, OverfullRows>;
+  BadOcp ocp(DoubleIntegrator{}, std::tuple<Term, OverfullRows>{Term("lq", {}, TermNodes::all), OverfullRows{}}, {});
+  RtiSolver<BadOcp> rti(ocp);
+  const Vector<4> x0(0.0, 0.0, 0.5, -0.2);
+  for (int i = 0; i < 3; ++i) {
+    (void)rti.feedback(x0);
+    rti.prepare();
+  }
+  long allocations = 0;
+  for (int i = 0; i < 20; ++i) {
+    sightline_test::AllocationCounter counter;
+    const auto& s = rti.feedback(x0);
+    rti.prepare();
+    counter.stop();
+    allocations += counter.all();
+    EXPECT_EQ(s.status, SolverStatus::qp_failed);
+    EXPECT_EQ(s.source, CommandSource::hover);
+    EXPECT_TRUE(s.command.allFinite());
+  }
+  EXPECT_EQ(allocations, 0);
 }
 
 TEST(RtiSolver, PrepareAndFeedbackDoNotAllocate) {

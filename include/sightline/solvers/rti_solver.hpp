@@ -226,14 +226,20 @@ class RtiSolver {
   }
 
   /// What reset() and set_initial_guess() share once x_ and u_ hold the new trajectory: zero
-  /// slacks, no plan, a cold QP, nothing prepared or pending.
+  /// slacks, a cold QP, nothing prepared or pending. The plan is the callers' to forget.
   void start_from_trajectory() {
     sl_.setZero();
-    plans_.forget();
     qp_.reset();
     initialized_ = true;
     prepared_ = false;
     step_pending_ = false;
+  }
+
+  /// x_ at x0 and u_ at hover everywhere, then start_from_trajectory(); the plan is kept.
+  void restart_from_hover(const State& x0) {
+    for (auto& x : x_) x = x0;
+    for (auto& u : u_) u = clamp_input(0, ocp_.hover());
+    start_from_trajectory();
   }
 
   void reset_summary() {
@@ -575,11 +581,7 @@ class RtiSolver {
     bool finite = sum_.qp_status != QpStatus::invalid_input && sum_.qp_status != QpStatus::not_convex;
     for (const auto& x : x_) finite = finite && x.allFinite();
     for (const auto& u : u_) finite = finite && u.allFinite();
-    if (!finite || !sl_.allFinite()) {
-      const PlanFallback<nu> plan = plans_;  // reset() forgets the plan, which the fallback still needs
-      reset(x0);
-      plans_ = plan;
-    }
+    if (!finite || !sl_.allFinite()) restart_from_hover(x0);  // the fallback still needs the plan
     qp_.reset();
   }
 
@@ -671,9 +673,8 @@ RtiSolver<OcpT>::RtiSolver(OcpT ocp, const RtiSettings& settings)
 template <class OcpT>
 void RtiSolver<OcpT>::reset(const State& x0) {
   check::finite("RtiSolver.reset.x0", x0);
-  for (auto& x : x_) x = x0;
-  for (auto& u : u_) u = clamp_input(0, ocp_.hover());
-  start_from_trajectory();
+  restart_from_hover(x0);
+  plans_.forget();
 }
 
 template <class OcpT>
@@ -691,6 +692,7 @@ void RtiSolver<OcpT>::set_initial_guess(std::span<const State> xs, std::span<con
   std::copy(xs.begin(), xs.end(), x_.begin());
   std::copy(us.begin(), us.end(), u_.begin());
   start_from_trajectory();
+  plans_.forget();
 }
 
 template <class OcpT>
