@@ -1,6 +1,6 @@
 #pragma once
 // sightline_fly's options: declared on a CLI::App, then applied to a scenario and validated.
-// One path for the tool and for the tools' fuzz target (tests/fuzz/harness.hpp), so that what
+// One path for the tool and for the tools' fuzz target (tests/fuzz/tools_harness.hpp), so that what
 // the fuzzer checks is what the tool runs.
 #include <cstdint>
 #include <string>

@@ -14,6 +14,7 @@
 #include "sightline/ocp/paper_problem.hpp"
 #include "sightline/solvers/ocp_nlp.hpp"
 #include "sightline/solvers/rti_solver.hpp"
+#include "support/overfull_rows.hpp"
 #if SIGHTLINE_HAS_IPOPT
 #include "sightline/solvers/ipopt_solver.hpp"
 #endif
@@ -166,20 +167,7 @@ TEST(Ocp, SqpOnAUserProblemConvergesAndMatchesIpopt) {
 
 /// A term that declares one row and appends three: a user's bug that used to write past the
 /// node's arrays.
-struct OverfullTerm {
-  static constexpr int max_rows = 1, max_slacks = 0, max_two_sided_rows = 0;
-  std::string_view name() const { return "overfull"; }
-  const SlackPenalty& slack_penalty() const { return penalty; }
-  int slacks_in_use() const { return 0; }
-  template <class Rows>
-  void append_rows(const NodeContext&, const Vector<4>& x, Rows& rows, int, bool jacobian) const {
-    for (int i = 0; i < 3; ++i) {
-      const int r = rows.add(x[0] - i, -kInf, 10.0, -1);
-      if (jacobian) rows.J.row(r) = Vector<4>::Unit(0).transpose();
-    }
-  }
-  SlackPenalty penalty{};
-};
+using OverfullTerm = sightline_test::OverfullRows<4, 3>;
 
 TEST(Ocp, ATermBeyondItsRowsPoisonsItsNodeInsteadOfWritingPastIt) {
   using OverfullOcp = Ocp<PlanarIntegrator, Goal, OverfullTerm>;

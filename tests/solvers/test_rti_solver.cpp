@@ -2,6 +2,7 @@
 // with Ipopt on the same NLP, zero-change warm start, the failure policy, no allocation.
 // Several instances on several threads: test_rti_threads.cpp.
 #include "support/allocation_counter.hpp"  // first: before anything includes Eigen
+#include "support/overfull_rows.hpp"
 #include "support/paper_instance.hpp"
 
 #include <gtest/gtest.h>
@@ -12,7 +13,6 @@
 #include <optional>
 #include <random>
 #include <string>
-#include <string_view>
 #include <type_traits>
 #include <utility>
 #include <vector>
@@ -633,20 +633,7 @@ TEST(RtiSolver, MovedSolverFeedsBackLikeItsTwin) {
 
 /// Declares one row and appends two: every linearisation is poisoned (PathRows::add), so every
 /// QP fails on its data and the solver restarts from hover, step after step.
-struct OverfullRows {
-  static constexpr int max_rows = 1, max_slacks = 0, max_two_sided_rows = 0;
-  SlackPenalty penalty{};
-  std::string_view name() const { return "overfull"; }
-  const SlackPenalty& slack_penalty() const { return penalty; }
-  int slacks_in_use() const { return 0; }
-  template <class Rows>
-  void append_rows(const NodeContext&, const Vector<4>& x, Rows& rows, int, bool jacobian) const {
-    for (int i = 0; i < 2; ++i) {
-      const int r = rows.add(x[0], -kInf, 10.0, -1);
-      if (jacobian) rows.J.row(r) = Vector<4>::Unit(0).transpose();
-    }
-  }
-};
+using OverfullRows = sightline_test::OverfullRows<4, 2>;
 
 // The failure path that restarts from hover keeps the plan without copying it (it used to be
 // swapped through a scratch trajectory; a copy would allocate in the control step).
