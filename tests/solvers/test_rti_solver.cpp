@@ -795,6 +795,25 @@ TEST(SoakRegression, InjectedFailuresTakeTheFallbackChain) {
   EXPECT_THROW(make_solver(rs), InvalidArgument);
 }
 
+// solve() with a budget spent before its first QP returned the initial guess's u_0 as an
+// optimal command (time_budget, optimal); no QP of the call was solved, so it is the plan's.
+TEST(SoakRegression, SolveOutOfBudgetBeforeItsFirstQpTakesThePlan) {
+  RtiSettings rs;
+  rs.ipopt_fallback = false;
+  rs.max_iterations = 3;
+  auto solver = make_solver(rs);
+  const M::State x = hover_state(Vector3(0.0, 0.0, 1.0));
+  ASSERT_NE(solver.solve(x).source, CommandSource::hover);
+  ASSERT_EQ(solver.summary().source, CommandSource::optimal);
+  solver.set_time_budget_us(1e-3);
+  const auto& s = solver.solve(x);
+  EXPECT_EQ(s.status, SolverStatus::time_budget);
+  EXPECT_EQ(s.source, CommandSource::previous_plan);
+  EXPECT_TRUE(s.command.allFinite());
+  solver.set_time_budget_us(0.0);
+  EXPECT_EQ(solver.solve(x).source, CommandSource::optimal);
+}
+
 #if SIGHTLINE_HAS_IPOPT
 TEST(SoakRegression, FallbackSkippedWhenTheBudgetCannotHoldIt) {
   RtiSettings rs;

@@ -837,8 +837,12 @@ auto RtiSolver<OcpT>::solve(const State& x0) -> const Summary& {
   prepared_ = false;
   exact_hessian_ = false;
   finish_solve();
-  if (sum_.status == SolverStatus::solved || sum_.status == SolverStatus::max_iterations ||
-      sum_.status == SolverStatus::time_budget) {
+  if (sum_.status == SolverStatus::time_budget && !have_multipliers) {
+    // The budget ran out before this call's first QP: its iterate is the initial guess, not a
+    // solution, and no time is left for the fallback solver.
+    fall_back();
+  } else if (sum_.status == SolverStatus::solved || sum_.status == SolverStatus::max_iterations ||
+             sum_.status == SolverStatus::time_budget) {
     sum_.command = clamp_input(0, u_[0]);
     sum_.source = CommandSource::optimal;
     record_plan();
