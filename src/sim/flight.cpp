@@ -11,6 +11,7 @@
 #include <iterator>
 #include <limits>
 #include <memory>
+#include <optional>
 #include <span>
 #include <stdexcept>
 #include <string>
@@ -119,6 +120,8 @@ struct Flight::Impl {
         }
         previous_goal = goal.position;
       }
+      if (disturbance_ != nullptr)
+        if (const std::optional<MultirotorState> moved = disturbance_->move(step, goal, plant_)) plant_.reset(*moved);
       if (dyn_scheduled && t >= t_spawn - 1e-9) {
         dyn_scheduled = false;
         dyn_pos = dyn_pending_pos;
@@ -174,29 +177,31 @@ struct Flight::Impl {
       FailureReason fail = r.command.allFinite() ? collision_of(r, log.body_radius, airborne)
                                                  : FailureReason::non_finite_command;
       airborne = airborne || r.position.z() > log.body_radius;
-      if (fail == FailureReason::none) {
+      if (fail == FailureReason::none || !options.stop_at_failure) {
+        // Flying on through a failure, a non-finite command is not applied: the hover command is.
+        const M::Input command = r.command.allFinite() ? r.command : M::Input(kGravity, 0.0, 0.0, 0.0);
         double torque = 0.0;
         for (int k = 0; k < sub; ++k) {
           // The previous command stays applied for the compute delay.
-          const M::Input& u = k < delay_substeps_ ? applied_ : r.command;
+          const M::Input& u = k < delay_substeps_ ? applied_ : command;
           const AttitudeControllerOutput out = attitude_.compute(u, plant_.attitude(), plant_.body_rates());
           torque += out.torque.norm();
           plant_.step(out.rotor_speed_commands, h);
           dyn_pos += h * dyn_vel;
         }
         r.torque_norm = torque / sub;
-        applied_ = r.command;
+        applied_ = command;
       }
       metrics.add(r);
       if (options.keep_steps) log.steps.push_back(r);
       for (FlightObserver* o : observers_) o->on_step(r);
       if (fail == FailureReason::none && (step + 1) % steps_per_goal == 0 && !std::isfinite(gr.t_reached))
         fail = FailureReason::goal_timeout;
-      if (fail != FailureReason::none) {
+      if (fail != FailureReason::none && log.failure == FailureReason::none) {
         log.failure = fail;
         log.failure_time = fail == FailureReason::goal_timeout ? t + tc : t;
-        break;
       }
+      if (fail != FailureReason::none && options.stop_at_failure) break;
     }
     log.metrics = metrics.finish(log.goals, s_.goals.period, log.failure, log.failure_time);
     return log;
@@ -211,6 +216,7 @@ struct Flight::Impl {
   [[nodiscard]] const Scenario& scenario() const noexcept { return s_; }
   [[nodiscard]] Controller& controller() noexcept { return *controller_; }
   void add_observer(FlightObserver& o) { observers_.push_back(&o); }
+  void set_disturbance(PlantDisturbance& d) { disturbance_ = &d; }
 
  private:
 
@@ -322,6 +328,7 @@ struct Flight::Impl {
   std::uint64_t seed_;
   std::unique_ptr<Controller> controller_;
   std::vector<FlightObserver*> observers_;
+  PlantDisturbance* disturbance_ = nullptr;
   std::vector<Obstacle> detections_;  // this step's, sized once
   MultirotorPlant plant_;
   AttitudeController attitude_;
@@ -345,6 +352,7 @@ std::int64_t Flight::planned_steps() const noexcept { return impl_->planned_step
 const Scenario& Flight::scenario() const noexcept { return impl_->scenario(); }
 Controller& Flight::controller() noexcept { return impl_->controller(); }
 void Flight::add_observer(FlightObserver& observer) { impl_->add_observer(observer); }
+void Flight::set_disturbance(PlantDisturbance& disturbance) { impl_->set_disturbance(disturbance); }
 
 FlightLog fly(const Scenario& scenario, std::uint64_t seed) {
   return Flight(scenario, seed).run();

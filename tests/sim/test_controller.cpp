@@ -5,6 +5,7 @@
 #include <cmath>
 #include <limits>
 #include <memory>
+#include <optional>
 #include <vector>
 #include <numbers>
 
@@ -15,38 +16,14 @@
 #include "sightline/sim/flight.hpp"
 #include "sightline/sim/nmpc_controller.hpp"
 #include "sightline/solvers/paper_rti_solver.hpp"
+#include "support/pd_controller.hpp"
 
 namespace {
 
 using namespace sightline;
 using M = QuadrotorModel;
 
-/// Position PD with gravity compensation, turned into thrust and roll and pitch commands; a
-/// proportional yaw rate. Knows nothing of obstacles.
-class PdController final : public Controller {
- public:
-  int resets = 0, steps = 0;
-
-  void reset(const Observation&) override { ++resets; }
-  const ControlResult& step(const Observation& o) override {
-    ++steps;
-    const M::State& x = o.state;
-    Vector3 a = 1.2 * (o.goal.position - x.segment<3>(M::kPx)) - 1.8 * x.segment<3>(M::kVx);
-    if (const double h = a.head<2>().norm(); h > 3.0) a.head<2>() *= 3.0 / h;
-    a.z() = std::clamp(a.z(), -4.0, 4.0) + kGravity;
-    const double yaw = x[M::kYaw], cy = std::cos(yaw), sy = std::sin(yaw);
-    const double ax = cy * a.x() + sy * a.y(), ay = -sy * a.x() + cy * a.y();
-    const double yaw_error = std::remainder(o.goal.yaw - yaw, 2.0 * std::numbers::pi);
-    out_.command << std::clamp(a.norm(), 5.0, 20.0), std::clamp(std::atan2(-ay, std::hypot(ax, a.z())), -0.45, 0.45),
-        std::clamp(std::atan2(ax, a.z()), -0.45, 0.45), std::clamp(1.5 * yaw_error, -1.0, 1.0);
-    out_.status = SolverStatus::solved;
-    out_.source = CommandSource::optimal;
-    return out_;
-  }
-
- private:
-  ControlResult out_{};
-};
+using sightline_test::PdController;
 
 Scenario open_field(bool box_in_the_way) {
   Scenario s = default_scenario();
@@ -95,6 +72,40 @@ TEST(Controller, TheLoopJudgesAUsersControllerLikeTheNmpc) {
   EXPECT_LT(pd.metrics.min_clearance, 0.0);
   const FlightLog nmpc = fly(s, 3);
   EXPECT_FALSE(nmpc.metrics.failed()) << flight_summary(nmpc);
+}
+
+// Flying on through a failure (the soak's mode): the same first failure, at the same time,
+// and every step flown; a PlantDisturbance puts the vehicle where it says, when it says.
+TEST(Controller, TheLoopFliesOnThroughFailuresAndTakesDisturbances) {
+  const Scenario s = open_field(true);
+  const FlightLog stopped = Flight(s, 3, std::make_unique<PdController>()).run();
+  ASSERT_EQ(stopped.failure, FailureReason::obstacle_collision);
+  const FlightLog on = Flight(s, 3, std::make_unique<PdController>()).run({.stop_at_failure = false});
+  EXPECT_EQ(on.failure, FailureReason::obstacle_collision);
+  EXPECT_EQ(on.failure_time, stopped.failure_time);
+  EXPECT_EQ(on.metrics.failure, FailureReason::obstacle_collision);
+  EXPECT_EQ(on.steps.size(), 800u);
+  for (std::size_t i = 0; i < stopped.steps.size(); ++i)
+    ASSERT_EQ(on.steps[i].command, stopped.steps[i].command) << "step " << i;
+
+  struct Teleport final : PlantDisturbance {
+    int calls = 0;
+    Vector3 to = Vector3::Zero();
+    std::optional<MultirotorState> move(std::int64_t step, const Goal& goal, const MultirotorPlant& plant) override {
+      ++calls;
+      if (step != 100) return std::nullopt;
+      to = goal.position + Vector3(0.0, 2.0, 0.0);
+      return plant.hover_state(to, 0.5);
+    }
+  } teleport;
+  Flight flight(open_field(false), 3, std::make_unique<PdController>());
+  flight.set_disturbance(teleport);
+  const FlightLog log = flight.run();
+  EXPECT_EQ(teleport.calls, 800);
+  EXPECT_EQ(log.steps[100].position, teleport.to);
+  EXPECT_NEAR(log.steps[100].euler.z(), 0.5, 1e-12);
+  EXPECT_GT((log.steps[99].position - teleport.to).norm(), 1.0);
+  EXPECT_FALSE(log.metrics.failed()) << flight_summary(log);
 }
 
 TEST(Controller, ThePaperNmpcBuiltByHandFliesAsTheDefault) {

@@ -11,11 +11,13 @@
 #include <cstdint>
 #include <cstdio>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "sightline/sim/controller.hpp"
 #include "sightline/sim/metrics.hpp"
+#include "sightline/sim/multirotor_plant.hpp"
 #include "sightline/sim/scenario.hpp"
 #include "sightline/sim/scenario_problem.hpp"
 
@@ -30,6 +32,17 @@ class FlightObserver {
   virtual void on_step(const StepRecord& step) { (void)step; }
 };
 
+/// Moves the plant during a flight, for robustness tests that put the vehicle where it did not
+/// fly (the soak's teleports, and its rescues after a crash: sim/soak.hpp). Asked at the start
+/// of every control step, after the step's goal is given and before anything is measured.
+class PlantDisturbance {
+ public:
+  virtual ~PlantDisturbance() = default;
+  /// The state to put the plant in at control step `step`, or nothing to leave it.
+  [[nodiscard]] virtual std::optional<MultirotorState> move(std::int64_t step, const Goal& goal,
+                                                           const MultirotorPlant& plant) = 0;
+};
+
 /// How run() keeps what it records.
 struct FlightRunOptions {
   /// Hold every StepRecord in FlightLog::steps (256 bytes a step). Without, the steps
@@ -40,6 +53,11 @@ struct FlightRunOptions {
   /// Stop after this many control steps (< 0: fly every goal). The metrics are those of the
   /// steps flown; a goal whose period was not over is not a timeout.
   std::int64_t max_steps = -1;
+  /// Stop at the first failure (a flight's verdict). Without, the flight goes on through
+  /// failures, as a soak does: the log's failure is still the first, a non-finite command is
+  /// replaced by the hover command for the plant, and nothing brings back a vehicle that
+  /// crashed or drifted away unless a PlantDisturbance does.
+  bool stop_at_failure = true;
 };
 
 /// One flight of a scenario with a seed. Construct, then run() once.
@@ -57,6 +75,9 @@ class Flight {
 
   /// `observer` is told of every goal, spawn and step of run(); it must outlive run().
   void add_observer(FlightObserver& observer);
+  /// `disturbance` may move the plant at every control step of run(); it must outlive run().
+  /// One at most: a second call replaces the first.
+  void set_disturbance(PlantDisturbance& disturbance);
   /// Flies every goal (or options.max_steps); stops at the first failure. Returns the log
   /// with its metrics (and its steps, unless options.keep_steps is off).
   FlightLog run(const FlightRunOptions& options = {});

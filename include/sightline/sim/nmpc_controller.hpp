@@ -31,8 +31,11 @@ class NmpcController final : public Controller {
  public:
   /// The scenario gives the solver settings and the iterations per step; `ocp` is typically
   /// make_scenario_ocp(scenario, extra terms...).
-  NmpcController(OcpT ocp, const Scenario& s)
-      : solver_(std::move(ocp), scenario_rti_settings(s)), iterations_(s.controller.iterations_per_step) {}
+  NmpcController(OcpT ocp, const Scenario& s) : NmpcController(std::move(ocp), scenario_rti_settings(s)) {}
+  /// With the solver's settings given whole; one RTI per step when settings.max_iterations
+  /// is 1, an SQP capped at it otherwise (scenario_rti_settings() is the scenario's choice).
+  NmpcController(OcpT ocp, const RtiSettings& settings)
+      : solver_(std::move(ocp), settings), iterations_(settings.max_iterations) {}
 
   void reset(const Observation& first) override {
     apply(first);
