@@ -1,10 +1,16 @@
 #pragma once
-// sightline::Soak: closed-loop flight of a scenario (RtiSolver on PaperOcp, attitude controller,
-// rigid-body plant, as in sim/flight.hpp) with faults injected at random times from a seeded
-// Rng, checking every control step: the command is finite and inside [u_lb, u_ub], no exception
-// escapes prepare()/feedback(), the status and the command source name what happened, and after
-// a fault clears the controller is back to normal (solved, optimal) within
+// sightline::Soak: the closed-loop flight of sim/flight.hpp (by default the paper's NMPC, the
+// attitude controller and the rigid-body plant) with faults injected at random times from a
+// seeded Rng, checking every control step: the command is finite and inside [u_lb, u_ub], no
+// exception escapes the controller, the status and the command source name what happened,
+// and after a fault clears the controller is back to normal (solved, optimal) within
 // SoakSettings::recovery_bound steps. Policy and figures: docs/reliability.md.
+//
+// The soak flies the same loop as a flight or a campaign: its faults enter through a wrapper
+// around the controller (the state estimate, the detections, the target) and a
+// PlantDisturbance (teleports, and the rescue of a vehicle that crashed or drifted away).
+// Any Controller can be soaked (SoakSettings::controller); the faults that need the solver
+// itself (tiny_budget, qp_failure, qp_and_fallback_failure) are given to the paper's NMPC only.
 //
 // Faults start only while the controller is normal (no fault active, recovery done), so every
 // recovery is measured on its own. Everything except the step times is a function of the
@@ -24,6 +30,7 @@
 
 #include "sightline/config.hpp"
 #include "sightline/core/error.hpp"
+#include "sightline/sim/controller.hpp"
 #include "sightline/sim/scenario.hpp"
 #include "sightline/solvers/solver_status.hpp"  // SoakReport counts per SolverStatus and CommandSource
 
@@ -40,7 +47,7 @@ enum class SoakFault {
   obstacles_max,          ///< the obstacle count jumps to kMaxObstacles (boxes around the vehicle)
   obstacle_invalid,       ///< the detector reports a NaN obstacle: the setter must reject it
   target_behind,          ///< the target 3 m behind the camera
-  target_at_camera,       ///< the target exactly at the camera centre of the linearisation point
+  target_at_camera,       ///< the target at the camera centre of the state estimate
   teleport,               ///< the plant jumps to a random pose and velocity (one step)
   tiny_budget,            ///< the solver's time budget is 1 us and the first QP fails
   qp_failure,             ///< every QP reports failure (inject_failures, solvers/fault_injection.hpp)
@@ -72,10 +79,10 @@ inline constexpr int kSoakFaultKinds = 14;
 enum class SoakViolation {
   non_finite_command,  ///< a NaN or Inf entry in the command
   out_of_bounds,       ///< a command entry outside [u_lb, u_ub]
-  exception,           ///< prepare() or feedback() threw
+  exception,           ///< the controller's step threw
   wrong_status,        ///< status/source inconsistent, or not what the fault implies
   not_recovered,       ///< not solved + optimal within recovery_bound steps after a fault cleared
-  setter_accepted,     ///< a run-time setter accepted an invalid value (or changed the problem)
+  setter_accepted,     ///< an invalid detection was not refused (invalid_input), or reached the problem
 };
 inline constexpr int kSoakViolationKinds = 6;
 
@@ -101,6 +108,9 @@ struct SoakSettings {
   bool ipopt_fallback = SIGHTLINE_HAS_IPOPT;  ///< RtiSettings::ipopt_fallback
   double rescue_distance = 20.0;  ///< [m] from the goal: the plant is reset to hover at the goal
   Scenario scenario = default_scenario();  ///< vehicle, camera, target, boxes, tuning, goal sampler
+  /// The controller to soak, built once for `scenario` as the soak flies it (goals sampled);
+  /// empty: the paper's NMPC with budget_us and ipopt_fallback.
+  ControllerFactory controller;
 
   void validate() const {
     if (steps < 1) throw InvalidArgument("SoakSettings.steps", fmt::format("{}", steps), "must be >= 1");
@@ -111,9 +121,6 @@ struct SoakSettings {
       throw InvalidArgument("SoakSettings.recovery_bound", fmt::format("{}", recovery_bound), "must be >= 0");
     check::non_negative("SoakSettings.budget_us", budget_us);
     check::positive("SoakSettings.rescue_distance", rescue_distance);
-    if (scenario.controller.iterations_per_step != 1)
-      throw InvalidArgument("SoakSettings.scenario.controller.iterations_per_step",
-                            fmt::format("{}", scenario.controller.iterations_per_step), "must be 1 (RTI)");
     scenario.validate();
   }
 };
@@ -142,7 +149,7 @@ struct SoakReport {
   std::int64_t budget_hits = 0;   ///< steps (outside tiny_budget faults) longer than budget_us
   double budget_overrun_max_us = 0.0;  ///< worst step time beyond budget_us [us]
   double fallback_need_us = 0.0;  ///< what the Ipopt fallback needed of the budget at the end (RtiSolver::fallback_need_us)
-  SoakPercentiles step_us;        ///< wall time of prepare() + feedback() [us]
+  SoakPercentiles step_us;        ///< wall time of the controller's step (the NMPC: prepare() + feedback()) [us]
   std::uint64_t fingerprint = 0;  ///< FNV-1a of every command's bits, status and source
 
   [[nodiscard]] std::int64_t total_violations() const {
