@@ -230,7 +230,7 @@ void BM_FullSolve(benchmark::State& st) {
   RtiSettings rs = rti_settings();
   rs.tolerance = 1e-6;
   rs.solve_hessian = hessian;
-  std::optional<Solver> sqp;
+  std::optional<SqpSolver<PaperOcp>> sqp;
   const M::State x0 = start_state();
   Samples sqp_us(st), sqp_cold_us(st);
   int sqp_iterations = 0, sqp_gauss_newton_fallbacks = 0;

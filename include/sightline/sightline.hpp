@@ -39,6 +39,8 @@
 #include "sightline/solvers/ocp_nlp.hpp"
 #include "sightline/solvers/paper_rti_solver.hpp"
 #include "sightline/solvers/rti_solver.hpp"
+#include "sightline/solvers/shooting_solver.hpp"
+#include "sightline/solvers/sqp_solver.hpp"
 #include "sightline/solvers/solver_status.hpp"
 #if SIGHTLINE_HAS_IPOPT
 #include "sightline/solvers/ipopt_solver.hpp"

@@ -220,7 +220,7 @@ struct Soak::Impl final : PlantDisturbance {
   }
   void start_solver_fault() {
     if (nmpc_ == nullptr) return;
-    RtiSolver<PaperOcp>& solver = nmpc_->solver();
+    ShootingSolver<PaperOcp>& solver = nmpc_->solver();
     switch (kind_) {
       case SoakFault::tiny_budget:
         solver.set_time_budget_us(1.0);

@@ -51,7 +51,7 @@ double lowest_planned_height(bool& solved) {
   LiftOcp ocp(Lift{},
               {Goal("goal", sightline::Vector<2>(10.0, 1.0).asDiagonal(), sightline::Vector<2>(10.0, 1.0).asDiagonal()),
                Effort("effort", sightline::Matrix<1, 1>::Identity(), sightline::Vector<1>::Zero()), Floor{}});
-  sightline::RtiSolver<LiftOcp> sqp(ocp);
+  sightline::SqpSolver<LiftOcp> sqp(ocp);
   const auto& s = sqp.solve(Lift::State(2.0, 0.0));
   solved = s.status == sightline::SolverStatus::solved;
   double lowest = 1e9;

@@ -14,6 +14,7 @@
 #include "sightline/ocp/paper_problem.hpp"
 #include "sightline/solvers/ocp_nlp.hpp"
 #include "sightline/solvers/rti_solver.hpp"
+#include "sightline/solvers/sqp_solver.hpp"
 #include "support/overfull_rows.hpp"
 #if SIGHTLINE_HAS_IPOPT
 #include "sightline/solvers/ipopt_solver.hpp"
@@ -145,7 +146,7 @@ TEST(Ocp, SqpOnAUserProblemConvergesAndMatchesIpopt) {
     RtiSettings rs;
     rs.tolerance = 1e-8;
     rs.max_iterations = 300;
-    RtiSolver<PlanarOcp> sqp(ocp, rs);
+    SqpSolver<PlanarOcp> sqp(ocp, rs);
     const auto& s = sqp.solve(x0);
     ASSERT_EQ(s.status, SolverStatus::solved) << to_string(s.status) << " soft " << soft;
     EXPECT_LT(s.constraint_violation, 1e-7);

@@ -23,7 +23,7 @@ namespace sightline {
 namespace {
 
 using M = QuadrotorModel;
-using Solver = RtiSolver<PaperOcp>;
+using Solver = SqpSolver<PaperOcp>;
 using Vec13 = Vector<13>;
 using Mat13 = Matrix<13, 13>;
 

@@ -33,6 +33,7 @@ namespace {
 
 using M = QuadrotorModel;
 using Solver = RtiSolver<PaperOcp>;
+using Sqp = SqpSolver<PaperOcp>;
 
 // ------------------------------------------------------------------ a linear-quadratic problem
 struct DoubleIntegrator {
@@ -73,7 +74,7 @@ TEST(RtiSolver, LinearQuadraticProblemConvergesInOneIteration) {
   RtiSettings rs;
   rs.tolerance = 1e-8;
   rs.levenberg_marquardt = 0.0;  // exact Newton on a quadratic: the first step lands on the optimum
-  RtiSolver<LqOcp> solver(ocp, rs);
+  SqpSolver<LqOcp> solver(ocp, rs);
   const auto& s = solver.solve(Vector<4>(0.0, 0.0, 0.5, -0.2));
   EXPECT_EQ(s.status, SolverStatus::solved) << to_string(s.status);
   EXPECT_EQ(s.sqp_iterations, 1);
@@ -97,11 +98,11 @@ TEST(RtiSolver, AnInitialGuessAtTheSolutionConvergesInOneStep) {
   RtiSettings rs;
   rs.tolerance = 1e-7;
   rs.max_iterations = 500;
-  Solver cold(in.ocp, rs);
+  Sqp cold(in.ocp, rs);
   const auto c = cold.solve(in.x0);
   ASSERT_EQ(c.status, SolverStatus::solved);
   ASSERT_GT(c.sqp_iterations, 3);
-  Solver warm(in.ocp, rs);
+  Sqp warm(in.ocp, rs);
   warm.set_initial_guess(cold.states(), cold.inputs());
   EXPECT_EQ(warm.states(), cold.states());
   const auto w = warm.solve(in.x0);
@@ -149,7 +150,7 @@ TEST(RtiSolver, ConvergedSolutionMatchesIpoptOnTheSameNlp) {
       RtiSettings rs;
       rs.tolerance = 1e-7;
       rs.max_iterations = 2000;
-      Solver sqp(in.ocp, rs);
+      Sqp sqp(in.ocp, rs);
       const auto s = sqp.solve(in.x0);
       ASSERT_EQ(s.status, SolverStatus::solved) << "obstacles " << obstacles << " seed " << seed;
       EXPECT_LT(s.stationarity, 1e-6);
@@ -208,7 +209,7 @@ TEST(RtiSolver, WarmStartFromItsOwnSolutionChangesNoActiveConstraint) {
   RtiSettings rs;
   rs.tolerance = 1e-9;
   rs.max_iterations = 1000;
-  Solver sqp(in.ocp, rs);
+  Sqp sqp(in.ocp, rs);
   ASSERT_EQ(sqp.solve(in.x0).status, SolverStatus::solved);
   EXPECT_GT(sqp.qp().working_set_size(), 0);  // something is active
   const auto again = sqp.solve(in.x0);
@@ -217,18 +218,21 @@ TEST(RtiSolver, WarmStartFromItsOwnSolutionChangesNoActiveConstraint) {
   EXPECT_EQ(again.active_set_changes, 0);
 }
 
-// solve() condenses without the initial state's part (x_0 is fixed there); the feedback after
-// it must condense again with it, or a state off the plan would give a NaN QP. Two solvers
-// solve the same problem, then one feeds back the solved state and one a perturbed state:
-// both QPs are solved, and the perturbation moves the command.
-TEST(RtiSolver, FeedbackAfterSolveUsesTheNewInitialState) {
+// The SQP condenses without the initial state's part (x_0 is fixed there); an RTI started
+// from its solution condenses with it, or a state off the plan would give a NaN QP. Two RTIs
+// start from the converged SQP's trajectory (set_initial_guess), then one feeds back the
+// solved state and one a perturbed state: both QPs are solved, and the perturbation moves the
+// command.
+TEST(RtiSolver, FeedbackFromAConvergedSqpUsesTheNewInitialState) {
   const Instance in = random_instance(11, 3);
   RtiSettings rs;
   rs.tolerance = 1e-9;
   rs.max_iterations = 1000;
+  Sqp sqp(in.ocp, rs);
+  ASSERT_EQ(sqp.solve(in.x0).status, SolverStatus::solved);
   Solver a(in.ocp, rs), b(in.ocp, rs);
-  ASSERT_EQ(a.solve(in.x0).status, SolverStatus::solved);
-  ASSERT_EQ(b.solve(in.x0).status, SolverStatus::solved);
+  a.set_initial_guess(sqp.states(), sqp.inputs());
+  b.set_initial_guess(sqp.states(), sqp.inputs());
   M::State off = in.x0;
   off[M::kVx] += 0.3;
   off[M::kRoll] -= 0.05;
@@ -257,7 +261,7 @@ struct MeritCheck {
   }
 };
 
-void check_linearization_is_evaluation(const Solver& sqp, MeritCheck& c) {
+void check_linearization_is_evaluation(const Sqp& sqp, MeritCheck& c) {
   const PaperOcp& ocp = sqp.ocp();
   const auto& x = sqp.states();
   const auto& u = sqp.inputs();
@@ -331,7 +335,7 @@ TEST(RtiSolver, MeritFromTheLinearizationIsTheDirectEvaluation) {
     for (int cap : {1, 2, 3, 5, 8, 13, 21, 34, 200}) {
       RtiSettings rs;
       rs.max_iterations = cap;
-      Solver sqp(in.ocp, rs);
+      Sqp sqp(in.ocp, rs);
       long allocations = 0;
       {
         sightline_test::AllocationCounter counter;  // solve() too works in the constructor's storage
@@ -349,7 +353,7 @@ TEST(RtiSolver, MeritFromTheLinearizationIsTheDirectEvaluation) {
       // A full step was rejected somewhere (so the shorter steps' path ran) when the iterates
       // differ from those of full steps.
       rs.line_search.enabled = false;
-      Solver undamped(in.ocp, rs);
+      Sqp undamped(in.ocp, rs);
       undamped.solve(in.x0);
       backtracked = backtracked || undamped.states().back() != sqp.states().back();
       if (s.status == SolverStatus::solved) break;
@@ -428,7 +432,7 @@ TEST(RtiSolver, IpoptFallbackAnswersWhenTheQpFails) {
   // converged SQP finds (same NLP) up to Ipopt's tolerance.
   RtiSettings full;
   full.tolerance = 1e-7;
-  Solver sqp(in.ocp, full);
+  Sqp sqp(in.ocp, full);
   ASSERT_EQ(sqp.solve(in.x0).status, SolverStatus::solved);
   EXPECT_LT((rti.inputs()[0] - sqp.inputs()[0]).cwiseAbs().maxCoeff(), 1e-2);
   // Without the fallback the same failure gives the last plan or hover.
@@ -565,9 +569,9 @@ TEST(RtiSolver, RiccatiAndDenseFactorisationsGiveTheSameSteps) {
     EXPECT_GT(qp_iterations, 0) << seed << ": no active-set change: the comparison is weak";
     RtiSettings tight;
     tight.tolerance = 1e-8;
-    Solver full_riccati(in.ocp, tight);
+    Sqp full_riccati(in.ocp, tight);
     tight.qp_factorization = QpFactorization::dense;
-    Solver full_dense(in.ocp, tight);
+    Sqp full_dense(in.ocp, tight);
     const auto& a = full_riccati.solve(in.x0);
     const auto& b = full_dense.solve(in.x0);
     ASSERT_EQ(a.status, SolverStatus::solved) << seed;
@@ -801,7 +805,7 @@ TEST(SoakRegression, SolveOutOfBudgetBeforeItsFirstQpTakesThePlan) {
   RtiSettings rs;
   rs.ipopt_fallback = false;
   rs.max_iterations = 3;
-  auto solver = make_solver(rs);
+  Sqp solver(make_scenario_ocp(default_scenario()), rs);
   const M::State x = hover_state(Vector3(0.0, 0.0, 1.0));
   ASSERT_NE(solver.solve(x).source, CommandSource::hover);
   ASSERT_EQ(solver.summary().source, CommandSource::optimal);

@@ -22,7 +22,7 @@
 namespace sightline {
 namespace {
 
-using Solver = RtiSolver<PaperOcp>;
+using Solver = SqpSolver<PaperOcp>;
 using State = QuadrotorModel::State;
 using Input = QuadrotorModel::Input;
 

@@ -78,7 +78,7 @@ TEST(SweptRows, ConvergedSolutionMatchesIpopt) {
       RtiSettings rs;
       rs.tolerance = 1e-7;
       rs.max_iterations = 600;
-      RtiSolver<PaperOcp> sqp(in.ocp, rs);
+      SqpSolver<PaperOcp> sqp(in.ocp, rs);
       const auto s = sqp.solve(in.x0);
       IpoptSettings is;
       is.tolerance = 1e-10;
@@ -112,7 +112,7 @@ TEST(SweptRows, KeepThePlanOutOfTheEllipsoidBetweenNodes) {
       RtiSettings rs;
       rs.tolerance = 1e-6;
       rs.max_iterations = 600;
-      RtiSolver<PaperOcp> sqp(in.ocp, rs);
+      SqpSolver<PaperOcp> sqp(in.ocp, rs);
       const auto s = sqp.solve(in.x0);
       ASSERT_TRUE(s.status == SolverStatus::solved || s.status == SolverStatus::max_iterations)
           << to_string(s.status);

@@ -6,7 +6,7 @@
 //        lower <= g(x_k) <= upper  (k = 1..N) for every path-constraint term,
 // each path row hard or softened by a slack s >= 0 of its term. Every term is a CostTerm or a
 // PathConstraint of the model; their order is the order of the costs' sums and of the rows.
-// It only evaluates; RtiSolver and IpoptSolver (through OcpNlp) solve it.
+// It only evaluates; RtiSolver, SqpSolver and IpoptSolver (through OcpNlp) solve it.
 
 #include <algorithm>
 #include <array>

@@ -1,8 +1,9 @@
 #pragma once
-// The paper's NMPC as a Controller: an RtiSolver on a problem built from the scenario (the
+// The paper's NMPC as a Controller: a multiple-shooting solver on a problem built from the scenario (the
 // paper's, or the paper's with a user's extra terms, sim/scenario_problem.hpp), fed each
-// step's goal, target and detections. One real-time iteration per step (prepare with the new
-// detections, then feedback), or an SQP capped at controller.iterations_per_step.
+// step's goal, target and detections. One real-time iteration per step (RtiSolver: prepare
+// with the new detections, then feedback), or an SQP capped at
+// controller.iterations_per_step (SqpSolver).
 
 #include <algorithm>
 #include <cmath>
@@ -14,6 +15,7 @@
 #include "sightline/sim/controller.hpp"
 #include "sightline/sim/scenario_problem.hpp"
 #include "sightline/solvers/rti_solver.hpp"
+#include "sightline/solvers/sqp_solver.hpp"
 
 namespace sightline {
 
@@ -32,14 +34,21 @@ class NmpcController final : public Controller {
   /// The scenario gives the solver settings and the iterations per step; `ocp` is typically
   /// make_scenario_ocp(scenario, extra terms...).
   NmpcController(OcpT ocp, const Scenario& s) : NmpcController(std::move(ocp), scenario_rti_settings(s)) {}
-  /// With the solver's settings given whole; one RTI per step when settings.max_iterations
-  /// is 1, an SQP capped at it otherwise (scenario_rti_settings() is the scenario's choice).
-  NmpcController(OcpT ocp, const RtiSettings& settings)
-      : solver_(std::move(ocp), settings), iterations_(settings.max_iterations) {}
+  /// With the solver's settings given whole: one RTI per step (RtiSolver) when
+  /// settings.max_iterations is 1, an SQP capped at it otherwise (SqpSolver).
+  /// scenario_rti_settings() is the scenario's choice.
+  NmpcController(OcpT ocp, const RtiSettings& settings) {
+    if (settings.max_iterations == 1)
+      rti_.emplace(std::move(ocp), settings);
+    else
+      sqp_.emplace(std::move(ocp), settings);
+  }
+  NmpcController(const NmpcController&) = delete;
+  NmpcController& operator=(const NmpcController&) = delete;
 
   void reset(const Observation& first) override {
     apply(first);
-    solver_.reset(first.state);
+    solver().reset(first.state);
   }
 
   /// Never throws: an observation whose target or a detection the problem rejects (non-finite,
@@ -52,8 +61,8 @@ class NmpcController final : public Controller {
     } catch (const InvalidArgument&) {
       rejected = true;
     }
-    if (iterations_ == 1) solver_.prepare();
-    const auto& sum = iterations_ == 1 ? solver_.feedback(obs.state) : solver_.solve(obs.state);
+    if (rti_) rti_->prepare();
+    const auto& sum = rti_ ? rti_->feedback(obs.state) : sqp_->solve(obs.state);
     result_.command = sum.command;
     result_.status = rejected ? SolverStatus::invalid_input : sum.status;
     result_.source = sum.source;
@@ -64,8 +73,8 @@ class NmpcController final : public Controller {
 
   /// The planned position `lead_time` ahead, linear between the nodes (the last node beyond).
   [[nodiscard]] std::optional<Vector3> planned_position(double lead_time) const override {
-    const auto& xs = solver_.states();
-    const double f = std::min(lead_time / solver_.ocp().dt(), static_cast<double>(xs.size() - 1));
+    const auto& xs = solver().states();
+    const double f = std::min(lead_time / solver().ocp().dt(), static_cast<double>(xs.size() - 1));
     const auto k = static_cast<std::size_t>(std::floor(f));
     const std::size_t k1 = std::min(k + 1, xs.size() - 1);
     const double a = f - static_cast<double>(k);
@@ -73,14 +82,24 @@ class NmpcController final : public Controller {
                    a * xs[k1].template segment<3>(QuadrotorModel::kPx));
   }
 
-  [[nodiscard]] RtiSolver<OcpT>& solver() noexcept { return solver_; }
-  [[nodiscard]] const RtiSolver<OcpT>& solver() const noexcept { return solver_; }
+  /// The solver flown: its problem, trajectory, settings and failure policy (the RTI's or the
+  /// SQP's; rti() and sqp() tell which).
+  [[nodiscard]] ShootingSolver<OcpT>& solver() noexcept {
+    return rti_ ? static_cast<ShootingSolver<OcpT>&>(*rti_) : *sqp_;
+  }
+  [[nodiscard]] const ShootingSolver<OcpT>& solver() const noexcept {
+    return rti_ ? static_cast<const ShootingSolver<OcpT>&>(*rti_) : *sqp_;
+  }
+  /// The real-time iteration, when one RTI is flown per step (null otherwise).
+  [[nodiscard]] RtiSolver<OcpT>* rti() noexcept { return rti_ ? &*rti_ : nullptr; }
+  /// The SQP, when more than one iteration is allowed per step (null otherwise).
+  [[nodiscard]] SqpSolver<OcpT>* sqp() noexcept { return sqp_ ? &*sqp_ : nullptr; }
 
  private:
   /// The goal (when new), the target and this step's detections into the problem; each setter
   /// validates before it changes anything, and the detections are replaced all at once.
   void apply(const Observation& obs) {
-    OcpT& ocp = solver_.ocp();
+    OcpT& ocp = solver().ocp();
     if (obs.new_goal)
       ocp.template term<NavigationCost>().set_reference(hover_state(obs.goal.position, obs.goal.yaw));
     ocp.set_target(obs.target);
@@ -93,8 +112,8 @@ class NmpcController final : public Controller {
     }
   }
 
-  RtiSolver<OcpT> solver_;
-  int iterations_;
+  std::optional<RtiSolver<OcpT>> rti_;  // exactly one of the two is engaged
+  std::optional<SqpSolver<OcpT>> sqp_;
   ControlResult result_{};
 };
 

@@ -134,7 +134,7 @@ class Condenser {
   bool form_hessian = true;
   bool form_factor = false;
   /// condense() forms the initial state's part of the QP: Phi_k, and from it F (or Fhat) and
-  /// E, the products with dx0 in feedback. An SQP whose x_0 is fixed (RtiSolver::solve) has
+  /// E, the products with dx0 in feedback. An SQP whose x_0 is fixed (SqpSolver::solve) has
   /// dx0 = 0 and sets this false, which skips them (about a tenth of a condensation); the
   /// feedback functions then take dx0 = 0 only: any other dx0 gives a NaN gradient and NaN
   /// row bounds, which the QP rejects (invalid_input), never a silently wrong QP.
@@ -194,7 +194,7 @@ class Condenser {
   /// rows, slacks, du_max, inputs and flags): re-forms what depends on the node models (H and/or
   /// U, F or Fhat, g0, ghat0) and keeps the sensitivities, C, E, cl0 and cu0, which do not.
   /// Bitwise what condense() gives. For a second Hessian model on the same linearisation
-  /// (RtiSolver's Gauss-Newton fallback after an exact Hessian that is not convex).
+  /// (SqpSolver's Gauss-Newton fallback after an exact Hessian that is not convex).
   void recondense_quadratic() {
     if ((form_hessian && H.rows() != n_) || (form_factor && U.rows() != n_)) size_formed();
     quadratic_part();
@@ -566,7 +566,7 @@ class Condenser {
   /// (g0 + C' y)_k = r_k + S_k abar_k + B_k' nu_{k+1}; the slack columns and the rate rows,
   /// whose coefficients do not depend on the linearisation, from the last C. A row of y whose
   /// node has fewer rows now makes out +inf. For a convergence test at a new linearisation
-  /// (RtiSolver::solve condenses only if it fails). Allocation-free; out sized by the caller
+  /// (SqpSolver::solve condenses only if it fails). Allocation-free; out sized by the caller
   /// (at least num_active_variables()).
   void multiplier_gradient(const Eigen::VectorXd& y, Eigen::VectorXd& out) {
     const int N = N_, na = n_active_, ns = na - nU_;

@@ -1,6 +1,6 @@
 #pragma once
 // Convexification of an indefinite SQP Hessian (docs/solver.md, "Convexification"): what
-// RtiSolver::solve() does when the exact condensed Hessian is not positive definite. The QP
+// SqpSolver::solve() does when the exact condensed Hessian is not positive definite. The QP
 // solver needs a positive definite Hessian. The exact one is often indefinite even at the
 // solution, along directions the active constraints make irrelevant: inputs held at a bound
 // (a saturated yaw rate), an obstacle's active distance row. The active-set convexification

@@ -5,8 +5,9 @@
 //     and the step's wall-clock budget (optional: RtiSettings::ipopt_fallback);
 //  2. PlanFallback: the last good plan, played on at its age;
 //  3. hover (PlanFallback answers nothing).
-// RtiSolver runs them in this order; each stage is sized and calibrated at construction, so a
-// failed step allocates nothing beyond what Ipopt itself does.
+// ShootingSolver (for RtiSolver and SqpSolver alike) runs them in this order; each stage is
+// sized and calibrated at construction, so a failed step allocates nothing beyond what Ipopt
+// itself does.
 
 #include <algorithm>
 #include <chrono>

@@ -3,8 +3,8 @@
 // the condensed QP's multipliers taken back to the full problem (a multiplier per dynamics
 // defect, per path row and per bound), and the objective, defect, constraint violation and
 // reduced gradient of a linearisation, from the condenser's data alone (no model evaluation).
-// RtiSolver reports them in its summary; solve() stops on them; the exact Hessian and the
-// convexification take the multipliers. Sized once; allocation-free.
+// The solvers report them in their summary; SqpSolver::solve() stops on them; the exact
+// Hessian and the convexification take the multipliers. Sized once; allocation-free.
 
 #include <algorithm>
 #include <cmath>

@@ -1,5 +1,5 @@
 #pragma once
-// OcpNlp: the same multiple-shooting NLP that RtiSolver solves, exposed through NlpProblem
+// OcpNlp: the same multiple-shooting NLP that RtiSolver and SqpSolver solve, exposed through NlpProblem
 // so IpoptSolver (compiled in src/) can solve it as reference and fallback.
 //   w = (x_0, u_0, x_1, u_1, ..., x_{N-1}, u_{N-1}, x_N, s),  x_0 fixed by its bounds,
 //   g = (Phi(x_k, u_k) - x_{k+1} = 0,  path rows with slacks,  u_k - u_{k-1} rate rows).
