@@ -253,7 +253,7 @@ void read_controller(const Reader& r, const YAML::Node& n, ControllerTuning& c) 
   r.mapping(n, p,
             {"horizon", "dt", "control_period", "iterations_per_step", "compute_delay", "delay_compensation", "q_stage", "q_terminal", "r_input",
              "perception_h", "perception_h_terminal", "u_lb", "u_ub", "obstacle_mode", "obstacle_penalty",
-             "obstacle_sweep", "d_min", "static_weight", "shaping"});
+             "obstacle_sweep", "d_min", "static_weight", "shaping", "solver"});
   r.opt(n, "horizon", p, [&](const auto& x, const auto& k) { c.horizon = r.integer(x, k); });
   r.opt(n, "dt", p, [&](const auto& x, const auto& k) { c.dt = r.number(x, k); });
   r.opt(n, "control_period", p, [&](const auto& x, const auto& k) { c.control_period = r.number(x, k); });
@@ -291,6 +291,30 @@ void read_controller(const Reader& r, const YAML::Node& n, ControllerTuning& c) 
     r.opt(x, "body_radius", k, [&](const auto& y, const auto& kk) { s.body_radius = r.number(y, kk); });
     r.opt(x, "uncertainty_gain", k, [&](const auto& y, const auto& kk) { s.uncertainty_gain = r.number(y, kk); });
     r.opt(x, "velocity_time", k, [&](const auto& y, const auto& kk) { s.velocity_time = r.number(y, kk); });
+  });
+  r.opt(n, "solver", p, [&](const YAML::Node& x, const std::string& k) {
+    r.mapping(x, k,
+              {"tolerance", "hessian", "time_budget_us", "ipopt_fallback", "ipopt_fallback_budget_s", "state_limit",
+               "qp_factorization"});
+    SolverTuning& t = c.solver;
+    r.opt(x, "tolerance", k, [&](const auto& y, const auto& kk) { t.tolerance = r.number(y, kk); });
+    r.opt(x, "hessian", k, [&](const YAML::Node& y, const std::string& kk) {
+      const std::string v = y.IsScalar() ? y.Scalar() : std::string();
+      if (v == to_string(HessianModel::exact)) t.hessian = HessianModel::exact;
+      else if (v == to_string(HessianModel::gauss_newton)) t.hessian = HessianModel::gauss_newton;
+      else r.fail(kk, y, "one of exact, gauss_newton");
+    });
+    r.opt(x, "time_budget_us", k, [&](const auto& y, const auto& kk) { t.time_budget_us = r.number(y, kk); });
+    r.opt(x, "ipopt_fallback", k, [&](const auto& y, const auto& kk) { t.ipopt_fallback = r.boolean(y, kk); });
+    r.opt(x, "ipopt_fallback_budget_s", k,
+          [&](const auto& y, const auto& kk) { t.ipopt_fallback_budget_s = r.number(y, kk); });
+    r.opt(x, "state_limit", k, [&](const auto& y, const auto& kk) { t.state_limit = r.number(y, kk); });
+    r.opt(x, "qp_factorization", k, [&](const YAML::Node& y, const std::string& kk) {
+      const std::string v = y.IsScalar() ? y.Scalar() : std::string();
+      if (v == to_string(QpFactorization::riccati)) t.qp_factorization = QpFactorization::riccati;
+      else if (v == to_string(QpFactorization::dense)) t.qp_factorization = QpFactorization::dense;
+      else r.fail(kk, y, "one of riccati, dense");
+    });
   });
 }
 
@@ -507,6 +531,15 @@ std::string to_yaml(const Scenario& s) {
   line(fmt::format("  shaping: {{box_scale: {}, body_radius: {}, uncertainty_gain: {}, velocity_time: {}}}",
                    t.shaping.box_scale, t.shaping.body_radius, t.shaping.uncertainty_gain,
                    t.shaping.velocity_time));
+  const SolverTuning& v = t.solver;
+  line("  solver:");
+  line(fmt::format("    tolerance: {}               # SQP: infeasibility and reduced gradient", v.tolerance));
+  line(fmt::format("    hessian: {}                  # SQP: exact or gauss_newton", to_string(v.hessian)));
+  line(fmt::format("    time_budget_us: {}             # [us] per control step; 0 = none", v.time_budget_us));
+  line(fmt::format("    ipopt_fallback: {}         # Ipopt on the full NLP when a QP fails", v.ipopt_fallback));
+  line(fmt::format("    ipopt_fallback_budget_s: {}  # [s] its CPU time", v.ipopt_fallback_budget_s));
+  line(fmt::format("    state_limit: {}          # an estimate entry beyond it is invalid input", v.state_limit));
+  line(fmt::format("    qp_factorization: {}       # riccati or dense", to_string(v.qp_factorization)));
   line("durations:");
   line(fmt::format("  plant_dt: {}                # [s]", s.durations.plant_dt));
   line(fmt::format("  planning_window: {}           # [s]", s.durations.planning_window));

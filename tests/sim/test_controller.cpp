@@ -123,6 +123,37 @@ TEST(Controller, ThePaperNmpcBuiltByHandFliesAsTheDefault) {
   EXPECT_THROW(Flight(s, 7, std::unique_ptr<Controller>{}), InvalidArgument);
 }
 
+// The scenario's controller section is the solver's settings: the control period, the
+// iterations per step (one RTI, or an SQP capped at them) and the solver tuning.
+TEST(Controller, TheScenarioTunesTheNmpcsSolver) {
+  Scenario s = parse_scenario(
+      "controller:\n  iterations_per_step: 4\n  solver: {tolerance: 1e-8, hessian: gauss_newton, time_budget_us: 800, "
+      "state_limit: 1e4, qp_factorization: dense}\n");
+  NmpcController<PaperOcp> sqp(make_scenario_ocp(s), s);
+  ASSERT_NE(sqp.sqp(), nullptr);
+  EXPECT_EQ(sqp.rti(), nullptr);
+  const RtiSettings& rs = sqp.solver().settings();
+  EXPECT_EQ(rs.max_iterations, 4);
+  EXPECT_EQ(rs.control_period, s.controller.control_period);
+  EXPECT_EQ(rs.tolerance, 1e-8);
+  EXPECT_EQ(rs.solve_hessian, HessianModel::gauss_newton);
+  EXPECT_EQ(rs.time_budget_us, 800.0);
+  EXPECT_EQ(rs.state_limit, 1e4);
+  EXPECT_EQ(rs.qp_factorization, QpFactorization::dense);
+  s.controller.iterations_per_step = 1;
+  NmpcController<PaperOcp> rti(make_scenario_ocp(s), s);
+  ASSERT_NE(rti.rti(), nullptr);
+  EXPECT_EQ(rti.sqp(), nullptr);
+  // The defaults are the solver's own.
+  const RtiSettings solver_defaults{};
+  const RtiSettings scene_defaults = scenario_rti_settings(default_scenario());
+  EXPECT_EQ(scene_defaults.tolerance, solver_defaults.tolerance);
+  EXPECT_EQ(scene_defaults.time_budget_us, solver_defaults.time_budget_us);
+  EXPECT_EQ(scene_defaults.ipopt_fallback, solver_defaults.ipopt_fallback);
+  EXPECT_EQ(scene_defaults.state_limit, solver_defaults.state_limit);
+  EXPECT_EQ(scene_defaults.control_period, solver_defaults.control_period);
+}
+
 TEST(Controller, TheNmpcReportsARejectedObservationInsteadOfThrowing) {
   const Scenario s = open_field(true);
   NmpcController<PaperOcp> nmpc(make_scenario_ocp(s), s);

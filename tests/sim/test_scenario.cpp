@@ -68,6 +68,11 @@ TEST(Scenario, RoundTripIsExact) {
   s.controller.compute_delay = 0.004;
   s.controller.delay_compensation = true;
   s.controller.q_stage[4] = 0.1 + 0.2;
+  s.controller.solver.tolerance = 1.0 / 7.0;
+  s.controller.solver.hessian = sightline::HessianModel::gauss_newton;
+  s.controller.solver.time_budget_us = 750.0;
+  s.controller.solver.state_limit = 1e5;
+  s.controller.solver.qp_factorization = sightline::QpFactorization::dense;
   s.obstacles.pop_back();
   const std::string y = to_yaml(s);
   const Scenario t = parse_scenario(y);
@@ -78,6 +83,11 @@ TEST(Scenario, RoundTripIsExact) {
   EXPECT_FALSE(t.controller.obstacle_sweep);
   EXPECT_EQ(t.controller.compute_delay, 0.004);
   EXPECT_TRUE(t.controller.delay_compensation);
+  EXPECT_EQ(t.controller.solver.tolerance, 1.0 / 7.0);
+  EXPECT_EQ(t.controller.solver.hessian, sightline::HessianModel::gauss_newton);
+  EXPECT_EQ(t.controller.solver.time_budget_us, 750.0);
+  EXPECT_EQ(t.controller.solver.state_limit, 1e5);
+  EXPECT_EQ(t.controller.solver.qp_factorization, sightline::QpFactorization::dense);
   EXPECT_EQ(t.obstacles.size(), 3u);
   EXPECT_EQ(t.goals.list.size(), 2u);
 
@@ -123,6 +133,16 @@ TEST(Scenario, BadFilesNameTheKey) {
   EXPECT_EQ(key, "controller.compute_delay");
   error_of("controller: {obstacle_mode: maybe}\n", &key);
   EXPECT_EQ(key, "controller.obstacle_mode");
+  error_of("controller: {solver: {tolerance: -1e-6}}\n", &key);
+  EXPECT_EQ(key, "controller.solver.tolerance");
+  error_of("controller: {solver: {hessian: newton}}\n", &key);
+  EXPECT_EQ(key, "controller.solver.hessian");
+  error_of("controller: {solver: {qp_factorization: sparse}}\n", &key);
+  EXPECT_EQ(key, "controller.solver.qp_factorization");
+  error_of("controller: {solver: {time_budget_us: -5}}\n", &key);
+  EXPECT_EQ(key, "controller.solver.time_budget_us");
+  error_of("controller: {solver: {tol: 1e-3}}\n", &key);
+  EXPECT_EQ(key, "controller.solver.tol");
   error_of("goals: {x_range: [5, -5]}\n", &key);
   EXPECT_EQ(key, "goals.x_range");
   error_of("controller: {horizon: 2.5}\n", &key);

@@ -19,11 +19,20 @@
 
 namespace sightline {
 
-/// The solver settings of a scenario's controller section.
+/// The solver settings of a scenario's controller section: its control period, its
+/// iterations per step as the iteration cap, and its solver tuning.
 [[nodiscard]] inline RtiSettings scenario_rti_settings(const Scenario& s) {
+  const SolverTuning& t = s.controller.solver;
   RtiSettings rs;
   rs.control_period = s.controller.control_period;
   rs.max_iterations = s.controller.iterations_per_step;
+  rs.tolerance = t.tolerance;
+  rs.solve_hessian = t.hessian;
+  rs.time_budget_us = t.time_budget_us;
+  rs.ipopt_fallback = t.ipopt_fallback;
+  rs.ipopt_fallback_budget_s = t.ipopt_fallback_budget_s;
+  rs.state_limit = t.state_limit;
+  rs.qp_factorization = t.qp_factorization;
   return rs;
 }
 

@@ -26,6 +26,7 @@
 #include "sightline/models/quadrotor_model.hpp"
 #include "sightline/ocp/paper_problem.hpp"  // the tuning's defaults
 #include "sightline/sim/attitude_controller.hpp"
+#include "sightline/solvers/solver_settings.hpp"  // the solver tuning's defaults
 #include "sightline/sim/multirotor_plant.hpp"
 
 namespace sightline {
@@ -142,6 +143,25 @@ struct NoiseSettings {
   double obstacle = 0.02;  ///< [m] on every detected obstacle position, every control step (paper: 2 cm)
 };
 
+/// The solver's settings a scenario chooses (controller.solver): those of RtiSettings
+/// (solvers/solver_settings.hpp), whose defaults these are; scenario_rti_settings()
+/// (sim/nmpc_controller.hpp) maps them back. The control period and the iteration cap are
+/// the controller section's own (control_period, iterations_per_step).
+struct SolverTuning {
+  /// SQP (iterations_per_step > 1): bound on infeasibility and on the reduced gradient [-]
+  double tolerance = RtiSettings{}.tolerance;
+  /// SQP: exact or gauss_newton (the real-time iteration is always Gauss-Newton)
+  HessianModel hessian = RtiSettings{}.solve_hessian;
+  /// Wall-clock budget of a control step [us]; 0 = none. The SQP stops its iterations at it;
+  /// both skip the Ipopt fallback when it would not fit.
+  double time_budget_us = RtiSettings{}.time_budget_us;
+  bool ipopt_fallback = RtiSettings{}.ipopt_fallback;  ///< Ipopt on the full NLP when a QP fails
+  double ipopt_fallback_budget_s = RtiSettings{}.ipopt_fallback_budget_s;  ///< its CPU-time limit [s]
+  /// A state-estimate entry beyond +-this is invalid_input, like a non-finite one [state units]
+  double state_limit = RtiSettings{}.state_limit;
+  QpFactorization qp_factorization = RtiSettings{}.qp_factorization;  ///< riccati or dense
+};
+
 /// The NMPC's tuning. Defaults: the problem's own (OcpSettings, NavigationCost, ActionCost,
 /// PerceptionParams, QuadrotorModel, ObstacleDistanceSettings: the reference implementation's,
 /// PARAMETERS.md), read from there so that there is one source; the scenario's own choices are
@@ -149,7 +169,7 @@ struct NoiseSettings {
 struct ControllerTuning {
   int horizon = OcpSettings<QuadrotorModel>{}.horizon;  ///< N [-]
   double dt = OcpSettings<QuadrotorModel>{}.dt;         ///< [s] shooting interval
-  double control_period = 0.01;     ///< [s] 100 Hz
+  double control_period = RtiSettings{}.control_period;  ///< [s] 100 Hz
   int iterations_per_step = 1;      ///< 1: one RTI (prepare + feedback); > 1: SQP capped at this many
   /// [s] simulated compute delay: the new command reaches the attitude controller this long
   /// after the state was measured (the previous command is held meanwhile); a fixed figure,
@@ -170,9 +190,10 @@ struct ControllerTuning {
   /// Rows bound the closest approach between nodes: the scenario's choice (the problem's
   /// default is the paper's node rows).
   bool obstacle_sweep = true;
-  double d_min = 1.0;                ///< d'Wd >= d_min for every obstacle [-]
-  double static_weight = 5.0;        ///< avoidance-cost weight of each static obstacle [-]
+  double d_min = Obstacle{}.d_min;          ///< d'Wd >= d_min for every obstacle [-]
+  double static_weight = Obstacle{}.weight;  ///< avoidance-cost weight of each static obstacle [-]
   EllipsoidShaping shaping{};        ///< how box size, speed and uncertainty shape W
+  SolverTuning solver{};             ///< the solver's own settings
 };
 
 struct DurationSettings {
@@ -421,6 +442,18 @@ inline void Scenario::validate() const {
   check::non_negative("controller.shaping.body_radius", c.shaping.body_radius);
   check::non_negative("controller.shaping.uncertainty_gain", c.shaping.uncertainty_gain);
   check::non_negative("controller.shaping.velocity_time", c.shaping.velocity_time);
+  check::positive("controller.solver.tolerance", c.solver.tolerance);
+  if (c.solver.hessian != HessianModel::exact && c.solver.hessian != HessianModel::gauss_newton)
+    throw InvalidArgument("controller.solver.hessian", fmt::format("{}", static_cast<int>(c.solver.hessian)),
+                          "must be exact or gauss_newton");
+  check::non_negative("controller.solver.time_budget_us", c.solver.time_budget_us);
+  if (c.solver.ipopt_fallback && !SIGHTLINE_HAS_IPOPT)
+    throw InvalidArgument("controller.solver.ipopt_fallback", "true", "needs Sightline built with Ipopt");
+  check::positive("controller.solver.ipopt_fallback_budget_s", c.solver.ipopt_fallback_budget_s);
+  check::positive("controller.solver.state_limit", c.solver.state_limit);
+  if (c.solver.qp_factorization != QpFactorization::riccati && c.solver.qp_factorization != QpFactorization::dense)
+    throw InvalidArgument("controller.solver.qp_factorization",
+                          fmt::format("{}", static_cast<int>(c.solver.qp_factorization)), "must be riccati or dense");
   check::positive("durations.plant_dt", durations.plant_dt);
   if (durations.plant_dt > c.control_period)
     throw InvalidArgument("durations.plant_dt", fmt::format("{}", durations.plant_dt),

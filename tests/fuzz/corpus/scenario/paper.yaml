@@ -85,6 +85,14 @@ controller:
   d_min: 1                       # d'Wd >= d_min
   static_weight: 5               # avoidance-cost weight of each box
   shaping: {box_scale: 1.7320508075688772, body_radius: 0.32, uncertainty_gain: 3, velocity_time: 0.5}
+  solver:
+    tolerance: 1e-06             # SQP: infeasibility and reduced gradient
+    hessian: exact               # SQP: exact or gauss_newton
+    time_budget_us: 0            # [us] per control step; 0 = none
+    ipopt_fallback: false        # Ipopt on the full NLP when a QP fails
+    ipopt_fallback_budget_s: 0.004  # [s] its CPU time
+    state_limit: 1000000         # an estimate entry beyond it is invalid input
+    qp_factorization: riccati    # riccati or dense
 durations:
   plant_dt: 0.001                # [s]
   planning_window: 0.5           # [s]
