@@ -87,7 +87,7 @@ TEST(Soak, TheSqpControllerKeepsTheContractToo) {
   const SoakReport r = Soak(s).run();
   for (const auto& v : r.first_violations) ADD_FAILURE() << v;
   EXPECT_EQ(r.total_violations(), 0);
-  EXPECT_GT(r.total_faults(), 50);
+  EXPECT_GE(r.total_faults(), kRepeatSteps / 100);  // about 1 in 30 steps starts one
   EXPECT_GT(r.status_counts[static_cast<std::size_t>(SolverStatus::qp_failed)], 0);
 }
 
