@@ -9,7 +9,8 @@ sightline_add_test(test_flight test_flight.cpp)
 # Controllers other than the default through the same loop: a user's PD controller, the NMPC
 # on the paper's problem with an extra term, campaigns through a factory.
 sightline_add_test(test_controller test_controller.cpp)
-# A campaign of 20 short flights on 1 and 2 threads: identical results (well under 60 s).
+# A campaign of 20 short flights on 1 and 2 threads: identical results (well under 60 s); and
+# 200 flights of the paper scene whose failure counts must stay within the measured ones.
 sightline_add_test(test_campaign test_campaign.cpp LABELS campaign)
 # The fault-injection soak, 20k steps (the 10^6-step run is examples/sightline_soak).
 sightline_add_test(test_soak test_soak.cpp LABELS soak)

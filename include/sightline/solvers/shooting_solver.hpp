@@ -157,6 +157,7 @@ class ShootingSolver {
     start_from_trajectory();
   }
 
+  /// NLP objective of a trajectory: costs plus slack penalties.
   double objective_of(const std::vector<State>& x, const std::vector<Input>& u, const Slacks& sl) const {
     double f = 0.0;
     for (int k = 0; k < N_; ++k) f += ocp_.node_cost(k, x[k], u[k]);
@@ -178,7 +179,7 @@ class ShootingSolver {
   static double max_slack(const Vector<ns>& s) { return s.size() ? std::max(0.0, s.maxCoeff()) : 0.0; }
 
   /// Integration with sensitivities, node models and path rows at the current point: also the
-  /// merit function's data (defects, costs, rows), see line_search(). Timed into tm from
+  /// merit function's data (defects, costs, rows), see SqpSolver's line search. Timed into tm from
   /// `start`; returns the clock at its end. Consecutive phases share one reading that way
   /// (docs/performance-log.md, step 35).
   Clock::time_point linearize(SolverTimings& tm, Clock::time_point start) {
