@@ -90,6 +90,17 @@ class Reader {
     if (!n.IsScalar() || !YAML::convert<bool>::decode(n, v)) fail(key, n, "true or false");
     return v;
   }
+  /// One of `options`, by its to_string() name; the error lists them.
+  template <class E>
+  E choice(const YAML::Node& n, const std::string& key, std::initializer_list<E> options) const {
+    const std::string v = n.IsScalar() ? n.Scalar() : std::string();
+    std::string names;
+    for (E e : options) {
+      if (v == to_string(e)) return e;
+      names += fmt::format("{}{}", names.empty() ? "" : ", ", to_string(e));
+    }
+    fail(key, n, fmt::format("one of {}", names));
+  }
   std::string text(const YAML::Node& n, const std::string& key) const {
     if (!n.IsScalar()) fail(key, n, "a string");
     return n.Scalar();
@@ -222,12 +233,8 @@ void read_dynamic(const Reader& r, const YAML::Node& n, DynamicObstacleSettings&
   r.opt(n, "enabled", p, [&](const auto& x, const auto& k) { d.enabled = r.boolean(x, k); });
   r.opt(n, "delay", p, [&](const auto& x, const auto& k) { d.delay = r.number(x, k); });
   r.opt(n, "speed", p, [&](const auto& x, const auto& k) { d.speed = r.number(x, k); });
-  r.opt(n, "direction", p, [&](const YAML::Node& x, const std::string& k) {
-    const std::string v = x.IsScalar() ? x.Scalar() : std::string();
-    if (v == to_string(DirectionRule::sphere)) d.direction = DirectionRule::sphere;
-    else if (v == to_string(DirectionRule::per_axis)) d.direction = DirectionRule::per_axis;
-    else if (v == to_string(DirectionRule::towards_vehicle)) d.direction = DirectionRule::towards_vehicle;
-    else r.fail(k, x, "one of sphere, per_axis, towards_vehicle");
+  r.opt(n, "direction", p, [&](const auto& x, const auto& k) {
+    d.direction = r.choice(x, k, {DirectionRule::sphere, DirectionRule::per_axis, DirectionRule::towards_vehicle});
   });
   r.opt(n, "size", p, [&](const auto& x, const auto& k) { d.size = r.number(x, k); });
   r.opt(n, "lead_time", p, [&](const auto& x, const auto& k) { d.lead_time = r.number(x, k); });
@@ -269,12 +276,8 @@ void read_controller(const Reader& r, const YAML::Node& n, ControllerTuning& c) 
         [&](const auto& x, const auto& k) { c.perception_h_terminal = r.number(x, k); });
   r.opt(n, "u_lb", p, [&](const auto& x, const auto& k) { c.u_lb = r.vec<4>(x, k); });
   r.opt(n, "u_ub", p, [&](const auto& x, const auto& k) { c.u_ub = r.vec<4>(x, k); });
-  r.opt(n, "obstacle_mode", p, [&](const YAML::Node& x, const std::string& k) {
-    const std::string v = x.IsScalar() ? x.Scalar() : std::string();
-    if (v == to_string(ConstraintMode::off)) c.obstacle_mode = ConstraintMode::off;
-    else if (v == to_string(ConstraintMode::hard)) c.obstacle_mode = ConstraintMode::hard;
-    else if (v == to_string(ConstraintMode::soft)) c.obstacle_mode = ConstraintMode::soft;
-    else r.fail(k, x, "one of off, hard, soft");
+  r.opt(n, "obstacle_mode", p, [&](const auto& x, const auto& k) {
+    c.obstacle_mode = r.choice(x, k, {ConstraintMode::off, ConstraintMode::hard, ConstraintMode::soft});
   });
   r.opt(n, "obstacle_penalty", p, [&](const YAML::Node& x, const std::string& k) {
     r.mapping(x, k, {"l1", "l2"});
@@ -298,22 +301,16 @@ void read_controller(const Reader& r, const YAML::Node& n, ControllerTuning& c) 
                "qp_factorization"});
     SolverTuning& t = c.solver;
     r.opt(x, "tolerance", k, [&](const auto& y, const auto& kk) { t.tolerance = r.number(y, kk); });
-    r.opt(x, "hessian", k, [&](const YAML::Node& y, const std::string& kk) {
-      const std::string v = y.IsScalar() ? y.Scalar() : std::string();
-      if (v == to_string(HessianModel::exact)) t.hessian = HessianModel::exact;
-      else if (v == to_string(HessianModel::gauss_newton)) t.hessian = HessianModel::gauss_newton;
-      else r.fail(kk, y, "one of exact, gauss_newton");
+    r.opt(x, "hessian", k, [&](const auto& y, const auto& kk) {
+      t.hessian = r.choice(y, kk, {HessianModel::exact, HessianModel::gauss_newton});
     });
     r.opt(x, "time_budget_us", k, [&](const auto& y, const auto& kk) { t.time_budget_us = r.number(y, kk); });
     r.opt(x, "ipopt_fallback", k, [&](const auto& y, const auto& kk) { t.ipopt_fallback = r.boolean(y, kk); });
     r.opt(x, "ipopt_fallback_budget_s", k,
           [&](const auto& y, const auto& kk) { t.ipopt_fallback_budget_s = r.number(y, kk); });
     r.opt(x, "state_limit", k, [&](const auto& y, const auto& kk) { t.state_limit = r.number(y, kk); });
-    r.opt(x, "qp_factorization", k, [&](const YAML::Node& y, const std::string& kk) {
-      const std::string v = y.IsScalar() ? y.Scalar() : std::string();
-      if (v == to_string(QpFactorization::riccati)) t.qp_factorization = QpFactorization::riccati;
-      else if (v == to_string(QpFactorization::dense)) t.qp_factorization = QpFactorization::dense;
-      else r.fail(kk, y, "one of riccati, dense");
+    r.opt(x, "qp_factorization", k, [&](const auto& y, const auto& kk) {
+      t.qp_factorization = r.choice(y, kk, {QpFactorization::riccati, QpFactorization::dense});
     });
   });
 }
