@@ -6,8 +6,9 @@
 //    written with automatic derivatives (AutoDiffCost): a preferred cruise speed;
 //  - a path constraint written by the user (a PathConstraint): one soft row per disc,
 //    |p - c|^2 >= (r + margin)^2, with its own slack penalty;
-//  - the real-time-iteration SQP (RtiSolver) on Ocp<Model, Terms...>, flown in closed loop
-//    against the model integrated finely (RK4, 10 sub-steps per control period).
+//  - the first plan solved to convergence (SqpSolver) and handed to the real-time-iteration
+//    SQP (RtiSolver) as its initial guess; the RTI on Ocp<Model, Terms...> flown in closed
+//    loop against the model integrated finely (RK4, 10 sub-steps per control period).
 // It prints the flight's metrics and exits non-zero if the goal is missed, a disc is entered
 // or a step does not solve. The derivative checker verifies the model and the constraint first.
 #include <algorithm>
@@ -156,13 +157,21 @@ int main() {
 
   sightline::RtiSettings rs;
   rs.control_period = 0.05;
+  // The first plan, to convergence from rest: the RTI then starts on a plan that already
+  // goes round the discs instead of one that hovers at the start.
+  sightline::SqpSolver<UnicycleOcp> planner(ocp, rs);
+  const auto& plan = planner.solve(start);
+  if (plan.status != sightline::SolverStatus::solved) {
+    fmt::print("the first plan did not converge: {}\n", sightline::to_string(plan.status));
+    return 1;
+  }
   sightline::RtiSolver<UnicycleOcp> solver(ocp, rs);
+  solver.set_initial_guess(planner.states(), planner.inputs());
 
   // The closed loop: one RTI step per control period, the model integrated finely between.
   const int substeps = 10, steps = 240;  // 12 s
   const sightline::Rk4<Unicycle> plant(sightline::Rk4Settings{substeps});
   Unicycle::State x = start;
-  solver.reset(x);
   double min_clearance = sightline::kInf, max_step_us = 0.0;
   int not_solved = 0, reached_at = -1;
   for (int step = 0; step < steps; ++step) {
@@ -180,9 +189,9 @@ int main() {
   const double goal_error = (x.head<2>() - goal.head<2>()).norm();
   const bool ok = reached_at >= 0 && goal_error < 0.1 && min_clearance > 0.0 && not_solved == 0;
   fmt::print(
-      "unicycle to ({:.1f}, {:.1f}) around {} discs: {} | goal reached at {:.2f} s, final error {:.3f} m, "
-      "min clearance {:.3f} m, steps not solved {}, slowest step {:.0f} us\n",
-      goal[0], goal[1], solver.ocp().term<KeepOutDiscs>().discs().size(), ok ? "ok" : "FAILED",
+      "unicycle to ({:.1f}, {:.1f}) around {} discs: {} | first plan in {} SQP iterations, goal reached at {:.2f} s, "
+      "final error {:.3f} m, min clearance {:.3f} m, steps not solved {}, slowest step {:.0f} us\n",
+      goal[0], goal[1], solver.ocp().term<KeepOutDiscs>().discs().size(), ok ? "ok" : "FAILED", plan.sqp_iterations,
       reached_at < 0 ? -1.0 : (reached_at + 1) * rs.control_period, goal_error, min_clearance, not_solved, max_step_us);
   return ok ? 0 : 1;
 }
