@@ -1,8 +1,8 @@
 #pragma once
-// The paper's NMPC as a Controller: a multiple-shooting solver on a problem built from the scenario (the
-// paper's, or the paper's with a user's extra terms, sim/scenario_problem.hpp), fed each
-// step's goal, target and detections. One real-time iteration per step (RtiSolver: prepare
-// with the new detections, then feedback), or an SQP capped at
+// The paper's NMPC as a Controller: a multiple-shooting solver on a problem built from the
+// scenario (the paper's, or the paper's with a user's extra terms, sim/scenario_problem.hpp),
+// fed each step's goal, target and detections. One real-time iteration per step (RtiSolver:
+// prepare with the new detections, then feedback), or an SQP capped at
 // controller.iterations_per_step (SqpSolver).
 
 #include <algorithm>

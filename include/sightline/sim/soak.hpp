@@ -148,7 +148,8 @@ struct SoakReport {
   double budget_us = 0.0;
   std::int64_t budget_hits = 0;   ///< steps (outside tiny_budget faults) longer than budget_us
   double budget_overrun_max_us = 0.0;  ///< worst step time beyond budget_us [us]
-  double fallback_need_us = 0.0;  ///< what the Ipopt fallback needed of the budget at the end (ShootingSolver::fallback_need_us)
+  /// What the Ipopt fallback needed of the budget at the end (ShootingSolver::fallback_need_us)
+  double fallback_need_us = 0.0;
   SoakPercentiles step_us;        ///< wall time of the controller's step (the NMPC: prepare() + feedback()) [us]
   std::uint64_t fingerprint = 0;  ///< FNV-1a of every command's bits, status and source
 
