@@ -196,7 +196,7 @@ struct Soak::Impl final : PlantDisturbance {
     const Matrix3 R = quaternion_from_euler_zyx(x[M::kRoll], x[M::kPitch], x[M::kYaw]).toRotationMatrix();
     return R * camera_.R_BC.col(2);
   }
-  // An extra detection of a box of edge `edge` at p, shaped like the scenario's boxes.
+  // An extra detection of a box of `size` at p, shaped like the scenario's boxes.
   [[nodiscard]] Obstacle extra_obstacle(const Vector3& p, const Vector3& size) const {
     Obstacle o;
     o.position = p;

@@ -41,7 +41,6 @@ class SqpSolver : public ShootingSolver<OcpT> {
   using Base::clamp_input;
   using Base::condense;
   using Base::cond_;
-  using Base::dx0_;
   using Base::dx_;
   using Base::exact_hessian_;
   using Base::fall_back;
@@ -233,8 +232,7 @@ auto SqpSolver<OcpT>::solve(const State& x0) -> const Summary& {
     have_multipliers = true;
     exact_hessian_ = s_.solve_hessian == HessianModel::exact;  // from the next linearisation on
     const auto te = Clock::now();
-    dx0_ = zero;
-    cond_.expand(dx0_, z_, dx_);
+    cond_.expand(zero, z_, dx_);  // x_0 is fixed: dx0 = 0
     sum_.step_norm = step_norm();
     const double linearize_us = sum_.timing.linearize_us;
     if (s_.line_search.enabled) {
