@@ -36,6 +36,12 @@
 // the inputs, the factor of the whole Hessian has the column Phi_k' W_k' for x0 next to u_k's,
 // so F = U Fhat with the rows W_k Phi_k of Fhat (docs/solver.md section 3). A condense() that
 // forms only U therefore skips the cost-to-go P_k and M_k: they serve H and F alone.
+//
+// Stage-wise (form_stagewise, for StagewiseQp: solvers/stagewise_qp.hpp): the same recursion
+// kept stage by stage (Ur_k, W_k and P_{k+1}) instead of assembled into U, and with form_hessian,
+// form_factor and form_rows off nothing of the dense QP is formed but the row layout: O(N) in
+// all. stagewise_solve() then solves the LQ problem without the inequalities for any linear
+// terms in O(N), one backward and one forward sweep (docs/qp.md, "The stage-wise path").
 
 #include <algorithm>
 #include <array>
@@ -68,6 +74,9 @@ class Condenser {
   /// Rows of the dense QP that path constraints can take at one node: a soft two-sided row
   /// becomes two one-sided rows.
   static constexpr int rows_per_node = NR + NT;
+  static constexpr int num_states = NX, num_inputs_per_stage = NU, max_slacks = NS;
+
+  [[nodiscard]] int horizon() const noexcept { return N_; }
 
   explicit Condenser(int N) : N_(N) {
     nU_ = NU * N;
@@ -102,6 +111,11 @@ class Condenser {
     dirty_rows_ = m_;  // cl0, cu0 start at zero: the first condense() sets them to -inf, inf
     row_node_.setZero(m_);
     row_index_.setZero(m_);
+    row_slack_.setConstant(m_, -1);
+    row_stage_.setZero(m_);
+    row_coef_.setZero(m_);
+    row_lo_.setConstant(m_, -kInf);
+    row_hi_.setConstant(m_, kInf);
   }
 
   [[nodiscard]] int num_variables() const noexcept { return n_; }
@@ -139,6 +153,14 @@ class Condenser {
   /// feedback functions then take dx0 = 0 only: any other dx0 gives a NaN gradient and NaN
   /// row bounds, which the QP rejects (invalid_input), never a silently wrong QP.
   bool form_initial_state_part = true;
+  /// condense() keeps the Riccati recursion stage by stage for StagewiseQp (top of the file;
+  /// stagewise_ok(), stagewise_solve()). With form_hessian, form_factor and form_rows all
+  /// false nothing O(N^2) is formed: no sensitivity blocks G_kj, no H, U, C, E, nor the
+  /// condensed gradient g0 and F.
+  bool form_stagewise = false;
+  /// condense() forms C, E, cl0 and cu0 (the dense QP's rows); false: the row layout only
+  /// (row_node, row_index, row_slack_column, row_coefficient, row_lower, row_upper).
+  bool form_rows = true;
 
   // ---- outputs: the dense QP  min 1/2 z'Hz + g'z, cl <= C z <= cu, with
   //      g = g0 + F dx0 (= g0 + U Fhat dx0), cl = cl0 - E dx0, cu = cu0 - E dx0, on the leading
@@ -176,6 +198,11 @@ class Condenser {
   void fit_storage() {
     if (!form_hessian) H.resize(0, 0);
     if (!form_factor) U.resize(0, 0);
+    if (!form_rows) {
+      C.resize(0, 0);
+      E.resize(0, 0);
+    }
+    if (!needs_sensitivities()) std::vector<Matrix<NU, NX>>().swap(G_);
     size_formed();
   }
 
@@ -184,7 +211,7 @@ class Condenser {
   /// matrices are sized (fit_storage(), or the first call).
   template <class InputSeq>
   void condense(const InputSeq& u) {
-    if ((form_hessian && H.rows() != n_) || (form_factor && U.rows() != n_)) size_formed();
+    if (needs_sizing()) size_formed();
     forward();
     quadratic_part();
     row_part(u);
@@ -196,7 +223,7 @@ class Condenser {
   /// Bitwise what condense() gives. For a second Hessian model on the same linearisation
   /// (SqpSolver's Gauss-Newton fallback after an exact Hessian that is not convex).
   void recondense_quadratic() {
-    if ((form_hessian && H.rows() != n_) || (form_factor && U.rows() != n_)) size_formed();
+    if (needs_sizing()) size_formed();
     quadratic_part();
   }
 
@@ -301,6 +328,7 @@ class Condenser {
   void forward() {
     const int N = N_;
     x0_formed_ = form_initial_state_part;
+    sensitivities_ = needs_sensitivities();
     for (int k = 0; k < N; ++k) kin_[k] = static_cast<char>(exploit_structure ? form_of(A[k]) : kDense);
     set_identity(Phi_[0]);
     phi_kin_[0] = exploit_structure && kMaybeKinematic ? kDiagonalZ : kDense;
@@ -316,6 +344,7 @@ class Condenser {
       }
       mul_a(A[k], kin_[k], abar_[k], abar_[k + 1]);
       abar_[k + 1] += d[k];
+      if (!sensitivities_) continue;
       Gt(k + 1, k) = B[k].transpose();
       for (int j = 0; j < k; ++j) times_at(Gt(k, j), A[k], kin_[k], Gt(k + 1, j));
     }
@@ -372,6 +401,15 @@ class Condenser {
     }
     factor_ok_ = false;
     if (form_factor) factor_hessian();
+    stagewise_ok_ = false;
+    if (form_stagewise) factor_stagewise();
+    if (sensitivities_) gradient_part();
+    slack_part();
+  }
+
+  // quadratic_part(): the condensed gradient g0 and its x0 part F.
+  void gradient_part() {
+    const int N = N_;
     // Gradient and its x0 part: nu_k = Q_k c_k + q_k + A_k' nu_{k+1} with c_k = abar_k (+ Phi_k dx0).
     lam_[N].noalias() = quad[N].Q.lazyProduct(abar_[N]);
     lam_[N] += quad[N].q;
@@ -394,6 +432,10 @@ class Condenser {
         }
       }
     }
+  }
+
+  // quadratic_part(): the slacks in use, their columns in H (or U), g0 and ghat0.
+  void slack_part() {
     // Slacks in use, compacted after the inputs: 1/2 (2 rho2) s^2 + rho1 s.
     n_active_ = nU_;
     for (int s = 0; s < NS; ++s) slack_col_[s] = slack_used[s] ? n_active_++ - nU_ : -1;
@@ -447,6 +489,26 @@ class Condenser {
         const int extent = exploit_structure ? leading_extent(R.J, r) : NX;
         for (int c = 0; c < copies; ++c) {
           const int row = m_used_++;
+          bool has_lo = R.lower[r] > -kInf, has_hi = R.upper[r] < kInf;
+          double coef = 0.0;
+          if (s >= 0) {
+            // soft: lower <= row + s (copy 0) and row - s <= upper (copy 1 of two-sided rows).
+            const bool lower_side = two_sided ? c == 0 : R.lower[r] > -kInf;
+            coef = lower_side ? 1.0 : -1.0;
+            if (lower_side) has_hi = false;
+            else has_lo = false;
+          }
+          // (A NaN g makes a present side NaN: the QP refuses it.)
+          const double lo = has_lo ? R.lower[r] - R.g[r] : -kInf;
+          const double hi = has_hi ? R.upper[r] - R.g[r] : kInf;
+          row_node_[row] = k;
+          row_index_[row] = r;
+          row_slack_[row] = s;
+          row_coef_[row] = coef;
+          row_stage_[row] = k;
+          row_lo_[row] = lo;
+          row_hi_[row] = hi;
+          if (!form_rows) continue;
           if (c == 0) {
             path_row_products(R.J, r, extent, k, row);
           } else {  // the second copy of a two-sided row: the same coefficients
@@ -454,20 +516,12 @@ class Condenser {
             if (x0_formed_) E.row(row) = E.row(row - 1);
           }
           C.row(row).tail(n_ - NU * k).setZero();  // later inputs and the slacks
+          if (s >= 0) C(row, nU_ + s) = coef;
+          // The dense QP's rows act on the inputs alone: the free response J abar_k moves
+          // into their bounds.
           const double base = R.g[r] + R.J.row(r).dot(abar_[k]);
-          double lo = R.lower[r] > -kInf ? R.lower[r] - base : -kInf;
-          double hi = R.upper[r] < kInf ? R.upper[r] - base : kInf;
-          if (s >= 0) {
-            // soft: lower <= row + s (copy 0) and row - s <= upper (copy 1 of two-sided rows).
-            const bool lower_side = two_sided ? c == 0 : R.lower[r] > -kInf;
-            C(row, nU_ + s) = lower_side ? 1.0 : -1.0;
-            if (lower_side) hi = kInf;
-            else lo = -kInf;
-          }
-          cl0[row] = lo;
-          cu0[row] = hi;
-          row_node_[row] = k;
-          row_index_[row] = r;
+          cl0[row] = has_lo ? R.lower[r] - base : -kInf;
+          cu0[row] = has_hi ? R.upper[r] - base : kInf;
         }
       }
     }
@@ -476,18 +530,24 @@ class Condenser {
       for (int i = 0; i < NU; ++i) {
         if (du_max[i] >= kInf) continue;
         const int row = m_used_++;
+        const double diff = u[k][i] - u[k - 1][i];
+        row_node_[row] = -1;
+        row_index_[row] = i;
+        row_slack_[row] = -1;
+        row_coef_[row] = 0.0;
+        row_stage_[row] = k;  // du_k - du_{k-1}
+        row_lo_[row] = -du_max[i] - diff;
+        row_hi_[row] = du_max[i] - diff;
+        if (!form_rows) continue;
         C.row(row).setZero();
         C(row, NU * k + i) = 1.0;
         C(row, NU * (k - 1) + i) = -1.0;
         E.row(row).setZero();
-        const double diff = u[k][i] - u[k - 1][i];
-        cl0[row] = -du_max[i] - diff;
-        cu0[row] = du_max[i] - diff;
-        row_node_[row] = -1;
-        row_index_[row] = i;
+        cl0[row] = row_lo_[row];
+        cu0[row] = row_hi_[row];
       }
     }
-    for (int row = m_used_; row < dirty_rows_; ++row) {
+    for (int row = m_used_; row < dirty_rows_ && form_rows; ++row) {
       C.row(row).setZero();
       E.row(row).setZero();
       cl0[row] = -kInf;
@@ -566,8 +626,9 @@ class Condenser {
   /// (g0 + C' y)_k = r_k + S_k abar_k + B_k' nu_{k+1}; the slack columns and the rate rows,
   /// whose coefficients do not depend on the linearisation, from the last C. A row of y whose
   /// node has fewer rows now makes out +inf. For a convergence test at a new linearisation
-  /// (SqpSolver::solve condenses only if it fails). Allocation-free; out sized by the caller
-  /// (at least num_active_variables()).
+  /// (SqpSolver::solve condenses only if it fails). Needs no condensed matrix (the stage-wise
+  /// path's stationarity). Allocation-free; out sized by the caller (at least
+  /// num_active_variables()).
   void multiplier_gradient(const Eigen::VectorXd& y, Eigen::VectorXd& out) {
     const int N = N_, na = n_active_, ns = na - nU_;
     auto res = out.head(na);
@@ -576,11 +637,13 @@ class Condenser {
     for (int row = 0; row < m_used_; ++row) {
       const double yr = y[row];
       if (yr == 0.0) continue;
-      if (const int k = row_node_[row]; k < 0) {
-        res.noalias() += yr * C.row(row).head(na).transpose();  // a rate row
+      if (const int k = row_node_[row]; k < 0) {  // a rate row: du_k - du_{k-1}
+        const int st = row_stage_[row], i = row_index_[row];
+        res[NU * st + i] += yr;
+        res[NU * (st - 1) + i] -= yr;
       } else if (const int r = row_index_[row]; r < rows[k].count) {
         adj_y_[k][r] += yr;  // both copies of a soft two-sided row
-        if (ns > 0) res.tail(ns).noalias() += yr * C.row(row).segment(nU_, ns).transpose();
+        if (const int sc = row_slack_[row]; sc >= 0 && ns > 0) res[nU_ + sc] += yr * row_coef_[row];
       } else {
         res.setConstant(kInf);
         return;
@@ -615,9 +678,81 @@ class Condenser {
     }
   }
 
-  /// Node and row of a dense row (node -1 for rate rows).
+  /// Node and row of a dense row (node -1 for rate rows, whose index is the input's).
   [[nodiscard]] int row_node(int row) const { return row_node_[row]; }
   [[nodiscard]] int row_index(int row) const { return row_index_[row]; }
+  /// The row in the stage-wise form (form_rows or not): a path row reads J_r dx_k + coefficient
+  /// s_column in [lower, upper] (column -1 for a hard row, coefficient 0), with dx_k the whole
+  /// state step; a rate row du_k - du_{k-1} in [lower, upper], k its stage. Absent sides +-inf.
+  [[nodiscard]] int row_slack_column(int row) const { return row_slack_[row]; }
+  [[nodiscard]] double row_coefficient(int row) const { return row_coef_[row]; }
+  [[nodiscard]] int row_stage(int row) const { return row_stage_[row]; }
+  [[nodiscard]] double row_lower(int row) const { return row_lo_[row]; }
+  [[nodiscard]] double row_upper(int row) const { return row_hi_[row]; }
+
+  /// form_stagewise: the last condense() (or recondense_quadratic()) factorised every stage.
+  [[nodiscard]] bool stagewise_ok() const noexcept { return stagewise_ok_; }
+  /// Relative pivot floor of factor_stagewise() (DenseQpSettings::pivot_tolerance's role).
+  double stagewise_pivot_tolerance = 1e-12;
+
+  /// After a condense() with form_stagewise and stagewise_ok(): the minimiser of the LQ problem
+  ///   sum_{k<N} 1/2 [x;u]' [Q_k S_k'; S_k R_k] [x;u] + qlin_k' x + rlin_k' u + 1/2 x_N' Q_N x_N + qlin_N' x_N
+  ///   s.t. x_{k+1} = A_k x_k + B_k u_k (+ d_k), x_0 = x0 (0 without `affine`),
+  /// with quad's matrices (levenberg_marquardt on R) and the caller's linear terms, by one sweep
+  /// back and one forward: O(N). qlin_k and rlin_k must be zero for k > top; the sweep back
+  /// starts at min(top, N - 1) (a normal of one stage costs about half a sweep back); affine
+  /// needs top = N. x: N + 1 states, u: N inputs. Allocation-free.
+  template <class XSeq, class USeq>
+  void stagewise_solve(const std::vector<Vector<NX>>& qlin, const std::vector<Vector<NU>>& rlin, int top,
+                       bool affine, const Vector<NX>& x0, XSeq& x, USeq& u) {
+    const int N = N_;
+    if (affine) top = N;
+    Vector<NX> p = top >= N ? qlin[N] : Vector<NX>::Zero();
+    for (int k = N - 1; k > top; --k) ws_[k].setZero();
+    for (int k = std::min(top, N - 1); k >= 0; --k) {
+      Vector<NX> pc = p;  // P_{k+1} c_k + p_{k+1}
+      if (affine) pc.noalias() += Pn_[k].lazyProduct(d[k]);
+      Vector<NU> l = rlin[k];
+      l.noalias() += B[k].transpose().lazyProduct(pc);
+      // w_k = Ur_k^-1 l (back substitution)
+      const Matrix<NU, NU>& Ur = Urs_[k];
+      Vector<NU>& w = ws_[k];
+      for (int j = NU - 1; j >= 0; --j) {
+        double v = l[j];
+        for (int i = j + 1; i < NU; ++i) v -= Ur(j, i) * w[i];
+        w[j] = v * dinvs_[k][j];
+      }
+      if (k == 0) break;
+      p = qlin[k];
+      if (kin_[k]) {
+        const Matrix<1, NX> pt = pc.transpose();
+        Matrix<1, NX> ptA;
+        times_a(pt, A[k], kin_[k], ptA);
+        p += ptA.transpose();
+      } else {
+        p.noalias() += A[k].transpose().lazyProduct(pc);
+      }
+      p.noalias() -= Wr_[k].transpose().lazyProduct(w);
+    }
+    if (affine) x[0] = x0;
+    else x[0].setZero();
+    for (int k = 0; k < N; ++k) {
+      Vector<NU> v = ws_[k];
+      v.noalias() += Wr_[k].lazyProduct(x[k]);
+      // u_k = -Ur_k^-T v (forward substitution with Ur_k')
+      const Matrix<NU, NU>& Ur = Urs_[k];
+      Vector<NU> uk;
+      for (int j = 0; j < NU; ++j) {
+        double t = v[j];
+        for (int i = 0; i < j; ++i) t -= Ur(i, j) * uk[i];
+        uk[j] = t * dinvs_[k][j];
+      }
+      u[k] = -uk;
+      mul_a(A[k], kin_[k], x[k], x[k + 1]);
+      x[k + 1].noalias() += B[k].lazyProduct(u[k]);
+      if (affine) x[k + 1] += d[k];
+    }
+  }
 
  private:
   // condense() with a formed H or U still empty (fit_storage() not called, or a flag switched
@@ -625,6 +760,24 @@ class Condenser {
   void size_formed() {
     if (form_hessian && H.rows() != n_) H.setZero(n_, n_);
     if (form_factor && U.rows() != n_) U.setZero(n_, n_);
+    if (form_rows && C.rows() != m_) {
+      C.setZero(m_, n_);
+      E.setZero(m_, NX);
+      dirty_rows_ = m_;
+    }
+    if (needs_sensitivities()) G_.resize(static_cast<std::size_t>(N_) * N_);
+    if (form_stagewise && static_cast<int>(Pn_.size()) != N_) {
+      Urs_.assign(N_, Matrix<NU, NU>::Zero());
+      dinvs_.assign(N_, Vector<NU>::Zero());
+      ws_.assign(N_, Vector<NU>::Zero());
+      Pn_.assign(N_, StateMat::Zero());
+    }
+  }
+  [[nodiscard]] bool needs_sensitivities() const noexcept { return form_hessian || form_factor || form_rows; }
+  [[nodiscard]] bool needs_sizing() const noexcept {
+    return (form_hessian && H.rows() != n_) || (form_factor && U.rows() != n_) || (form_rows && C.rows() != m_) ||
+           (needs_sensitivities() && static_cast<int>(G_.size()) != N_ * N_) ||
+           (form_stagewise && static_cast<int>(Pn_.size()) != N_);
   }
 
   // G_kj is kept transposed (NU x NX): its columns are NU-vectors, which vectorise in every
@@ -844,53 +997,78 @@ class Condenser {
     }
   }
 
+  /// One stage of the backward recursion (top of the file) on Pr_ = Pr_{k+1}: the pivot block
+  /// Re_ = Ur Ur' with dinv = 1 / diag(Ur), W_k into Wr_[k], then Pr_ = Pr_k (k > 0). false
+  /// (Ur's failing pivot 0 or NaN, nothing after it formed) where Re_ is not positive definite.
+  bool riccati_stage(int k, Matrix<NU, NU>& Ur, Vector<NU>& dinv) {
+    bool kin = false;
+    if constexpr (kMaybeKinematic) kin = kin_[k] != 0;
+    if (kin) {  // as in condense(): B'Pr, then times_a for L_k and for Pr A
+      Bt_ = B[k].transpose();
+      BtP_.noalias() = Bt_.lazyProduct(Pr_);
+      Hb_ = quad[k].R;
+      Hb_.noalias() += BtP_.lazyProduct(B[k]);
+      times_a(BtP_, A[k], kin_[k], Lt_);
+    } else {
+      PB_.noalias() = Pr_.lazyProduct(B[k]);
+      Hb_ = quad[k].R;
+      Hb_.noalias() += B[k].transpose().lazyProduct(PB_);
+      PA_.noalias() = Pr_.lazyProduct(A[k]);
+      Lt_.noalias() = B[k].transpose().lazyProduct(PA_);
+    }
+    Lt_ += quad[k].S;
+    Re_ = 0.5 * (Hb_ + Hb_.transpose());
+    Re_.diagonal().array() += levenberg_marquardt;
+    if (!reverse_cholesky(Re_, Ur, dinv)) return false;
+    invert_upper(Ur, dinv, Uinv_);
+    Wr_[k].noalias() = Uinv_.lazyProduct(Lt_);  // W_k = Ur^-1 L_k
+    if (k > 0) {
+      if (kin) {
+        times_a(Pr_, A[k], kin_[k], PA_);
+        cost_to_go_kinematic(A[k], kin_[k], quad[k].Q, PA_, Pr_, &Wr_[k]);
+      } else {
+        Pr_ = quad[k].Q;
+        Pr_.noalias() += A[k].transpose().lazyProduct(PA_);
+        Pr_.noalias() -= Wr_[k].transpose().lazyProduct(Wr_[k]);
+      }
+    }
+    return true;
+  }
+
   /// U from the Riccati recursion (top of the file); uses Gt and the scratch of condense().
   void factor_hessian() {
     const int N = N_;
     factor_ok_ = true;
     Pr_ = quad[N].Q;
     for (int k = N - 1; k >= 0; --k) {
-      bool kin = false;
-      if constexpr (kMaybeKinematic) kin = kin_[k] != 0;
-      if (kin) {  // as in condense(): B'Pr, then times_a for L_k and for Pr A
-        Bt_ = B[k].transpose();
-        BtP_.noalias() = Bt_.lazyProduct(Pr_);
-        Hb_ = quad[k].R;
-        Hb_.noalias() += BtP_.lazyProduct(B[k]);
-        times_a(BtP_, A[k], kin_[k], Lt_);
-      } else {
-        PB_.noalias() = Pr_.lazyProduct(B[k]);
-        Hb_ = quad[k].R;
-        Hb_.noalias() += B[k].transpose().lazyProduct(PB_);
-        PA_.noalias() = Pr_.lazyProduct(A[k]);
-        Lt_.noalias() = B[k].transpose().lazyProduct(PA_);
-      }
-      Lt_ += quad[k].S;
-      Re_ = 0.5 * (Hb_ + Hb_.transpose());
-      Re_.diagonal().array() += levenberg_marquardt;
-      const bool ok = reverse_cholesky(Re_, Ur_, dinv_);
+      const bool ok = riccati_stage(k, Ur_, dinv_);
       U.block<NU, NU>(NU * k, NU * k) = Ur_;
       udinv_.segment<NU>(NU * k) = dinv_;
       if (!ok) {
         factor_ok_ = false;
         return;
       }
-      invert_upper(Ur_, dinv_, Uinv_);
-      Wr_[k].noalias() = Uinv_.lazyProduct(Lt_);  // W_k = Ur^-1 L_k
       if (x0_formed_) times_phi(Wr_[k], k, Fhat.block<NU, NX>(NU * k, 0));
-      if (k > 0) {
-        if (kin) {
-          times_a(Pr_, A[k], kin_[k], PA_);
-          cost_to_go_kinematic(A[k], kin_[k], quad[k].Q, PA_, Pr_, &Wr_[k]);
-        } else {
-          Pr_ = quad[k].Q;
-          Pr_.noalias() += A[k].transpose().lazyProduct(PA_);
-          Pr_.noalias() -= Wr_[k].transpose().lazyProduct(Wr_[k]);
-        }
-      }
     }
     for (int k = 1; k < N; ++k)
       for (int j = 0; j < k; ++j) U.block<NU, NU>(NU * j, NU * k).noalias() = Gt(k, j).lazyProduct(Wr_[k].transpose());
+  }
+
+  /// The recursion kept stage by stage (form_stagewise): Ur_k, 1 / diag(Ur_k), W_k and P_{k+1}.
+  /// Each pivot of Ur_k must also be at least stagewise_pivot_tolerance x max diag(Re_k), as
+  /// DenseQp's Cholesky pivots are; else stagewise_ok() is false.
+  void factor_stagewise() {
+    stagewise_ok_ = true;
+    Pr_ = quad[N_].Q;
+    for (int k = N_ - 1; k >= 0; --k) {
+      Pn_[k] = Pr_;
+      Urs_[k].setZero();
+      if (!riccati_stage(k, Urs_[k], dinvs_[k]) ||
+          !(Urs_[k].diagonal().cwiseAbs2().minCoeff() >= stagewise_pivot_tolerance * Re_.diagonal().maxCoeff())) {
+        stagewise_ok_ = false;
+        return;
+      }
+    }
   }
 
   /// out = Y Phi_k, by the double-integrator form where Phi_k has it.
@@ -948,6 +1126,12 @@ class Condenser {
   Matrix<NU, NX> Lt_;
   StateMat P_, PA_, Pr_;
   bool factor_ok_ = false;
+  bool stagewise_ok_ = false;
+  bool sensitivities_ = true;  // the last condense() formed G_kj (needs_sensitivities())
+  // form_stagewise: per stage Ur_k, 1 / diag(Ur_k), P_{k+1}; stagewise_solve()'s w_k.
+  std::vector<Matrix<NU, NU>> Urs_;
+  std::vector<Vector<NU>> dinvs_, ws_;
+  std::vector<StateMat> Pn_;
   bool f_formed_ = false;  // the last condense() formed F (else feedback_vectors() uses Fhat)
   bool x0_formed_ = true;  // the last condense() formed Phi_k, F or Fhat, and E
   Eigen::VectorXd fhat_dx_;  // feedback_vectors() scratch: Fhat dx0
@@ -955,6 +1139,10 @@ class Condenser {
   Matrix<NU, NX> Bt_, BtP_, Yphi_;
   std::vector<char> kin_, phi_kin_;  // the forms of A_k, Phi_k (kDense, kKinematic, kDiagonalZ)
   Eigen::VectorXi row_node_, row_index_;
+  // The row layout in the stage-wise form: a path row is J_r dx_k + coef s_col in [lo, hi]
+  // (col -1: hard), a rate row du_k - du_{k-1} in [lo, hi] (its stage k, coef 0).
+  Eigen::VectorXi row_slack_, row_stage_;
+  Eigen::VectorXd row_coef_, row_lo_, row_hi_;
   // multiplier_gradient(): abar_k of the current inputs, and y gathered by node and path row.
   std::vector<Vector<NX>> adj_abar_;
   std::vector<std::array<double, Rows::capacity>> adj_y_;

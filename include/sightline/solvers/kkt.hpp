@@ -97,7 +97,7 @@ class KktRecovery {
   /// slacks. The condensed QP holds the slacks in use; a slack not in use now has g0 = 0 and
   /// no row, so only its bound multiplier counts.
   double stationarity(const Cond& cond, const DenseQpResults& r, const Slacks& sl) {
-    if (r.y_row.size() != cond.C.rows()) return kInf;
+    if (r.y_row.size() != cond.num_rows()) return kInf;
     const int na = cond.num_active_variables(), mu = cond.rows_used();
     auto res = resid_.head(na);
     res = cond.g0.head(na);
@@ -113,7 +113,7 @@ class KktRecovery {
   /// QP the last one's): g0 + C' y by the condenser's adjoint recursion, O(N) instead of a
   /// condensation. The same value to rounding (Condenser.MultiplierGradientEqualsTheCondensedOne).
   double stationarity_before_condensing(Cond& cond, const DenseQpResults& r, const Slacks& sl) {
-    if (r.y_row.size() != cond.C.rows()) return kInf;
+    if (r.y_row.size() != cond.num_rows()) return kInf;
     cond.multiplier_gradient(r.y_row, resid_);
     return stationarity_from_resid(cond, sl);
   }
