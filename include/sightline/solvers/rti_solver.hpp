@@ -25,7 +25,7 @@ class RtiSolver : public ShootingSolver<OcpT> {
   using typename Base::State;
   using typename Base::Summary;
 
-  explicit RtiSolver(OcpT ocp, const RtiSettings& settings = {}) : Base(std::move(ocp), settings, "RtiSolver") {}
+  explicit RtiSolver(OcpT ocp, const RtiSettings& settings = {}) : Base(std::move(ocp), settings, "RtiSolver", false) {}
 
   /// Preparation phase: applies the last feedback's step, shifts by the control period,
   /// linearises and condenses. Does nothing before the first reset()/feedback().

@@ -1,8 +1,9 @@
 #pragma once
 // sightline::ShootingSolver: what the two Newton-type methods on the multiple-shooting OCP
 // share. The iterate (states, inputs, slacks), its linearisation (Gauss-Newton, or the exact
-// Hessian with its convexification), full condensing onto the inputs and the dense
-// active-set QP, and the failure policy's stages (solvers/failure_policy.hpp: the last good
+// Hessian with its convexification), the QP (full condensing onto the inputs and the dense
+// active-set QP, or the stage-wise QP on the Riccati recursion: RtiSettings::qp_method), and
+// the failure policy's stages (solvers/failure_policy.hpp: the last good
 // plan, the optional Ipopt fallback, hover). The methods are its two subclasses, each in its
 // own header:
 //  - RtiSolver (solvers/rti_solver.hpp): the real-time iteration, prepare() then feedback(x0)
@@ -32,6 +33,7 @@
 #include "sightline/solvers/merit_line_search.hpp"
 #include "sightline/solvers/solver_settings.hpp"
 #include "sightline/solvers/solver_status.hpp"
+#include "sightline/solvers/stagewise_qp.hpp"
 
 namespace sightline {
 
@@ -55,6 +57,9 @@ struct RtiSummary {
   /// solve() with the exact Hessian: QPs whose exact condensed Hessian was not positive
   /// definite and was convexified by the last QP's active set (RtiSettings::convexification).
   int convexified_hessians = 0;
+  /// The stage-wise path: QPs re-solved on the condensed path because StagewiseQp could not
+  /// certify its result (RtiSettings::stagewise_fallback).
+  int condensed_fallbacks = 0;
   // KKT figures. solve(): at the returned trajectory, with the last QP's multipliers.
   // feedback(): at the trajectory this step's QP was linearised at (computed in prepare(), so
   // they cost the feedback phase nothing), stationarity with the previous QP's multipliers.
@@ -77,12 +82,22 @@ class ShootingSolver {
   using Input = typename OcpT::Input;
   using Slacks = typename OcpT::Slacks;
   using Summary = RtiSummary<nu>;
+  using Cond = Condenser<nx, nu, ns, OcpT::max_rows, OcpT::max_two_sided_rows>;
 
   [[nodiscard]] OcpT& ocp() noexcept { return ocp_; }
   [[nodiscard]] const OcpT& ocp() const noexcept { return ocp_; }
   [[nodiscard]] const RtiSettings& settings() const noexcept { return s_; }
   [[nodiscard]] const Summary& summary() const noexcept { return sum_; }
+  /// The condensed path's QP (a placeholder of one variable on the stage-wise path).
   [[nodiscard]] const DenseQp& qp() const noexcept { return qp_; }
+  /// The last QP's results, from whichever path solved it.
+  [[nodiscard]] const DenseQpResults& qp_results() const noexcept {
+    return stagewise_ && !dense_fallback_used_ ? sw_qp_.results() : qp_.results();
+  }
+  /// Whether the QPs are the stage-wise ones (RtiSettings::qp_method for this horizon).
+  [[nodiscard]] bool stagewise_qp() const noexcept { return stagewise_; }
+  /// The stage-wise path's QP (meaningful when stagewise_qp()).
+  [[nodiscard]] const StagewiseQp<Cond>& stagewise() const noexcept { return sw_qp_; }
   [[nodiscard]] const std::vector<State>& states() const noexcept { return x_; }
   [[nodiscard]] const std::vector<Input>& inputs() const noexcept { return u_; }
   [[nodiscard]] const Slacks& slacks() const noexcept { return sl_; }
@@ -122,7 +137,8 @@ class ShootingSolver {
 
   /// Builds the storage of every step (nothing is allocated after this); validates the
   /// settings. `name` (RtiSolver, SqpSolver) begins the field names of its errors.
-  ShootingSolver(OcpT ocp, const RtiSettings& settings, std::string_view name);
+  /// `to_convergence`: SqpSolver's (RtiSettings::stagewise_qp).
+  ShootingSolver(OcpT ocp, const RtiSettings& settings, std::string_view name, bool to_convergence);
   ~ShootingSolver() = default;
   ShootingSolver(const ShootingSolver&) = default;
   ShootingSolver(ShootingSolver&&) noexcept = default;
@@ -144,7 +160,7 @@ class ShootingSolver {
   /// slacks, a cold QP, nothing prepared or pending. The plan is the callers' to forget.
   void start_from_trajectory() {
     sl_.setZero();
-    qp_.reset();
+    reset_qp();
     initialized_ = true;
     prepared_ = false;
     step_pending_ = false;
@@ -281,24 +297,72 @@ class ShootingSolver {
     load_qp();
   }
 
+  void reset_qp() {
+    qp_.reset();
+    sw_qp_.reset();
+  }
+
   void load_qp() {
+    if (stagewise_) {
+      matrix_status_ = sw_qp_.prepare(cond_);
+      return;
+    }
+    matrix_status_ = load_dense();
+  }
+
+  /// The condensed QP into DenseQp (the condensed path; the stage-wise path's fallback).
+  QpStatus load_dense() {
+    QpStatus matrix_status = QpStatus::invalid_input;
     // The QP gets only the slacks and rows in use (the condenser compacts them to the front).
     const int na = cond_.num_active_variables(), mu = cond_.rows_used();
-    matrix_status_ = qp_.set_dimensions(na, mu);
+    matrix_status = qp_.set_dimensions(na, mu);
     // riccati: the condenser's factor U U' = H, which the QP reads where it lies (borrowed: U
     // and C change only in the next condense(), which comes back here); dense: H, which the
     // condenser writes symmetric (only its lower triangle needs reading). C is row-major: the
     // QP takes its transpose as it lies.
-    if (matrix_status_ != QpStatus::solved) return;
-    if (s_.qp_factorization == QpFactorization::riccati) {
+    if (matrix_status != QpStatus::solved) return matrix_status;
+    if (cond_.form_factor) {
       using View = DenseQp::MatView;
-      matrix_status_ = detail::DenseQpBorrow::factored_hessian(
+      return detail::DenseQpBorrow::factored_hessian(
           qp_, View(cond_.U.data(), na, na, Eigen::OuterStride<>(cond_.U.outerStride())),
           View(cond_.C.data(), na, mu, Eigen::OuterStride<>(cond_.C.outerStride())));
-    } else {
-      const DenseQp::ConstraintsTransposed C{cond_.C.topLeftCorner(mu, na).transpose()};
-      matrix_status_ = qp_.set_matrices(cond_.H.topLeftCorner(na, na), C, HessianTriangle::lower);
     }
+    const DenseQp::ConstraintsTransposed C{cond_.C.topLeftCorner(mu, na).transpose()};
+    return qp_.set_matrices(cond_.H.topLeftCorner(na, na), C, HessianTriangle::lower);
+  }
+
+  /// The condensed QP's solve (its matrices loaded): DenseQp with the condenser's vectors for dx0.
+  QpStatus solve_dense(const State& dx0) {
+    // riccati: the gradient in the factor's coordinates (no triangular solve in the QP).
+    const bool factored = cond_.form_factor;
+    if (factored)
+      cond_.feedback_vectors_factored(dx0, g_, cl_, cu_);
+    else
+      cond_.feedback_vectors(dx0, g_, cl_, cu_);
+    const int nU = cond_.num_inputs(), na = cond_.num_active_variables(), mu = cond_.rows_used();
+    lb_.segment(nU, na - nU).setZero();
+    ub_.segment(nU, na - nU).setConstant(kInf);
+    return factored ? qp_.solve_factored(g_.head(na), lb_.head(na), ub_.head(na), cl_.head(mu), cu_.head(mu))
+                    : qp_.solve(g_.head(na), lb_.head(na), ub_.head(na), cl_.head(mu), cu_.head(mu));
+  }
+
+  /// The stage-wise path's fallback (RtiSettings::stagewise_fallback): this linearisation
+  /// condensed now, O(N^2), into the storage kept for it, and its QP solved by DenseQp, which
+  /// then answers for the step; the stage-wise QP starts cold next time.
+  QpStatus solve_condensed_fallback(const State& dx0) {
+    cond_.form_factor = true;
+    cond_.form_rows = true;
+    cond_.form_initial_state_part = !to_convergence_;
+    cond_.condense(u_);
+    QpStatus qs = load_dense();
+    if (qs == QpStatus::solved) qs = solve_dense(dx0);
+    cond_.form_factor = false;
+    cond_.form_rows = false;
+    cond_.form_initial_state_part = false;
+    dense_fallback_used_ = true;
+    ++sum_.condensed_fallbacks;
+    sw_qp_.reset();
+    return qs;
   }
 
   QpStatus solve_qp(const State& dx0) {
@@ -306,12 +370,6 @@ class ShootingSolver {
       sum_.qp_status = matrix_status_;
       return matrix_status_;
     }
-    // riccati: the gradient in the factor's coordinates (no triangular solve in the QP).
-    const bool factored = s_.qp_factorization == QpFactorization::riccati;
-    if (factored)
-      cond_.feedback_vectors_factored(dx0, g_, cl_, cu_);
-    else
-      cond_.feedback_vectors(dx0, g_, cl_, cu_);
     const int nU = cond_.num_inputs();
     for (int k = 0; k < N_; ++k) {
       Input lb, ub;
@@ -319,16 +377,24 @@ class ShootingSolver {
       lb_.template segment<nu>(nu * k) = lb - u_[k];
       ub_.template segment<nu>(nu * k) = ub - u_[k];
     }
-    const int na = cond_.num_active_variables(), mu = cond_.rows_used();
-    lb_.segment(nU, na - nU).setZero();
-    ub_.segment(nU, na - nU).setConstant(kInf);
-    QpStatus qs = factored ? qp_.solve_factored(g_.head(na), lb_.head(na), ub_.head(na), cl_.head(mu), cu_.head(mu))
-                           : qp_.solve(g_.head(na), lb_.head(na), ub_.head(na), cl_.head(mu), cu_.head(mu));
+    QpStatus qs = QpStatus::invalid_input;
+    dense_fallback_used_ = false;
+    if (stagewise_) {
+      qs = sw_qp_.solve(cond_, dx0, lb_.head(nU), ub_.head(nU));
+      if (!sw_qp_.certified() && qs != QpStatus::invalid_input && qs != QpStatus::not_convex) {
+        if (s_.stagewise_fallback)
+          qs = solve_condensed_fallback(dx0);
+        else if (qs == QpStatus::solved)
+          qs = QpStatus::max_iterations;  // not certain: no step is taken on it
+      }
+    } else {
+      qs = solve_dense(dx0);
+    }
     if (forced_qp_failures_ > 0) {  // solvers/fault_injection.hpp
       --forced_qp_failures_;
       if (qs == QpStatus::solved) qs = QpStatus::max_iterations;
     }
-    const DenseQpResults& r = qp_.results();
+    const DenseQpResults& r = qp_results();
     sum_.qp_status = qs;
     sum_.sqp_iterations += 1;
     sum_.qp_iterations += r.iterations;
@@ -353,10 +419,11 @@ class ShootingSolver {
   }
 
   /// The last QP's multipliers in the full layout (kkt_); returns |lambda|_inf.
-  double store_multipliers() { return kkt_.store_multipliers(cond_, qp_.results(), dx_, z_); }
-  /// KKT figures at the current linearisation (kkt.hpp); `condensed`: its QP is condensed.
+  double store_multipliers() { return kkt_.store_multipliers(cond_, qp_results(), dx_, z_); }
+  /// KKT figures at the current linearisation (kkt.hpp); `condensed`: its QP is condensed
+  /// (never on the stage-wise path, whose stationarity takes the adjoint recursion).
   void kkt_at_linearization(KktFigures& out, bool condensed = true) {
-    kkt_.figures(ocp_, cond_, qp_.results(), sl_, condensed, out);
+    kkt_.figures(ocp_, cond_, qp_results(), sl_, condensed && !stagewise_, out);
   }
 
   /// The failure policy's first stage (PlanFallback): the inputs just solved for, u + du
@@ -377,7 +444,7 @@ class ShootingSolver {
     for (const auto& x : x_) finite = finite && x.allFinite();
     for (const auto& u : u_) finite = finite && u.allFinite();
     if (!finite || !sl_.allFinite()) restart_from_hover(x0);  // the fallback still needs the plan
-    qp_.reset();
+    reset_qp();
   }
 
   /// The failure policy's second stage (NlpFallback): Ipopt on the full NLP from the current
@@ -385,7 +452,7 @@ class ShootingSolver {
   /// prepare()). On success its solution becomes the trajectory (the next RTI continues from it).
   bool fallback_solve(const State& x0, Clock::time_point t0, double spent_us = 0.0) {
     if (!nlp_fallback_.solve(ocp_, x0, x_, u_, sl_, xt_, ut_, s_.time_budget_us, spent_us, t0)) return false;
-    qp_.reset();
+    reset_qp();
     sum_.command = clamp_input(0, u_[0]);
     sum_.source = CommandSource::fallback_solver;
     step_pending_ = false;
@@ -410,8 +477,12 @@ class ShootingSolver {
   OcpT ocp_;
   RtiSettings s_;
   int N_;
-  Condenser<nx, nu, ns, OcpT::max_rows, OcpT::max_two_sided_rows> cond_;
+  bool stagewise_;  // the QPs are StagewiseQp's (RtiSettings::stagewise_qp), else DenseQp's
+  bool to_convergence_;  // SqpSolver's (dx0 = 0 in every QP)
+  bool dense_fallback_used_ = false;  // the last QP was the stage-wise path's condensed fallback
+  Cond cond_;
   DenseQp qp_;
+  StagewiseQp<Cond> sw_qp_;
   QpStatus matrix_status_ = QpStatus::invalid_input;
   std::vector<State> x_, xt_, dx_;
   std::vector<Input> u_, ut_;
@@ -425,7 +496,7 @@ class ShootingSolver {
   // Gauss-Newton models to fall back on.
   bool exact_hessian_ = false;
   bool curvature_added_ = false;
-  KktRecovery<OcpT, decltype(cond_)> kkt_;  // multipliers and KKT figures
+  KktRecovery<OcpT, Cond> kkt_;  // multipliers and KKT figures
   std::vector<typename OcpT::Quadratic> gn_;
   typename OcpT::CurvatureWorkspace cws_;
   bool initialized_ = false;
@@ -438,9 +509,13 @@ class ShootingSolver {
 // Out of class, so that `extern template class ShootingSolver<...>` (solvers/paper_rti_solver.hpp)
 // keeps the translation units that include it from instantiating the solver again.
 template <class OcpT>
-ShootingSolver<OcpT>::ShootingSolver(OcpT ocp, const RtiSettings& settings, std::string_view name)
-    : ocp_(std::move(ocp)), s_(validated(settings)), N_(ocp_.horizon()), cond_(N_),
-      qp_(cond_.num_variables(), cond_.num_rows(), s_.qp), name_(name) {
+ShootingSolver<OcpT>::ShootingSolver(OcpT ocp, const RtiSettings& settings, std::string_view name,
+                                     bool to_convergence)
+    : ocp_(std::move(ocp)), s_(validated(settings)), N_(ocp_.horizon()),
+      stagewise_(s_.stagewise_qp(N_, to_convergence)), to_convergence_(to_convergence), cond_(N_),
+      qp_(stagewise_ && !s_.stagewise_fallback ? 1 : cond_.num_variables(),
+          stagewise_ && !s_.stagewise_fallback ? 0 : cond_.num_rows(), s_.qp),
+      name_(name) {
   x_.assign(N_ + 1, State::Zero());
   u_.assign(N_, ocp_.hover());
   dx_.assign(N_ + 1, State::Zero());
@@ -449,9 +524,19 @@ ShootingSolver<OcpT>::ShootingSolver(OcpT ocp, const RtiSettings& settings, std:
   plans_ = PlanFallback<nu>(N_, ocp_.dt());
   gn_.resize(N_ + 1);
   cws_ = ocp_.curvature_workspace();
-  cond_.form_hessian = s_.qp_factorization == QpFactorization::dense;
-  cond_.form_factor = s_.qp_factorization == QpFactorization::riccati;
-  cond_.fit_storage();  // only the matrix the QP takes (H or its factor U) is kept
+  cond_.form_hessian = !stagewise_ && s_.qp_factorization == QpFactorization::dense;
+  cond_.form_factor = !stagewise_ && s_.qp_factorization == QpFactorization::riccati;
+  cond_.form_stagewise = stagewise_;
+  if (stagewise_ && s_.stagewise_fallback) cond_.form_factor = true;  // its storage, for the fallback
+  cond_.fit_storage();  // only the matrices the QP takes (H or its factor U, C) are kept
+  if (stagewise_) {
+    // The stage-wise path: the recursion stage by stage and the row layout, nothing condensed
+    // (dx0 enters the stage-wise QP directly). The fallback's storage stays sized.
+    cond_.form_factor = false;
+    cond_.form_rows = false;
+    cond_.form_initial_state_part = false;
+    sw_qp_ = StagewiseQp<Cond>(cond_, s_.qp);
+  }
   const int n = cond_.num_variables(), m = cond_.num_rows();
   g_.setZero(n);
   lb_.setZero(n);
@@ -459,7 +544,7 @@ ShootingSolver<OcpT>::ShootingSolver(OcpT ocp, const RtiSettings& settings, std:
   cl_.setZero(m);
   cu_.setZero(m);
   z_.setZero(n);
-  kkt_ = KktRecovery<OcpT, decltype(cond_)>(N_, n);
+  kkt_ = KktRecovery<OcpT, Cond>(N_, n);
   sl_.setZero();
   if (s_.ipopt_fallback) nlp_fallback_ = NlpFallback<OcpT>(ocp_, s_.ipopt_fallback_budget_s);
 }

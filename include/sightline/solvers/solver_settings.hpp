@@ -30,6 +30,30 @@ enum class QpFactorization {
   return "unknown";
 }
 
+/// Which QP each iteration solves (docs/qp.md, "The stage-wise path"; docs/performance.md for
+/// the crossover).
+enum class QpMethod {
+  automatic,  ///< the faster for the solver and the horizon (kRtiStagewiseFromHorizon, kSqpStagewiseFromHorizon)
+  condensed,  ///< full condensing onto the inputs and DenseQp: O(N^2) set-up, cheapest for short horizons
+  stagewise,  ///< StagewiseQp on the Riccati recursion: O(N) set-up and O(N) per active-set change
+};
+
+[[nodiscard]] constexpr std::string_view to_string(QpMethod m) noexcept {
+  switch (m) {
+    case QpMethod::automatic: return "automatic";
+    case QpMethod::condensed: return "condensed";
+    case QpMethod::stagewise: return "stagewise";
+  }
+  return "unknown";
+}
+
+/// QpMethod::automatic takes the stage-wise QP from these horizons on, the measured crossovers
+/// (docs/performance.md, "Cost linear in the horizon"): the real-time iteration's step is faster
+/// stage-wise at every horizon measured (N = 5 to 160, 0 to 8 obstacles); SQP to convergence from
+/// a cold start, whose QPs change many constraints (one sweep each), from N = 30 on.
+inline constexpr int kRtiStagewiseFromHorizon = 1;
+inline constexpr int kSqpStagewiseFromHorizon = 30;
+
 /// DenseQpSettings{} with report_residuals and record_times off: RtiSettings::qp's default.
 [[nodiscard]] inline DenseQpSettings rti_qp_defaults() {
   DenseQpSettings s;
@@ -59,8 +83,19 @@ struct RtiSettings {
   /// "Globalisation").
   LineSearchSettings line_search{};
   double levenberg_marquardt = 1e-8; ///< added to the condensed Hessian's input diagonal [-]
-  /// The same H either way, to rounding; riccati is the faster, increasingly so with N.
+  /// The QP's path: condensed (DenseQp) or stage-wise (StagewiseQp), the same solution to
+  /// rounding where it is unique; automatic chooses by the solver and the horizon.
+  QpMethod qp_method = QpMethod::automatic;
+  /// The condensed path's factorisation: the same H either way, to rounding; riccati is the
+  /// faster, increasingly so with N.
   QpFactorization qp_factorization = QpFactorization::riccati;
+  /// The stage-wise path: a QP whose result StagewiseQp cannot certify (not solved, or its
+  /// working set not held to StagewiseQp::kCertifyTolerance, as nearly dependent normals can
+  /// cause) is condensed and solved again by DenseQp in the same step (RtiSummary::
+  /// condensed_fallbacks counts them). It keeps the condensed path's storage, O(N^2) (about
+  /// 30 MB at N = 160); false: O(N) storage, and such a QP counts as failed (a solved one that
+  /// is not certain as max_iterations), so the failure policy answers for the step.
+  bool stagewise_fallback = true;
   /// The dense QP's settings. The default is DenseQpSettings' without the QP's residuals and
   /// objective (report_residuals off), which the RTI does not read: they would cost about a
   /// third of the QP's solve in feedback(); and without its own times (record_times off): the
@@ -86,6 +121,9 @@ struct RtiSettings {
     if (solve_hessian != HessianModel::gauss_newton && solve_hessian != HessianModel::exact)
       throw InvalidArgument("RtiSettings.solve_hessian", fmt::format("{}", static_cast<int>(solve_hessian)),
                             "must be gauss_newton or exact");
+    if (qp_method != QpMethod::automatic && qp_method != QpMethod::condensed && qp_method != QpMethod::stagewise)
+      throw InvalidArgument("RtiSettings.qp_method", fmt::format("{}", static_cast<int>(qp_method)),
+                            "must be automatic, condensed or stagewise");
     if (qp_factorization != QpFactorization::riccati && qp_factorization != QpFactorization::dense)
       throw InvalidArgument("RtiSettings.qp_factorization", fmt::format("{}", static_cast<int>(qp_factorization)),
                             "must be riccati or dense");
@@ -94,6 +132,13 @@ struct RtiSettings {
     if (ipopt_fallback && !SIGHTLINE_HAS_IPOPT)
       throw InvalidArgument("RtiSettings.ipopt_fallback", "true", "needs Sightline built with Ipopt");
     qp.validate();
+  }
+
+  /// Whether a horizon of N nodes takes the stage-wise QP, in RtiSolver or (to_convergence) in
+  /// SqpSolver.
+  [[nodiscard]] bool stagewise_qp(int N, bool to_convergence = false) const noexcept {
+    const int from = to_convergence ? kSqpStagewiseFromHorizon : kRtiStagewiseFromHorizon;
+    return qp_method == QpMethod::stagewise || (qp_method == QpMethod::automatic && N >= from);
   }
 };
 

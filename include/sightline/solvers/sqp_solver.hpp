@@ -24,7 +24,7 @@ class SqpSolver : public ShootingSolver<OcpT> {
   using typename Base::Summary;
 
   explicit SqpSolver(OcpT ocp, const RtiSettings& settings = {})
-      : Base(std::move(ocp), settings, "SqpSolver"), merit_(this->s_.line_search) {
+      : Base(std::move(ocp), settings, "SqpSolver", true), merit_(this->s_.line_search) {
     // x_0 is fixed in every QP of solve() (dx0 = 0): no condensation needs the initial state's part.
     this->cond_.form_initial_state_part = false;
   }
@@ -53,7 +53,6 @@ class SqpSolver : public ShootingSolver<OcpT> {
   using Base::N_;
   using Base::objective_of;
   using Base::ocp_;
-  using Base::qp_;
   using Base::record_plan;
   using Base::recover_after_failure;
   using Base::reset_summary;
@@ -134,7 +133,7 @@ class SqpSolver : public ShootingSolver<OcpT> {
   /// back and the shorter steps are evaluated directly (objective_of(), infeasibility_l1(): the
   /// same numbers, without the sensitivities). Returns true when the new point is linearised.
   bool line_search() {
-    const DenseQpResults& r = qp_.results();
+    const DenseQpResults& r = this->qp_results();
     const double ymax = std::max(r.y_row.size() ? r.y_row.cwiseAbs().maxCoeff() : 0.0, store_multipliers());
     // Directional derivative of f along the step: the GN model's gradient is exact.
     double df = 0.0;
@@ -209,7 +208,7 @@ auto SqpSolver<OcpT>::solve(const State& x0) -> const Summary& {
     // and one that max_iterations or the time budget ends at, is never condensed.
     if (have_multipliers && infeasibility_at_linearization() <= s_.tolerance) {
       const auto tc = Clock::now();
-      const double stat = kkt_.stationarity_before_condensing(cond_, qp_.results(), sl_);
+      const double stat = kkt_.stationarity_before_condensing(cond_, this->qp_results(), sl_);
       sum_.timing.condense_us += us_since(tc);
       if (stat <= s_.tolerance) {
         sum_.status = SolverStatus::solved;
