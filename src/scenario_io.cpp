@@ -298,7 +298,7 @@ void read_controller(const Reader& r, const YAML::Node& n, ControllerTuning& c) 
   r.opt(n, "solver", p, [&](const YAML::Node& x, const std::string& k) {
     r.mapping(x, k,
               {"tolerance", "hessian", "time_budget_us", "ipopt_fallback", "ipopt_fallback_budget_s", "state_limit",
-               "qp_factorization"});
+               "qp_factorization", "qp_method"});
     SolverTuning& t = c.solver;
     r.opt(x, "tolerance", k, [&](const auto& y, const auto& kk) { t.tolerance = r.number(y, kk); });
     r.opt(x, "hessian", k, [&](const auto& y, const auto& kk) {
@@ -311,6 +311,9 @@ void read_controller(const Reader& r, const YAML::Node& n, ControllerTuning& c) 
     r.opt(x, "state_limit", k, [&](const auto& y, const auto& kk) { t.state_limit = r.number(y, kk); });
     r.opt(x, "qp_factorization", k, [&](const auto& y, const auto& kk) {
       t.qp_factorization = r.choice(y, kk, {QpFactorization::riccati, QpFactorization::dense});
+    });
+    r.opt(x, "qp_method", k, [&](const auto& y, const auto& kk) {
+      t.qp_method = r.choice(y, kk, {QpMethod::automatic, QpMethod::condensed, QpMethod::stagewise});
     });
   });
 }
@@ -536,7 +539,8 @@ std::string to_yaml(const Scenario& s) {
   line(fmt::format("    ipopt_fallback: {}         # Ipopt on the full NLP when a QP fails", v.ipopt_fallback));
   line(fmt::format("    ipopt_fallback_budget_s: {}  # [s] its CPU time", v.ipopt_fallback_budget_s));
   line(fmt::format("    state_limit: {}          # an estimate entry beyond it is invalid input", v.state_limit));
-  line(fmt::format("    qp_factorization: {}       # riccati or dense", to_string(v.qp_factorization)));
+  line(fmt::format("    qp_factorization: {}       # riccati or dense (the condensed QP's)", to_string(v.qp_factorization)));
+  line(fmt::format("    qp_method: {}            # automatic, condensed or stagewise", to_string(v.qp_method)));
   line("durations:");
   line(fmt::format("  plant_dt: {}                # [s]", s.durations.plant_dt));
   line(fmt::format("  planning_window: {}           # [s]", s.durations.planning_window));

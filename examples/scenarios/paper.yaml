@@ -92,7 +92,8 @@ controller:
     ipopt_fallback: false        # Ipopt on the full NLP when a QP fails
     ipopt_fallback_budget_s: 0.004  # [s] its CPU time
     state_limit: 1000000         # an estimate entry beyond it is invalid input
-    qp_factorization: riccati    # riccati or dense
+    qp_factorization: riccati    # riccati or dense (the condensed QP's)
+    qp_method: automatic         # automatic, condensed or stagewise
 durations:
   plant_dt: 0.001                # [s]
   planning_window: 0.5           # [s]

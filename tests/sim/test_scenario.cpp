@@ -73,6 +73,7 @@ TEST(Scenario, RoundTripIsExact) {
   s.controller.solver.time_budget_us = 750.0;
   s.controller.solver.state_limit = 1e5;
   s.controller.solver.qp_factorization = sightline::QpFactorization::dense;
+  s.controller.solver.qp_method = sightline::QpMethod::stagewise;
   s.obstacles.pop_back();
   const std::string y = to_yaml(s);
   const Scenario t = parse_scenario(y);
@@ -88,6 +89,7 @@ TEST(Scenario, RoundTripIsExact) {
   EXPECT_EQ(t.controller.solver.time_budget_us, 750.0);
   EXPECT_EQ(t.controller.solver.state_limit, 1e5);
   EXPECT_EQ(t.controller.solver.qp_factorization, sightline::QpFactorization::dense);
+  EXPECT_EQ(t.controller.solver.qp_method, sightline::QpMethod::stagewise);
   EXPECT_EQ(t.obstacles.size(), 3u);
   EXPECT_EQ(t.goals.list.size(), 2u);
 
@@ -139,6 +141,8 @@ TEST(Scenario, BadFilesNameTheKey) {
   EXPECT_EQ(key, "controller.solver.hessian");
   error_of("controller: {solver: {qp_factorization: sparse}}\n", &key);
   EXPECT_EQ(key, "controller.solver.qp_factorization");
+  error_of("controller: {solver: {qp_method: sparse}}\n", &key);
+  EXPECT_EQ(key, "controller.solver.qp_method");
   error_of("controller: {solver: {time_budget_us: -5}}\n", &key);
   EXPECT_EQ(key, "controller.solver.time_budget_us");
   error_of("controller: {solver: {tol: 1e-3}}\n", &key);

@@ -33,6 +33,7 @@ namespace sightline {
   rs.ipopt_fallback_budget_s = t.ipopt_fallback_budget_s;
   rs.state_limit = t.state_limit;
   rs.qp_factorization = t.qp_factorization;
+  rs.qp_method = t.qp_method;
   return rs;
 }
 

@@ -160,6 +160,7 @@ struct SolverTuning {
   /// A state-estimate entry beyond +-this is invalid_input, like a non-finite one [state units]
   double state_limit = RtiSettings{}.state_limit;
   QpFactorization qp_factorization = RtiSettings{}.qp_factorization;  ///< riccati or dense
+  QpMethod qp_method = RtiSettings{}.qp_method;  ///< automatic, condensed or stagewise
 };
 
 /// The NMPC's tuning. Defaults: the problem's own (OcpSettings, NavigationCost, ActionCost,
@@ -454,6 +455,10 @@ inline void Scenario::validate() const {
   if (c.solver.qp_factorization != QpFactorization::riccati && c.solver.qp_factorization != QpFactorization::dense)
     throw InvalidArgument("controller.solver.qp_factorization",
                           fmt::format("{}", static_cast<int>(c.solver.qp_factorization)), "must be riccati or dense");
+  if (c.solver.qp_method != QpMethod::automatic && c.solver.qp_method != QpMethod::condensed &&
+      c.solver.qp_method != QpMethod::stagewise)
+    throw InvalidArgument("controller.solver.qp_method", fmt::format("{}", static_cast<int>(c.solver.qp_method)),
+                          "must be automatic, condensed or stagewise");
   check::positive("durations.plant_dt", durations.plant_dt);
   if (durations.plant_dt > c.control_period)
     throw InvalidArgument("durations.plant_dt", fmt::format("{}", durations.plant_dt),
