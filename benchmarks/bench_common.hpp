@@ -214,10 +214,12 @@ inline PaperOcp make_problem(int N, int obstacles) {
   return ocp;
 }
 
-inline RtiSettings rti_settings(QpFactorization factorization = QpFactorization::riccati) {
+inline RtiSettings rti_settings(QpFactorization factorization = QpFactorization::riccati,
+                                QpMethod method = QpMethod::automatic) {
   RtiSettings rs;
   rs.control_period = 0.01;  // 100 Hz, one RTI per step, as in the quick start
   rs.qp_factorization = factorization;
+  rs.qp_method = method;
   return rs;
 }
 
@@ -235,19 +237,21 @@ struct Flight {
   int non_solved = 0;
   double miss = 0.0;  ///< final distance to the goal [m]
   QpFactorization factorization = QpFactorization::riccati;  ///< of the solver that flew it
+  QpMethod method = QpMethod::automatic;                     ///< ... and its QP path
 
   /// A new solver as the flight started it: reset at the start and prepared, so that every
   /// step is one feedback + one prepare. (RtiSolver is not copyable; this allocates.)
   void prime(std::optional<Solver>& s) const {
-    s.emplace(ocp, rti_settings(factorization));
+    s.emplace(ocp, rti_settings(factorization, method));
     s->reset(start_state());
     s->prepare();
   }
 };
 
 inline Flight record_flight(int N, int obstacles, int steps = kFlightSteps,
-                            QpFactorization factorization = QpFactorization::riccati) {
-  Flight f{make_problem(N, obstacles), {}, {}, {}, {}, 0, 0.0, factorization};
+                            QpFactorization factorization = QpFactorization::riccati,
+                            QpMethod method = QpMethod::automatic) {
+  Flight f{make_problem(N, obstacles), {}, {}, {}, {}, 0, 0.0, factorization, method};
   std::optional<Solver> s;
   f.prime(s);
   M::State x = start_state();
@@ -259,7 +263,7 @@ inline Flight record_flight(int N, int obstacles, int steps = kFlightSteps,
     f.commands.push_back(sum.command);
     f.qp_iterations.push_back(sum.qp_iterations);
     f.non_solved += sum.status != SolverStatus::solved;
-    f.active_sets.push_back(s->qp().results().active_set);
+    f.active_sets.push_back(s->qp_results().active_set);
     const M::Input u = sum.command;
     s->prepare();
     plant.integrate(model, x, u, kControlPeriod, x);
@@ -268,13 +272,15 @@ inline Flight record_flight(int N, int obstacles, int steps = kFlightSteps,
   return f;
 }
 
-/// Flights are recorded once per (N, obstacles, factorisation) and kept for the process (the
-/// replay checks every command bitwise, so each factorisation flies its own).
-inline const Flight& flight(int N, int obstacles, QpFactorization factorization = QpFactorization::riccati) {
-  static std::map<std::tuple<int, int, QpFactorization>, Flight> cache;
-  const std::tuple key{N, obstacles, factorization};
+/// Flights are recorded once per (N, obstacles, factorisation, QP path) and kept for the
+/// process (the replay checks every command bitwise, so each solver flies its own).
+inline const Flight& flight(int N, int obstacles, QpFactorization factorization = QpFactorization::riccati,
+                            QpMethod method = QpMethod::automatic) {
+  static std::map<std::tuple<int, int, QpFactorization, QpMethod>, Flight> cache;
+  const std::tuple key{N, obstacles, factorization, method};
   auto it = cache.find(key);
-  if (it == cache.end()) it = cache.emplace(key, record_flight(N, obstacles, kFlightSteps, factorization)).first;
+  if (it == cache.end())
+    it = cache.emplace(key, record_flight(N, obstacles, kFlightSteps, factorization, method)).first;
   return it->second;
 }
 

@@ -1,7 +1,7 @@
 // The parts of one real-time iteration, each on the data of a real flight point (step
 // kPointStep of the recorded quick-start flight): RK4 with sensitivities, the cost terms and
 // their Gauss-Newton models, the path rows, condensing, the dense QP (set_matrices, solve, cold
-// and warm), the feedback vectors and the expansion. docs/performance.md has the results.
+// and warm), the feedback vectors and the expansion; the QP alone on both paths (QpAlone). docs/performance.md has the results.
 #include "bench_common.hpp"  // first: allocation counting must see Eigen before anything else
 
 #include <Eigen/Cholesky>
@@ -452,6 +452,75 @@ BENCHMARK(BM_QpSetAndSolve)->Name("QpSetAndSolve")->Apply(qp_args);
 BENCHMARK(BM_QpSolve)->Name("QpSolve")->Apply(qp_args);
 BENCHMARK(BM_QpSolveFactored<false>)->Name("QpSolveFactoredHessian")->Apply(qp_args);
 BENCHMARK(BM_QpSolveFactored<true>)->Name("QpSolveFactored")->Apply(qp_args);
+
+// ------------------------------------------------------------------ the QP alone, both paths
+/// The QP of the flight point from its stage data (A, B, d, the node models and rows, as the
+/// linearisation leaves them) to its solution, on both paths: path 0 full condensing with the
+/// Riccati factor and DenseQp (qp_method condensed; SqpSolver's default below
+/// kSqpStagewiseFromHorizon), path 1 the stage-wise Riccati recursion and StagewiseQp. warm 0:
+/// cold; 1: from the last solve's active set (WarmStart::previous, as RtiSolver), the first from
+/// the flight's previous step's. The figure
+/// to set beside an OCP-structured QP solver's (HPIPM's factorise-and-solve, or its interior
+/// point), docs/performance.md.
+void BM_QpAlone(benchmark::State& st) {
+  const int N = static_cast<int>(st.range(0));
+  const bool stagewise = st.range(1) != 0;
+  const bool warm = st.range(2) != 0;
+  const FlightPoint& p = point(N, 3);
+  const PointQp& q = point_qp(N, 3);
+  Cond c(N);
+  c.form_hessian = false;
+  c.form_factor = !stagewise;
+  c.form_rows = !stagewise;
+  c.form_stagewise = stagewise;
+  c.form_initial_state_part = !stagewise;
+  c.fit_storage();
+  linearize(p, c);
+  const DenseQpSettings settings = rti_qp_defaults();
+  DenseQp dqp(stagewise ? 1 : c.num_variables(), stagewise ? 0 : c.num_rows(), settings);
+  StagewiseQp<Cond> sqp(c, settings);
+  const int nU = c.num_inputs();
+  Eigen::VectorXd g = q.g, cl = q.cl, cu = q.cu, lb = q.lb, ub = q.ub;
+  const auto once = [&]() -> QpStatus {
+    c.condense(p.u);
+    if (stagewise) {
+      if (sqp.prepare(c) != QpStatus::solved) return QpStatus::invalid_input;
+      return sqp.solve(c, q.dx0, lb.head(nU), ub.head(nU));
+    }
+    const int na = c.num_active_variables(), mu = c.rows_used();
+    if (dqp.set_dimensions(na, mu) != QpStatus::solved) return QpStatus::invalid_input;
+    using View = DenseQp::MatView;
+    const QpStatus ms = detail::DenseQpBorrow::factored_hessian(
+        dqp, View(c.U.data(), na, na, Eigen::OuterStride<>(c.U.outerStride())),
+        View(c.C.data(), na, mu, Eigen::OuterStride<>(c.C.outerStride())));
+    if (ms != QpStatus::solved) return ms;
+    c.feedback_vectors_factored(q.dx0, g, cl, cu);
+    return dqp.solve_factored(g.head(na), lb.head(na), ub.head(na), cl.head(mu), cu.head(mu));
+  };
+  if (warm) {  // the first solve from the flight's previous set, then each from the last one's
+    (void)dqp.set_warm_start(p.previous_active_set);
+    (void)sqp.set_warm_start(p.previous_active_set);
+  } else {
+    dqp.set_warm_start(WarmStart::cold);
+    sqp.set_warm_start(WarmStart::cold);
+  }
+  QpStatus status = once();  // also sizes the condenser's storage on first use
+  if (warm) {
+    dqp.set_warm_start(WarmStart::previous);  // as RtiSolver's QPs start
+    sqp.set_warm_start(WarmStart::previous);
+  }
+  timed(st, [&] { status = once(); });
+  const DenseQpResults& r = stagewise ? sqp.results() : dqp.results();
+  st.counters["qp_iterations"] = r.iterations;
+  st.counters["working_set"] = stagewise ? sqp.working_set_size() : dqp.working_set_size();
+  if (stagewise) st.counters["sweeps"] = sqp.sweeps();
+  if (status != QpStatus::solved) st.SkipWithError("the QP did not solve");
+}
+BENCHMARK(BM_QpAlone)
+    ->Name("QpAlone")
+    ->ArgNames({"N", "path", "warm"})
+    ->ArgsProduct({{10, 20, 40, 80, 160}, {0, 1}, {0, 1}})
+    ->Unit(benchmark::kMicrosecond);
 
 // ------------------------------------------------------------------ reference points
 /// Not Sightline code: one fixed-size product as the hot loops write it, `C.noalias() = A * B`

@@ -1,6 +1,7 @@
 // The real-time iteration as the control loop runs it: RTI step (feedback + prepare) and
 // feedback alone along a pre-recorded closed-loop flight, for 0..8 obstacles and N = 10..80;
-// full convergence against Ipopt; closed-loop throughput. docs/performance.md has the results.
+// both QP paths side by side for N = 10..160 (RtiStepByPath, SqpByPath); full convergence
+// against Ipopt; closed-loop throughput. docs/performance.md has the results.
 #include "bench_common.hpp"  // first: allocation counting must see Eigen before anything else
 
 namespace {
@@ -23,11 +24,15 @@ void finish_replay(benchmark::State& st, const Flight& f, long mismatches) {
   if (f.non_solved > 0 || f.miss > 0.5) st.SkipWithError("the recorded flight did not solve every step or missed the goal");
 }
 
-template <Timed kTimed, QpFactorization kFactorization = QpFactorization::riccati>
+template <Timed kTimed, QpFactorization kFactorization = QpFactorization::riccati,
+          QpMethod kMethod = QpMethod::automatic>
 void BM_Rti(benchmark::State& st) {
   const int N = static_cast<int>(st.range(0));
   const int obstacles = static_cast<int>(st.range(1));
-  const Flight& f = flight(N, obstacles, kFactorization);
+  // RtiStepByPath: the third argument chooses the QP path (0 condensed, 1 stage-wise).
+  const QpMethod method =
+      st.range(2) < 0 ? kMethod : (st.range(2) == 0 ? QpMethod::condensed : QpMethod::stagewise);
+  const Flight& f = flight(N, obstacles, kFactorization, method);
   std::optional<Solver> solver;
   f.prime(solver);
   Samples step(st), fb(st), prep(st), lin(st), cond(st), qp(st), expand(st);
@@ -72,8 +77,11 @@ void BM_Rti(benchmark::State& st) {
   if (kTimed == Timed::step) st.counters["feedback_median_us"] = median(fb.v);
   st.counters["prepare_median_us"] = median(prep.v);
   st.counters["linearize_us"] = median(lin.v);
-  st.counters["condense_us"] = median(cond.v);  // condense + DenseQp::set_matrices
+  st.counters["condense_us"] = median(cond.v);  // condense + the QP's preparation
   st.counters["qp_us"] = median(qp.v);
+  std::vector<double> qp_alone(cond.v.size());  // the QP from stage data to solution, per step
+  for (std::size_t j = 0; j < qp_alone.size(); ++j) qp_alone[j] = cond.v[j] + qp.v[j];
+  st.counters["qp_alone_us"] = median(qp_alone);
   st.counters["expand_us"] = median(expand.v);
   st.counters["allocs_per_step"] = static_cast<double>(allocations) / static_cast<double>(std::max(1L, steps));
   st.counters["qp_iters_mean"] = static_cast<double>(qp_iterations) / static_cast<double>(std::max(1L, steps));
@@ -132,12 +140,12 @@ void register_rti() {
     for (int N : {10, 20, 40, 80}) {
       auto* b = benchmark::RegisterBenchmark(feedback_only ? "RtiFeedback" : "RtiStep",
                                              feedback_only ? BM_Rti<Timed::feedback> : BM_Rti<Timed::step>);
-      b->ArgNames({"N", "obstacles"});
+      b->ArgNames({"N", "obstacles", "path"});
       if (N == 10) {
         for (int o = 0; o <= kMaxObstacles; ++o)
-          if (!feedback_only || o == 0 || o == 1 || o == 3 || o == 8) b->Args({N, o});
+          if (!feedback_only || o == 0 || o == 1 || o == 3 || o == 8) b->Args({N, o, -1});
       } else {
-        b->Args({N, 3});
+        b->Args({N, 3, -1});
       }
       b->Iterations(passes(N) * kFlightSteps)->UseManualTime()->Unit(benchmark::kMicrosecond);
     }
@@ -145,9 +153,19 @@ void register_rti() {
   // The same steps with the condensed H formed and factorised densely (RtiSettings::
   // qp_factorization = dense, the only path before the Riccati factorisation), to compare.
   for (int N : {10, 80}) {
-    auto* b = benchmark::RegisterBenchmark("RtiStepDenseCholesky", BM_Rti<Timed::step, QpFactorization::dense>);
-    b->ArgNames({"N", "obstacles"})->Args({N, 3});
+    auto* b = benchmark::RegisterBenchmark("RtiStepDenseCholesky",
+                                           BM_Rti<Timed::step, QpFactorization::dense, QpMethod::condensed>);
+    b->ArgNames({"N", "obstacles", "path"})->Args({N, 3, -1});
     b->Iterations(passes(N) * kFlightSteps)->UseManualTime()->Unit(benchmark::kMicrosecond);
+  }
+  // Both QP paths side by side, 3 obstacles: path 0 condensed (DenseQp), 1 stage-wise
+  // (StagewiseQp). Each flies its own flight (the replay is bitwise).
+  for (int N : {10, 20, 40, 80, 160}) {
+    for (int path : {0, 1}) {
+      auto* b = benchmark::RegisterBenchmark("RtiStepByPath", BM_Rti<Timed::step>);
+      b->ArgNames({"N", "obstacles", "path"})->Args({N, 3, path});
+      b->Iterations(std::max(1, passes(N)) * kFlightSteps)->UseManualTime()->Unit(benchmark::kMicrosecond);
+    }
   }
   benchmark::RegisterBenchmark("RtiStepCold", BM_RtiCold)
       ->ArgNames({"N", "obstacles"})
@@ -319,6 +337,59 @@ BENCHMARK(BM_FullSolve)
     ->Iterations(7)
     ->UseManualTime()
     ->Unit(benchmark::kMillisecond);
+
+/// SqpSolver::solve to convergence (exact Hessian, 1e-6, 3 obstacles) from hover at the start
+/// on both QP paths side by side for N = 10..160: path 0 condensed, 1 stage-wise. As in
+/// FullSolve, warm is right after an untimed run of its own (manual time), cold right after
+/// the caches are evicted; each from a new solver.
+void BM_SqpByPath(benchmark::State& st) {
+  const int N = static_cast<int>(st.range(0));
+  const PaperOcp ocp = make_problem(N, 3);
+  RtiSettings rs = rti_settings(QpFactorization::riccati, st.range(1) ? QpMethod::stagewise : QpMethod::condensed);
+  rs.tolerance = 1e-6;
+  rs.solve_hessian = HessianModel::exact;
+  std::optional<SqpSolver<PaperOcp>> sqp;
+  const M::State x0 = start_state();
+  Samples warm(st), cold(st);
+  int iterations = 0, qp_iterations = 0;
+  bool solved = true;
+  double objective = 0.0;
+  const auto run = [&] {
+    sqp.emplace(ocp, rs);
+    const auto t0 = Clock::now();
+    const auto& s = sqp->solve(x0);
+    const double us = us_between(t0, Clock::now());
+    iterations = s.sqp_iterations;
+    qp_iterations = s.qp_iterations;
+    objective = s.objective;
+    solved = solved && s.status == SolverStatus::solved;
+    return us;
+  };
+  const CacheEvictor evict;
+  const CpuShare share;
+  for (auto _ : st) {
+    run();
+    const double us = run();
+    st.SetIterationTime(1e-6 * us);
+    warm.add(us);
+    evict();
+    cold.add(run());
+  }
+  share.report(st);
+  st.counters["sqp_median_us"] = median(warm.v);
+  st.counters["sqp_cold_median_us"] = median(cold.v);
+  st.counters["sqp_iterations"] = iterations;
+  st.counters["qp_iterations"] = qp_iterations;
+  st.counters["objective"] = objective;
+  if (!solved) st.SkipWithError("a solve did not converge");
+}
+BENCHMARK(BM_SqpByPath)
+    ->Name("SqpByPath")
+    ->ArgNames({"N", "path"})
+    ->ArgsProduct({{10, 20, 40, 80, 160}, {0, 1}})
+    ->Iterations(7)
+    ->UseManualTime()
+    ->Unit(benchmark::kMicrosecond);
 
 /// What one steady_clock reading costs here (every timed sample pays two).
 void BM_ClockNow(benchmark::State& st) {
