@@ -587,7 +587,10 @@ TEST(StagewiseQp, AnUncertainResultIsSolvedAgainOnTheCondensedPath) {
     o.position = in.x0.head<3>();
     rti.ocp().add_obstacle(o);
     rti.prepare();
+    sightline_test::AllocationCounter counter;  // the fallback condenses into storage kept for it
     const auto s = rti.feedback(in.x0);
+    counter.stop();
+    EXPECT_EQ(counter.all(), 0);
     EXPECT_FALSE(rti.stagewise().certified());
     EXPECT_EQ(s.condensed_fallbacks, fallback ? 1 : 0);
     EXPECT_EQ(s.status, fallback ? SolverStatus::infeasible : SolverStatus::qp_failed) << to_string(s.status);
