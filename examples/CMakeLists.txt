@@ -125,6 +125,13 @@ target_link_libraries(sightline_soak PRIVATE CLI11::CLI11)
 if(SIGHTLINE_BUILD_TESTS AND (NOT DEFINED BUILD_TESTING OR BUILD_TESTING))
   add_test(NAME example.soak_help COMMAND sightline_soak --help)
   set_tests_properties(example.soak_help PROPERTIES LABELS "example")
+  # A scenario file chooses what is soaked (here the condensed QP path, as the docs compare).
+  file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/soak_condensed.yaml "controller:\n  solver:\n    qp_method: condensed\n")
+  add_test(NAME example.soak_scenario
+           COMMAND ${CMAKE_COMMAND} -DEXIT=0 "-DREGEX=violations \\| 0 \\|" -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake --
+                   $<TARGET_FILE:sightline_soak> -n 300 --no-ipopt -s ${CMAKE_CURRENT_BINARY_DIR}/soak_condensed.yaml
+                   -o ${CMAKE_CURRENT_BINARY_DIR}/soak_scenario)
+  set_tests_properties(example.soak_scenario PROPERTIES LABELS "example")
 endif()
 
 # ---- Bad command-line numbers (issue 27): exit 3 with a message naming the option. Each of
@@ -157,6 +164,8 @@ if(SIGHTLINE_BUILD_TESTS AND (NOT DEFINED BUILD_TESTING OR BUILD_TESTING))
   sightline_bad_flag(soak_fault_rate_nan "--fault-rate: nan is not a finite number"
                      $<TARGET_FILE:sightline_soak> -o ${out} --fault-rate nan)
   sightline_bad_flag(soak_seed_negative "--seed: -5 must be >= 0" $<TARGET_FILE:sightline_soak> -o ${out} --seed -5)
+  sightline_bad_flag(soak_scenario_missing "scenario: File does not exist"
+                     $<TARGET_FILE:sightline_soak> -o ${out} -s ${out}/no_such_scenario.yaml)
   foreach(tool IN ITEMS sightline_fly sightline_campaign sightline_soak)
     add_test(NAME example.exit_codes_in_help.${tool}
              COMMAND ${CMAKE_COMMAND} -DEXIT=0 "-DREGEX=Exit codes: 0 ok; 1 a flight.*3 bad input"

@@ -12,6 +12,7 @@
 #include <CLI/CLI.hpp>
 #include <fmt/format.h>
 
+#include <sightline/sim/scenario.hpp>
 #include <sightline/sim/soak.hpp>
 
 #include "cli_checks.hpp"
@@ -23,7 +24,7 @@ int main(int argc, char** argv) {
   CLI::App app{"Fault-injection soak of the Sightline NMPC in closed-loop flight (docs/reliability.md).\n"
                "Writes soak.md and soak.csv; exits 1 on any violation."};
   sightline::SoakSettings s;
-  std::string out_dir = "sightline_soak";
+  std::string out_dir = "sightline_soak", scenario_file;
   bool no_ipopt = false;
   app.add_option("-n,--steps", s.steps, "control steps (10 ms each)")
       ->capture_default_str()
@@ -43,12 +44,15 @@ int main(int argc, char** argv) {
   app.add_option("--budget-us", s.budget_us, "wall-clock budget per control step [us]; 0 = none")
       ->capture_default_str()
       ->check(sightline_tools::finite_number(0.0));
+  app.add_option("-s,--scenario", scenario_file, "YAML scenario (default: the built-in paper scene)")
+      ->check(CLI::ExistingFile);
   app.add_flag("--no-ipopt", no_ipopt, "leave the Ipopt fallback off (it is on when built with Ipopt)");
   app.add_option("-o,--out", out_dir, "output folder (created if missing)")->capture_default_str();
   if (const auto code = sightline_tools::parse(app, argc, argv)) return *code;
 
   try {
     if (no_ipopt) s.ipopt_fallback = false;
+    if (!scenario_file.empty()) s.scenario = sightline::load_scenario(scenario_file);
     sightline::Soak soak(s);
     fmt::print("soak: {} steps, seed {}, fault rate {}, budget {} us, Ipopt fallback {}\n", s.steps, s.seed,
                s.fault_rate, s.budget_us, s.ipopt_fallback ? "on" : "off");
