@@ -88,7 +88,8 @@ class ShootingSolver {
   [[nodiscard]] const OcpT& ocp() const noexcept { return ocp_; }
   [[nodiscard]] const RtiSettings& settings() const noexcept { return s_; }
   [[nodiscard]] const Summary& summary() const noexcept { return sum_; }
-  /// The condensed path's QP (a placeholder of one variable on the stage-wise path).
+  /// The condensed path's QP (on the stage-wise path: its fallback's, or of one unused
+  /// variable without the fallback).
   [[nodiscard]] const DenseQp& qp() const noexcept { return qp_; }
   /// The last QP's results, from whichever path solved it.
   [[nodiscard]] const DenseQpResults& qp_results() const noexcept {

@@ -392,8 +392,8 @@ class StagewiseQp {
   }
 
   /// The multipliers of the set held as equalities, u = S^-1 (b - N' z0) with the
-  /// unconstrained minimiser z0 (X0_, U0_, S0_), and the primal point z = z0 + H^-1 N u.
-  void recompute_primal_dual() {
+  /// unconstrained minimiser z0 (X0_, U0_, S0_), from the factor alone (no sweep).
+  void multipliers_from_factor() {
     for (int j = 0; j < q_; ++j) {
       const int k = act_idx_[j];
       const double v = apply(k, X0_, U0_, S0_);
@@ -402,6 +402,10 @@ class StagewiseQp {
     solve_w(e_, q_);
     solve_wt(e_, q_);
     u_.head(q_) = e_.head(q_);
+  }
+  /// multipliers_from_factor(), then the primal point z = z0 + H^-1 N u (one sweep).
+  void recompute_primal_dual() {
+    multipliers_from_factor();
     primal_point(q_, X_, U_, S_);
   }
   [[nodiscard]] int most_negative_multiplier() const {
@@ -546,14 +550,7 @@ class StagewiseQp {
     //    clearly negative, drop the worst (no sweep: u comes from the factor, z at the end).
     primal_point(0, X0_, U0_, S0_);
     for (;;) {
-      for (int j = 0; j < q_; ++j) {
-        const int k = act_idx_[j];
-        const double v = apply(k, X0_, U0_, S0_);
-        e_[j] = act_side_[j] < 0 ? lo_[k] - v : v - hi_[k];
-      }
-      solve_w(e_, q_);
-      solve_wt(e_, q_);
-      u_.head(q_) = e_.head(q_);
+      multipliers_from_factor();
       const int worst = most_negative_multiplier();
       if (worst < 0) break;
       drop(worst);
