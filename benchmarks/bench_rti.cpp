@@ -391,6 +391,64 @@ BENCHMARK(BM_SqpByPath)
     ->UseManualTime()
     ->Unit(benchmark::kMicrosecond);
 
+/// SqpSolver::solve to convergence (exact Hessian, 1e-6, 3 obstacles) at every control step
+/// of the recorded flight, each warm-started from the previous step's solution: the converged
+/// solve as a receding-horizon loop runs it (NmpcController with iterations_per_step > 1), on
+/// both QP paths (path 0 condensed, 1 stage-wise). SqpByPath is the other end: from hover,
+/// with the whole goal jump to converge. The flight's first step is that solve from hover, so
+/// it is solved untimed by a new solver, each time the replay starts again.
+void BM_SqpAlongFlight(benchmark::State& st) {
+  const int N = static_cast<int>(st.range(0));
+  const Flight& f = flight(N, 3, QpFactorization::riccati);
+  RtiSettings rs = rti_settings(QpFactorization::riccati, st.range(1) ? QpMethod::stagewise : QpMethod::condensed);
+  rs.tolerance = 1e-6;
+  rs.solve_hessian = HessianModel::exact;
+  rs.max_iterations = 50;
+  std::optional<SqpSolver<PaperOcp>> sqp;
+  const auto restart = [&] {
+    sqp.emplace(f.ocp, rs);
+    sqp->reset(start_state());
+    sqp->solve(f.states[0]);
+  };
+  restart();
+  Samples us(st), iterations(st);
+  AllocationCounter counter;
+  long allocations = 0, steps = 0, not_solved = 0;
+  std::size_t i = 1;
+  const CpuShare share;
+  for (auto _ : st) {
+    if (i == f.states.size()) {
+      restart();
+      i = 1;
+    }
+    counter.start();
+    const auto t0 = Clock::now();
+    const auto& s = sqp->solve(f.states[i]);
+    const double t = us_between(t0, Clock::now());
+    allocations += counter.stop();
+    st.SetIterationTime(1e-6 * t);
+    us.add(t);
+    iterations.add(s.sqp_iterations);
+    not_solved += s.status != SolverStatus::solved;
+    ++steps;
+    ++i;
+  }
+  share.report(st);
+  report_latency(st, us.v);
+  st.counters["sqp_iterations_median"] = median(iterations.v);
+  st.counters["sqp_iterations_max"] = iterations.v.empty() ? 0.0 : *std::max_element(iterations.v.begin(), iterations.v.end());
+  st.counters["allocs_per_step"] = static_cast<double>(allocations) / static_cast<double>(std::max(1L, steps));
+  st.counters["not_solved"] = static_cast<double>(not_solved);
+  if (not_solved > 0) st.SkipWithError("a step's solve did not converge");
+}
+BENCHMARK(BM_SqpAlongFlight)
+    ->Name("SqpAlongFlight")
+    ->ArgNames({"N", "path"})
+    ->ArgsProduct({{10, 20, 40, 80, 160}, {0, 1}})
+    ->Iterations(599)
+    ->UseManualTime()
+    ->Unit(benchmark::kMicrosecond);
+
 /// What one steady_clock reading costs here (every timed sample pays two).
 void BM_ClockNow(benchmark::State& st) {
   for (auto _ : st) benchmark::DoNotOptimize(Clock::now());

@@ -49,10 +49,12 @@ enum class QpMethod {
 
 /// QpMethod::automatic takes the stage-wise QP from these horizons on, the measured crossovers
 /// (docs/performance.md, "Cost linear in the horizon"): the real-time iteration's step is faster
-/// stage-wise at every horizon measured (N = 5 to 160, 0 to 8 obstacles); SQP to convergence from
-/// a cold start, whose QPs change many constraints (one sweep each), from N = 30 on.
+/// stage-wise at every horizon measured (N = 5 to 160, 0 to 8 obstacles); SQP to convergence,
+/// from N = 20 on: warm-started in a receding-horizon loop it is faster stage-wise at every N
+/// measured, from hover (whose QPs change dozens of constraints, one sweep each) it is 7 %
+/// slower at N = 10 and level at N = 20.
 inline constexpr int kRtiStagewiseFromHorizon = 1;
-inline constexpr int kSqpStagewiseFromHorizon = 30;
+inline constexpr int kSqpStagewiseFromHorizon = 20;
 
 /// DenseQpSettings{} with report_residuals and record_times off: RtiSettings::qp's default.
 [[nodiscard]] inline DenseQpSettings rti_qp_defaults() {
