@@ -135,7 +135,8 @@ void read_vehicle(const Reader& r, const YAML::Node& n, VehicleSettings& v) {
   const std::string p = "vehicle";
   r.mapping(n, p,
             {"mass", "inertia", "arm_length", "rotor0_angle", "thrust_constant", "moment_constant", "max_rotor_speed",
-             "motor_time_constant_up", "motor_time_constant_down", "body_radius", "start", "start_yaw", "attitude"});
+             "motor_time_constant_up", "motor_time_constant_down", "collision_body", "body_radius", "start", "start_yaw",
+             "attitude"});
   MultirotorParams& m = v.params;
   r.opt(n, "mass", p, [&](const auto& x, const auto& k) { m.mass = r.number(x, k); });
   r.opt(n, "inertia", p, [&](const auto& x, const auto& k) { m.inertia = r.vec<3>(x, k); });
@@ -148,6 +149,8 @@ void read_vehicle(const Reader& r, const YAML::Node& n, VehicleSettings& v) {
         [&](const auto& x, const auto& k) { m.motor_time_constant_up = r.number(x, k); });
   r.opt(n, "motor_time_constant_down", p,
         [&](const auto& x, const auto& k) { m.motor_time_constant_down = r.number(x, k); });
+  r.opt(n, "collision_body", p,
+        [&](const auto& x, const auto& k) { v.collision_body = r.choice(x, k, {BodyShape::firefly, BodyShape::sphere}); });
   r.opt(n, "body_radius", p, [&](const auto& x, const auto& k) { v.body_radius = r.number(x, k); });
   r.opt(n, "start", p, [&](const auto& x, const auto& k) { v.start = r.vec<3>(x, k); });
   r.opt(n, "start_yaw", p, [&](const auto& x, const auto& k) { v.start_yaw = r.number(x, k); });
@@ -444,6 +447,8 @@ std::string to_yaml(const Scenario& s) {
   line(fmt::format("  max_rotor_speed: {}         # [rad/s]", m.max_rotor_speed));
   line(fmt::format("  motor_time_constant_up: {}  # [s]", m.motor_time_constant_up));
   line(fmt::format("  motor_time_constant_down: {} # [s]", m.motor_time_constant_down));
+  line(fmt::format("  collision_body: {}       # failure test: firefly (the RotorS model) or sphere",
+                   to_string(s.vehicle.collision_body)));
   line(fmt::format("  body_radius: {}            # [m] collision sphere", s.vehicle.body_radius));
   line(fmt::format("  start: {}            # [m] hover start", seq<3>(s.vehicle.start)));
   line(fmt::format("  start_yaw: {}                 # [rad]", s.vehicle.start_yaw));

@@ -59,7 +59,7 @@ struct Flight::Impl {
     using M = QuadrotorModel;
     FlightLog log;
     log.seed = seed_;
-    log.body_radius = s_.vehicle.body_radius;
+    log.body = s_.vehicle.body();
     const double tc = s_.controller.control_period;
     const int sub = std::max(1, static_cast<int>(std::lround(tc / s_.durations.plant_dt)));
     const double h = tc / sub;
@@ -82,7 +82,7 @@ struct Flight::Impl {
     const std::int64_t planned = planned_steps();
     const std::int64_t total = options.max_steps >= 0 ? std::min(planned, options.max_steps) : planned;
     if (options.keep_steps) log.steps.reserve(static_cast<std::size_t>(total));
-    MetricsAccumulator metrics(log.body_radius);
+    MetricsAccumulator metrics(log.body.bounding_radius());
 
     plant_.reset(plant_.hover_state(start.position, start.yaw));
     const int n_static = static_cast<int>(s_.obstacles.size());
@@ -166,17 +166,22 @@ struct Flight::Impl {
       r.target_depth = pr.p_CL.z();
       r.thrust_g = r.command[M::kThrust] / kGravity;
       r.static_distance = nearest_box_distance(s_.obstacles, r.position);
+      const Matrix3 R = plant_.attitude().toRotationMatrix();
+      r.static_clearance = nearest_box_clearance(log.body, s_.obstacles, r.position, R);
+      r.ground_clearance = log.body.ground_clearance(r.position, R);
       if (dyn_present) {
-        r.dynamic_distance = box_distance(dyn_pos, Vector3::Constant(s_.dynamic_obstacle.size), r.position);
+        const Vector3 cube = Vector3::Constant(s_.dynamic_obstacle.size);
+        r.dynamic_distance = box_distance(dyn_pos, cube, r.position);
+        r.dynamic_clearance = log.body.box_clearance(r.position, R, dyn_pos, cube);
         r.dynamic_position = dyn_pos;
       }
       r.goal_distance = (r.position - goal.position).norm();
       GoalRecord& gr = log.goals.back();
       if (!std::isfinite(gr.t_reached) && r.goal_distance <= s_.goals.reach_tolerance) gr.t_reached = t;
 
-      FailureReason fail = r.command.allFinite() ? collision_of(r, log.body_radius, airborne)
-                                                 : FailureReason::non_finite_command;
-      airborne = airborne || r.position.z() > log.body_radius;
+      FailureReason fail =
+          r.command.allFinite() ? collision_of(r, airborne) : FailureReason::non_finite_command;
+      airborne = airborne || r.position.z() > log.body.bounding_radius();
       if (fail == FailureReason::none || !options.stop_at_failure) {
         // Flying on through a failure, a non-finite command is not applied: the hover command is.
         const M::Input command = r.command.allFinite() ? r.command : M::Input(kGravity, 0.0, 0.0, 0.0);
@@ -366,7 +371,8 @@ FlightLog fly(const Scenario& scenario, std::uint64_t seed, const ControllerFact
 std::string flight_csv_header() {
   return "t,goal,phase,px,py,pz,vx,vy,vz,roll,pitch,yaw,cmd_thrust,cmd_roll,cmd_pitch,cmd_yaw_rate,status,source,"
          "qp_iterations,compute_us,pixel_u,pixel_v,pixel_error,target_depth,torque_norm,thrust_g,static_distance,"
-         "dynamic_distance,goal_distance,goal_x,goal_y,goal_z,dyn_x,dyn_y,dyn_z\n";
+         "dynamic_distance,goal_distance,goal_x,goal_y,goal_z,dyn_x,dyn_y,dyn_z,static_clearance,dynamic_clearance,"
+         "ground_clearance\n";
 }
 
 void append_flight_csv_row(std::string& o, const StepRecord& s, const Goal& g) {
@@ -374,13 +380,13 @@ void append_flight_csv_row(std::string& o, const StepRecord& s, const Goal& g) {
       std::back_inserter(o),
       "{:.3f},{},{},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{},{},"
       "{},{:.1f},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},"
-      "{:.6g}\n",
+      "{:.6g},{:.6g},{:.6g},{:.6g}\n",
       s.t, s.goal, to_string(s.phase), s.position.x(), s.position.y(), s.position.z(), s.velocity.x(), s.velocity.y(),
       s.velocity.z(), s.euler.x(), s.euler.y(), s.euler.z(), s.command[0], s.command[1], s.command[2], s.command[3],
       to_string(s.status), to_string(s.source), s.qp_iterations, s.compute_us, s.pixel.x(), s.pixel.y(),
       s.pixel.norm(), s.target_depth, s.torque_norm, s.thrust_g, s.static_distance, s.dynamic_distance,
       s.goal_distance, g.position.x(), g.position.y(), g.position.z(), s.dynamic_position.x(),
-      s.dynamic_position.y(), s.dynamic_position.z());
+      s.dynamic_position.y(), s.dynamic_position.z(), s.static_clearance, s.dynamic_clearance, s.ground_clearance);
 }
 
 std::string flight_csv(const FlightLog& log) {

@@ -4,6 +4,8 @@ sightline_add_test(test_attitude_controller test_attitude_controller.cpp)
 # Scenario files: defaults, the shipped paper.yaml, bad files named by key, round trip.
 sightline_add_test(test_scenario test_scenario.cpp)
 target_compile_definitions(test_scenario PRIVATE SIGHTLINE_SCENARIO_DIR="${PROJECT_SOURCE_DIR}/examples/scenarios")
+# The collision body: the firefly's clearances against its sampled surface, the sphere's.
+sightline_add_test(test_collision_body test_collision_body.cpp)
 # The closed-loop flight loop and its metrics (a few seconds of simulated flight).
 sightline_add_test(test_flight test_flight.cpp)
 # Controllers other than the default through the same loop: a user's PD controller, the NMPC

@@ -69,7 +69,7 @@ TEST(Controller, TheLoopJudgesAUsersControllerLikeTheNmpc) {
   const Scenario s = open_field(true);
   const FlightLog pd = Flight(s, 3, std::make_unique<PdController>()).run();
   EXPECT_EQ(pd.metrics.failure, FailureReason::obstacle_collision) << flight_summary(pd);
-  EXPECT_LT(pd.metrics.min_clearance, 0.0);
+  EXPECT_LE(pd.metrics.min_clearance, 0.0);  // the firefly body: 0 on contact (no depth)
   const FlightLog nmpc = fly(s, 3);
   EXPECT_FALSE(nmpc.metrics.failed()) << flight_summary(nmpc);
 }

@@ -146,23 +146,27 @@ TEST(CollisionGeometry, SphereAgainstBoxAndGround) {
 
   StepRecord r;
   r.position = Vector3(0.0, 0.0, 0.1);
-  r.static_distance = 1.0;
-  EXPECT_EQ(collision_of(r, 0.32, false), FailureReason::none);  // still taking off
-  EXPECT_EQ(collision_of(r, 0.32, true), FailureReason::ground_collision);
+  r.static_clearance = 0.7;
+  r.ground_clearance = -0.22;
+  EXPECT_EQ(collision_of(r, false), FailureReason::none);  // still taking off
+  EXPECT_EQ(collision_of(r, true), FailureReason::ground_collision);
   r.position.z() = -0.01;
-  EXPECT_EQ(collision_of(r, 0.32, false), FailureReason::ground_collision);
+  EXPECT_EQ(collision_of(r, false), FailureReason::ground_collision);
   r.position.z() = 2.0;
-  r.static_distance = 0.32;
-  EXPECT_EQ(collision_of(r, 0.32, true), FailureReason::obstacle_collision);
-  r.static_distance = 1.0;
-  r.dynamic_distance = 0.1;
-  EXPECT_EQ(collision_of(r, 0.32, true), FailureReason::dynamic_collision);
+  r.ground_clearance = 1.68;
+  EXPECT_EQ(collision_of(r, true), FailureReason::none);
+  r.static_clearance = 0.0;
+  EXPECT_EQ(collision_of(r, true), FailureReason::obstacle_collision);
+  r.static_clearance = 0.7;
+  r.dynamic_clearance = -0.2;
+  EXPECT_EQ(collision_of(r, true), FailureReason::dynamic_collision);
 }
 
 // A log written by hand: four steps, one goal.
 FlightLog hand_log() {
   FlightLog log;
-  log.body_radius = 0.3;
+  log.body.shape = BodyShape::sphere;
+  log.body.radius = 0.3;
   log.goals.push_back(GoalRecord{Goal{Vector3(1, 0, 1), 0.0}, 0.0});
   const double us[4] = {100.0, 300.0, 50.0, 70.0};
   const FlightPhase ph[4] = {FlightPhase::planning, FlightPhase::planning, FlightPhase::steady, FlightPhase::emergency};
@@ -174,7 +178,8 @@ FlightLog hand_log() {
     r.pixel = Vector2(3.0 * k, 4.0 * k);  // |s| = 0, 5, 10, 15
     r.torque_norm = 0.01 * (k + 1);
     r.thrust_g = 1.0 + 0.1 * k;
-    r.static_distance = 1.0 - 0.1 * k;  // clearance 0.7 ... 0.4
+    r.static_distance = 1.0 - 0.1 * k;
+    r.static_clearance = r.static_distance - 0.3;  // 0.7 ... 0.4
     r.compute_us = us[k];
     if (k == 2) r.source = CommandSource::previous_plan;
     if (k == 2) r.status = SolverStatus::infeasible;
@@ -216,7 +221,7 @@ TEST(Metrics, FailuresFromTheLog) {
   // Still within its period: no verdict yet.
   EXPECT_FALSE(compute_metrics(log, 10.0).failed());
   // A step inside a box.
-  log.steps[3].static_distance = 0.25;
+  log.steps[3].static_clearance = -0.05;
   m = compute_metrics(log, 10.0);
   EXPECT_EQ(m.failure, FailureReason::obstacle_collision);
   EXPECT_DOUBLE_EQ(m.failure_time, 0.03);

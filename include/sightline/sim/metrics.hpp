@@ -1,7 +1,7 @@
 #pragma once
 // What a closed-loop flight records and what is measured from it: the per-step log, the
-// collision geometry (a sphere against boxes and the ground), and the per-flight metrics of
-// the paper's Tables I-II and Fig. 6. Definitions: docs/experiments.md.
+// collision verdict (the body of sim/collision_body.hpp against boxes and the ground), and the
+// per-flight metrics of the paper's Tables I-II and Fig. 6. Definitions: docs/experiments.md.
 
 #include <algorithm>
 #include <array>
@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "sightline/core/types.hpp"
+#include "sightline/sim/collision_body.hpp"
 #include "sightline/sim/scenario.hpp"
 #include "sightline/solvers/solver_status.hpp"
 
@@ -77,6 +78,11 @@ struct StepRecord {
   double thrust_g = 0.0;                    ///< commanded t / g [-]
   double static_distance = kNoObstacle;     ///< [m] to the nearest static box
   double dynamic_distance = kNoObstacle;    ///< [m] to the moving cube (inf before it appears)
+  // The collision body's clearances (FlightLog::body, rotated by the true attitude): 0 or less
+  // is a contact. For the sphere they are the distances above less its radius.
+  double static_clearance = kNoObstacle;    ///< [m] from the nearest static box
+  double dynamic_clearance = kNoObstacle;   ///< [m] from the moving cube
+  double ground_clearance = kNoObstacle;    ///< [m] of the body's lowest point above the ground
   double goal_distance = 0.0;               ///< [m] to the active goal's position
   Vector3 dynamic_position = Vector3::Constant(std::numeric_limits<double>::quiet_NaN());  ///< [m] true cube centre
 };
@@ -114,7 +120,7 @@ struct FlightMetrics {
   double max_pixel_error = 0.0;   ///< [px]
   double avg_torque = 0.0;        ///< [N m] mean of StepRecord::torque_norm
   double avg_thrust_g = 0.0;      ///< [-] mean commanded thrust in g
-  double min_clearance = kNoObstacle;  ///< [m] nearest approach of the body sphere to any box
+  double min_clearance = kNoObstacle;  ///< [m] nearest approach of the collision body to any box
   int fallback_count = 0;         ///< steps whose command did not come from this step's QP
   int failed_qp_count = 0;        ///< steps whose QP failed (qp_failed, infeasible, invalid_input)
   std::array<PhaseTiming, kNumFlightPhases> timing{};  ///< by FlightPhase
@@ -125,7 +131,7 @@ struct FlightMetrics {
 /// A flight: the steps, the goals, the spawns, and the metrics computed from them.
 struct FlightLog {
   std::uint64_t seed = 0;
-  double body_radius = 0.32;  ///< [m]
+  CollisionBody body{};  ///< the failure test's
   std::vector<StepRecord> steps;
   std::vector<GoalRecord> goals;
   std::vector<SpawnRecord> spawns;
@@ -142,6 +148,17 @@ struct FlightLog {
   for (const BoxObstacle& b : boxes) d = std::min(d, box_distance(b, p));
   return d;
 }
+/// Clearance of `body` at p with attitude R (body to world) from the nearest box [m] (inf
+/// without boxes): boxes whose centre distance less the body's bounding radius cannot beat the
+/// best so far are skipped.
+[[nodiscard]] inline double nearest_box_clearance(const CollisionBody& body, const std::vector<BoxObstacle>& boxes,
+                                                  const Vector3& p, const Matrix3& R) {
+  double best = kNoObstacle;
+  const double reach = body.bounding_radius();
+  for (const BoxObstacle& b : boxes)
+    if (box_distance(b, p) - reach < best) best = std::min(best, body.box_clearance(p, R, b.center, b.size));
+  return best;
+}
 /// A sphere of `radius` at p touches a box (distance to its surface <= radius).
 [[nodiscard]] inline bool sphere_touches_box(const Vector3& p, double radius, const Vector3& center,
                                              const Vector3& size) {
@@ -152,14 +169,13 @@ struct FlightLog {
   return z - radius <= ground;
 }
 
-/// The collision verdict for one step: the body sphere against the static boxes (given as
-/// distances), the moving cube and the ground. Ground contact counts once the vehicle has
-/// been clear of the ground (`airborne`); the centre below the ground always counts.
-[[nodiscard]] inline FailureReason collision_of(const StepRecord& s, double radius, bool airborne) {
-  if (s.static_distance <= radius) return FailureReason::obstacle_collision;
-  if (s.dynamic_distance <= radius) return FailureReason::dynamic_collision;
-  if (s.position.z() < 0.0 || (airborne && sphere_touches_ground(s.position.z(), radius)))
-    return FailureReason::ground_collision;
+/// The collision verdict for one step from the body's clearances: the static boxes, the moving
+/// cube and the ground. Ground contact counts once the vehicle has been clear of the ground
+/// (`airborne`); the centre below the ground always counts.
+[[nodiscard]] inline FailureReason collision_of(const StepRecord& s, bool airborne) {
+  if (s.static_clearance <= 0.0) return FailureReason::obstacle_collision;
+  if (s.dynamic_clearance <= 0.0) return FailureReason::dynamic_collision;
+  if (s.position.z() < 0.0 || (airborne && s.ground_clearance <= 0.0)) return FailureReason::ground_collision;
   return FailureReason::none;
 }
 
@@ -192,7 +208,9 @@ struct FlightLog {
 /// of every step (8 bytes a step) for the percentiles, nothing else per step.
 class MetricsAccumulator {
  public:
-  explicit MetricsAccumulator(double body_radius) : radius_(body_radius) {}
+  /// airborne_height: the centre's height from which on a ground contact counts (the body's
+  /// bounding radius).
+  explicit MetricsAccumulator(double airborne_height) : airborne_height_(airborne_height) {}
 
   void add(const StepRecord& s) {
     if (m_.steps == 0) t_first_ = s.t;
@@ -201,16 +219,16 @@ class MetricsAccumulator {
     ++m_.steps;
     if (m_.failure == FailureReason::none) {
       if (!s.command.allFinite()) m_.failure = FailureReason::non_finite_command;
-      else m_.failure = collision_of(s, radius_, airborne_);
+      else m_.failure = collision_of(s, airborne_);
       if (m_.failure != FailureReason::none) m_.failure_time = s.t;
     }
-    airborne_ = airborne_ || s.position.z() > radius_;
+    airborne_ = airborne_ || s.position.z() > airborne_height_;
     const double e = s.pixel.norm();
     pix_ += e;
     m_.max_pixel_error = std::max(m_.max_pixel_error, e);
     torque_ += s.torque_norm;
     thrust_ += s.thrust_g;
-    m_.min_clearance = std::min({m_.min_clearance, s.static_distance - radius_, s.dynamic_distance - radius_});
+    m_.min_clearance = std::min({m_.min_clearance, s.static_clearance, s.dynamic_clearance});
     m_.fallback_count += s.source != CommandSource::optimal;
     m_.failed_qp_count += s.status == SolverStatus::qp_failed || s.status == SolverStatus::infeasible ||
                           s.status == SolverStatus::invalid_input;
@@ -255,7 +273,7 @@ class MetricsAccumulator {
   }
 
  private:
-  double radius_;
+  double airborne_height_;
   FlightMetrics m_{};
   bool airborne_ = false;
   double pix_ = 0.0, torque_ = 0.0, thrust_ = 0.0;
@@ -265,7 +283,7 @@ class MetricsAccumulator {
 
 /// Metrics of a flight from its log alone (MetricsAccumulator over log.steps).
 [[nodiscard]] inline FlightMetrics compute_metrics(const FlightLog& log, double goal_period) {
-  MetricsAccumulator acc(log.body_radius);
+  MetricsAccumulator acc(log.body.bounding_radius());
   for (const StepRecord& s : log.steps) acc.add(s);
   return acc.finish(log.goals, goal_period, log.failure, log.failure_time);
 }

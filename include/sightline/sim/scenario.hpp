@@ -26,6 +26,7 @@
 #include "sightline/models/quadrotor_model.hpp"
 #include "sightline/ocp/paper_problem.hpp"  // the tuning's defaults
 #include "sightline/sim/attitude_controller.hpp"
+#include "sightline/sim/collision_body.hpp"
 #include "sightline/solvers/solver_settings.hpp"  // the solver tuning's defaults
 #include "sightline/sim/multirotor_plant.hpp"
 
@@ -206,7 +207,16 @@ struct DurationSettings {
 struct VehicleSettings {
   MultirotorParams params{};            ///< the plant (RotorS firefly)
   AttitudeControllerParams attitude{};  ///< the low-level controller's gains
-  double body_radius = 0.32;            ///< [m] collision sphere
+  /// The failure test's body (sim/collision_body.hpp): the firefly's collision model, or a
+  /// sphere of body_radius. Goals and the start are checked against the sphere.
+  BodyShape collision_body = BodyShape::firefly;
+  double body_radius = 0.32;            ///< [m] collision sphere (and the clearance of goals from boxes)
+  [[nodiscard]] CollisionBody body() const {
+    CollisionBody b;
+    b.shape = collision_body;
+    b.radius = body_radius;
+    return b;
+  }
   Vector3 start{1.0, 0.0, 0.1};         ///< [m] hover start (unless goals.start_at_random_goal)
   double start_yaw = 0.0;               ///< [rad]
 };
@@ -364,6 +374,9 @@ inline void Scenario::validate() const {
   check::positive("vehicle.attitude.roll_pitch_kd", a.roll_pitch_kd);
   check::positive("vehicle.attitude.yaw_rate_kp", a.yaw_rate_kp);
   check::positive("vehicle.body_radius", vehicle.body_radius);
+  if (vehicle.collision_body != BodyShape::sphere && vehicle.collision_body != BodyShape::firefly)
+    throw InvalidArgument("vehicle.collision_body", fmt::format("{}", static_cast<int>(vehicle.collision_body)),
+                          "must be firefly or sphere");
   check::finite("vehicle.start", vehicle.start);
   check::finite("vehicle.start_yaw", vehicle.start_yaw);
   check::positive("camera.fx", camera.fx);
