@@ -40,3 +40,16 @@ target_sources(sightline PRIVATE sim/attitude_controller.cpp sim/flight.cpp sim/
 if(SIGHTLINE_NATIVE)
   target_compile_options(sightline INTERFACE -march=native)
 endif()
+
+# The flight replay page (sim/replay.hpp): its template, its script and three.js are embedded
+# as byte arrays, so the installed library writes the page with no data files beside it.
+set(replay_assets ${CMAKE_CURRENT_SOURCE_DIR}/sim/replay/replay.html ${CMAKE_CURRENT_SOURCE_DIR}/sim/replay/replay.js
+                  ${PROJECT_SOURCE_DIR}/third_party/three/three.min.js)
+set(replay_assets_cpp ${CMAKE_CURRENT_BINARY_DIR}/generated/replay_assets.cpp)
+string(REPLACE ";" "|" replay_assets_arg "${replay_assets}")  # embed_files.cmake splits at |
+add_custom_command(OUTPUT ${replay_assets_cpp}
+  COMMAND ${CMAKE_COMMAND} -DOUT=${replay_assets_cpp} "-DNAMES=kReplayTemplate|kReplayScript|kThreeJs"
+          "-DFILES=${replay_assets_arg}" -P ${PROJECT_SOURCE_DIR}/cmake/embed_files.cmake
+  DEPENDS ${replay_assets} ${PROJECT_SOURCE_DIR}/cmake/embed_files.cmake
+  COMMENT "Embedding the replay page's files" VERBATIM)
+target_sources(sightline PRIVATE sim/replay.cpp ${replay_assets_cpp})

@@ -16,3 +16,6 @@ sightline_add_test(test_campaign test_campaign.cpp LABELS campaign)
 sightline_add_test(test_soak test_soak.cpp LABELS soak)
 # Bitwise-identical commands across runs, solver instances and threads.
 sightline_add_test(test_determinism test_determinism.cpp)
+# The replay page's writer: plans recorded, markers filled in, bad input named (the page in a
+# browser: example.replay_browser, label "browser").
+sightline_add_test(test_replay test_replay.cpp)
