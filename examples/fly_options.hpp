@@ -21,6 +21,8 @@ struct FlyOptions {
   double dynamic_delay = -1.0, dynamic_speed = -1.0, compute_delay = -1.0;  ///< < 0: the scenario's
   bool delay_compensation = false;
   bool no_plots = false;
+  std::string replay;      ///< empty: <out>/replay.html
+  bool no_replay = false;
   bool progress = false;  ///< report progress on stderr (always for flights of more than 1e5 steps)
   /// Held, a step costs its record (256 bytes) and its log line (about 280 bytes) until the
   /// log is written: 2e5 steps (2,000 s at 100 Hz) some 110 MB. Streamed, 8 bytes a step.
@@ -45,6 +47,9 @@ inline void add_fly_options(CLI::App& app, FlyOptions& o) {
   app.add_flag("--delay-compensation", o.delay_compensation,
                "predict the state over the compute delay before solving (controller.delay_compensation)");
   app.add_flag("--no-plots", o.no_plots, "write the CSV and summary only");
+  app.add_option("--replay", o.replay, "where to write the flight's 3D replay page (default: replay.html in the "
+                                       "output folder; docs/replay.md)");
+  app.add_flag("--no-replay", o.no_replay, "write no replay page")->excludes("--replay");
   app.add_flag("--progress", o.progress, "report progress on stderr at every 10 % (default: flights of more than "
                                          "100000 control steps)");
   app.add_option("--stream-log-above", o.stream_above,

@@ -1,9 +1,10 @@
 // sightline_fly: one closed-loop flight of a scenario (the paper's scene by default).
 // Writes into the output folder: log.csv (one line per 10 ms step), scene.csv (boxes,
-// target, goals, spawns), scenario.yaml (the scenario as flown), summary.txt, and the
-// plots of examples/plot_flight.py. Exit code 0 when the flight did not fail.
+// target, goals, spawns), scenario.yaml (the scenario as flown), summary.txt, the plots of
+// examples/plot_flight.py, and replay.html (the flight in 3D in a browser: docs/replay.md).
+// Exit code 0 when the flight did not fail.
 // A flight of more than --stream-log-above steps streams log.csv to disk as it flies instead
-// of holding it (and is not plotted), and reports its progress on stderr.
+// of holding it (and is not plotted or replayed), and reports its progress on stderr.
 #include <algorithm>
 #include <cstdio>
 #include <cstdint>
@@ -11,6 +12,7 @@
 #include <filesystem>
 #include <fstream>
 #include <optional>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -18,6 +20,7 @@
 #include <fmt/format.h>
 
 #include <sightline/sim/flight.hpp>
+#include <sightline/sim/replay.hpp>
 
 #include "cli_checks.hpp"
 #include "fly_options.hpp"
@@ -103,6 +106,17 @@ int main(int argc, char** argv) {
       writer.emplace((dir / "log.csv").string());
       flight.add_observer(*writer);
     }
+    // The replay's horizon: the plan after every step (264 bytes a step), for held logs only.
+    const bool replay = !opt.no_replay && !stream;
+    const std::filesystem::path replay_path =
+        opt.replay.empty() ? dir / "replay.html" : std::filesystem::path(opt.replay);
+    std::ofstream replay_file;
+    std::optional<sightline::PlanRecorder> plans;
+    if (replay) {
+      replay_file.open(replay_path, std::ios::binary);  // before the flight: a bad path fails at once
+      if (!replay_file) throw std::runtime_error(fmt::format("--replay: cannot write {}", replay_path.string()));
+      flight.add_observer(plans.emplace(flight.controller(), s));
+    }
     Progress progress(flight.planned_steps(), s.goals.reach_tolerance);
     if (opt.progress || flight.planned_steps() > kProgressAbove) flight.add_observer(progress);
     const sightline::FlightLog log = flight.run({.keep_steps = !stream});
@@ -118,10 +132,17 @@ int main(int argc, char** argv) {
     std::string summary_file = summary + "\n";
     for (const std::string& w : warnings) summary_file += "warning: " + w + "\n";
     write_file(dir / "summary.txt", summary_file);
+    if (replay) {
+      sightline::write_replay_html(replay_file, s, log, plans->plans());
+      replay_file.close();
+      if (!replay_file) throw std::runtime_error(fmt::format("--replay: cannot write {}", replay_path.string()));
+    }
     fmt::print("{}\n", summary);
     if (stream && !no_plots)
       fmt::print("not plotted: {} steps, more than --stream-log-above {} (log.csv was streamed)\n",
                  log.metrics.steps, stream_above);
+    if (stream && !opt.no_replay)
+      fmt::print("not replayed: {} steps, more than --stream-log-above {}\n", log.metrics.steps, stream_above);
     const bool plotted = !no_plots && !stream;
     if (plotted) {
       const std::string cmd = fmt::format("\"{}\" \"{}\" \"{}\"", opt.python, opt.plot_script, dir.string());
@@ -132,6 +153,7 @@ int main(int argc, char** argv) {
     }
     fmt::print("wrote {}/{{log.csv, scene.csv, scenario.yaml, summary.txt{}}}\n", dir.string(),
                plotted ? ", trajectory.png, pixel_error.png, compute_time.png" : "");
+    if (replay) fmt::print("wrote {} (open it in a browser)\n", replay_path.string());
     return log.metrics.failed() ? 1 : 0;
   } catch (const std::exception& e) {
     fmt::print(stderr, "sightline_fly: {}\n", e.what());
