@@ -12,18 +12,19 @@ repo_root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "${repo_root}"
 
 # Debian 12 packages the build, the tests and the tools need (python3-matplotlib: the plots;
-# clang-14 and libclang-rt-14-dev: libFuzzer for the fuzz pass).
+# clang-14 and libclang-rt-14-dev: libFuzzer for the fuzz pass; chromium: the replay page's
+# browser test, label "browser", run with the others by `ctest -LE heavy`).
 packages=(
   build-essential cmake pkg-config clang-14 libclang-rt-14-dev
   libeigen3-dev libfmt-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   coinor-libipopt-dev libcli11-dev libyaml-cpp-dev
-  python3-matplotlib
+  python3-matplotlib chromium
 )
 
 usage() {
   echo "usage: bash cmake/quickstart.sh {demo|test}" >&2
-  echo "  demo  build sightline_fly and fly the default scenario (Release); plots in build/flight" >&2
+  echo "  demo  build sightline_fly and fly the default scenario (Release); plots and replay.html in build/flight" >&2
   echo "  test  build everything with warnings as errors and run ctest -LE heavy, then the" >&2
   echo "        ASan+UBSan, TSan and fuzz passes (SIGHTLINE_TEST_PASSES=\"normal asan tsan fuzz\")" >&2
 }
@@ -55,7 +56,7 @@ jobs="$(nproc)"
 demo() {
   cmake -S . -B build -DCMAKE_BUILD_TYPE=Release -DSIGHTLINE_BUILD_EXAMPLES=ON
   cmake --build build --target sightline_fly -j"${jobs}"
-  # One closed-loop flight of the paper's scene: summary on stdout, log and plots in build/flight.
+  # One closed-loop flight of the paper's scene: summary on stdout, log, plots and replay in build/flight.
   ./build/examples/sightline_fly -o build/flight
 }
 

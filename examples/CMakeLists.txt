@@ -119,6 +119,21 @@ if(SIGHTLINE_BUILD_TESTS AND (NOT DEFINED BUILD_TESTING OR BUILD_TESTING))
   endforeach()
 endif()
 
+# ---- The flight replay in a real browser (issue 26): headless Chromium on a generated page ----
+# Label "browser": the quick start installs Chromium, so CI runs it with the other tests
+# (`ctest -LE heavy`); without Chromium it fails, saying so. docs/replay.md.
+if(SIGHTLINE_BUILD_TESTS AND (NOT DEFINED BUILD_TESTING OR BUILD_TESTING))
+  find_program(SIGHTLINE_CHROMIUM NAMES chromium chromium-browser DOC "headless browser for the replay test")
+  if(NOT SIGHTLINE_CHROMIUM)
+    set(SIGHTLINE_CHROMIUM chromium)  # the test then fails, naming the missing package
+  endif()
+  add_test(NAME example.replay_browser
+           COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/replay_browser_test.py $<TARGET_FILE:sightline_fly>
+                   ${SIGHTLINE_CHROMIUM} ${CMAKE_CURRENT_BINARY_DIR}/replay_browser
+                   ${CMAKE_CURRENT_BINARY_DIR}/replay_browser.png)
+  set_tests_properties(example.replay_browser PROPERTIES LABELS "browser" TIMEOUT 300)
+endif()
+
 # ---- Fault-injection soak (issue 6): 10^6 steps by default; docs/reliability.md ----
 sightline_add_example(sightline_soak sightline_soak.cpp)
 target_link_libraries(sightline_soak PRIVATE CLI11::CLI11)
@@ -153,6 +168,10 @@ if(SIGHTLINE_BUILD_TESTS AND (NOT DEFINED BUILD_TESTING OR BUILD_TESTING))
                      $<TARGET_FILE:sightline_fly> --no-plots -o ${out} --dynamic-speed nan)
   sightline_bad_flag(fly_compute_delay_nan "--compute-delay: nan is not a finite number"
                      $<TARGET_FILE:sightline_fly> --no-plots -o ${out} --compute-delay nan)
+  # An unwritable replay path: bad input, named, before anything is flown.
+  sightline_bad_flag(fly_replay_unwritable "--replay: cannot write .*no_such_dir/replay.html"
+                     $<TARGET_FILE:sightline_fly> --no-plots -o ${out}
+                     --replay ${out}/no_such_dir/replay.html)
   sightline_bad_flag(campaign_shard_garbage "--shard 1/2x: must be K/N"
                      $<TARGET_FILE:sightline_campaign> -q -o ${out} --shard 1/2x)
   sightline_bad_flag(campaign_shard_beyond "--shard 3/2: must be K/N"
