@@ -37,7 +37,7 @@
     color, roughness: 0.8, transparent: opacity < 1, opacity, depthWrite: opacity >= 1 });
   const unitSphere = new THREE.SphereGeometry(1, 32, 16);
   const ellipsoid = (axes) => {
-    const m = new THREE.Mesh(unitSphere, lit(colors.ellipsoid, 0.1));
+    const m = new THREE.Mesh(unitSphere, lit(colors.ellipsoid, 0.12));
     m.scale.set(axes[0], axes[1], axes[2]);
     return m;
   };
@@ -92,7 +92,7 @@
 
   // The flown path: all of it faint, the part up to the step strong.
   const path = S.p.map(v3);
-  add(line(path, colors.path, 0.25), 'path');
+  add(line(path, colors.path, 0.35), 'path');
   const flown = add(line(path, colors.path, 1), 'path');
   const sight = add(line([new THREE.Vector3(), v3(F.target.p)], 0x555555, 0.35), 'line_of_sight');
 
@@ -256,6 +256,15 @@
     playing = { step: step >= n - 1 ? 0 : step, since: performance.now() };
     $('play').textContent = 'Pause';
     requestAnimationFrame(frame);
+  });
+  window.addEventListener('keydown', (e) => {  // space: play/pause; arrows: a step (shift: 10)
+    if (e.target.tagName === 'INPUT' || e.target.tagName === 'SELECT') return;
+    if (e.key === ' ') $('play').click();
+    else if (e.key === 'ArrowLeft' || e.key === 'ArrowRight') {
+      stop();
+      showStep(step + (e.key === 'ArrowRight' ? 1 : -1) * (e.shiftKey ? 10 : 1));
+    } else return;
+    e.preventDefault();
   });
   const hashStep = () => { const m = /step=(\d+)/.exec(location.hash); return m ? Number(m[1]) : null; };
   window.addEventListener('hashchange', () => { if (hashStep() !== null) { stop(); showStep(hashStep()); } });
