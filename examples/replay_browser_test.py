@@ -4,8 +4,8 @@
 Flies a short flight with the moving cube (sightline_fly), opens its replay.html from a
 file:// URL in Debian's headless Chromium at #step=K, and checks: no JavaScript error, the
 scene holds what the scenario and the log say it should (the page's test hook), the figures
-shown are those of log.csv's row K (computed here from the CSV), and a screenshot that is not
-blank. Exits non-zero, saying why, on any of these; Chromium missing is a failure too (the
+shown are those of log.csv's row K (computed here from the CSV), playing from step 0 moves on
+and shows the figures of the step it reached, and a screenshot that is not blank. Exits non-zero, saying why, on any of these; Chromium missing is a failure too (the
 quick start installs it).
 
 usage: replay_browser_test.py SIGHTLINE_FLY CHROMIUM OUT_DIR SCREENSHOT_PNG
@@ -29,10 +29,10 @@ def fail(message):
     sys.exit(1)
 
 
-def chromium(binary, profile, *args):
+def chromium(binary, profile, *args, budget_ms=5000):
     cmd = [binary, "--headless", "--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
            "--no-first-run", "--disable-extensions", f"--user-data-dir={profile}",
-           f"--window-size={WINDOW[0]},{WINDOW[1]}", "--virtual-time-budget=5000", *args]
+           f"--window-size={WINDOW[0]},{WINDOW[1]}", f"--virtual-time-budget={budget_ms}", *args]
     run = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     if run.returncode != 0:
         fail(f"chromium exited {run.returncode}: {' '.join(cmd)}\n{run.stderr[-2000:]}")
@@ -59,6 +59,38 @@ def number(text, field):
     if not m:
         fail(f"#f-{field} shows '{text}', not a number")
     return float(m.group(1))
+
+
+TOLERANCE = {"pixel": 0.051, "clearance": 0.0006, "compute": 0.51, "time": 0.0051}  # the digits shown
+
+
+def figures(r, radius):
+    """The step's figures from its log.csv row, as the page should show them."""
+    return {"pixel": float(r["pixel_error"]),
+            "clearance": min(float(r["static_distance"]), float(r["dynamic_distance"])) - radius,
+            "compute": float(r["compute_us"]), "time": float(r["t"])}
+
+
+def check_no_errors(dom):
+    """The page reported no JavaScript error and got ready."""
+    errors = re.search(r'<pre id="errors">(.*?)</pre>', dom, re.S)
+    if errors is None or errors.group(1).strip():
+        fail(f"the page reported JavaScript errors: {html.unescape(errors.group(1)) if errors else '(no #errors)'}")
+    if "<title>Sightline replay: ready</title>" not in dom:
+        fail(f"the page did not get ready: {re.search(r'<title>(.*?)</title>', dom).group(1)}")
+
+
+def check_figures(dom, rows, k, radius):
+    """The figures the page shows are log.csv's row k."""
+    for field, value in figures(rows[k], radius).items():
+        got = number(shown(dom, field), field)
+        if abs(got - value) > TOLERANCE[field]:
+            fail(f"step {k}: #f-{field} shows {got}, log.csv row {k} says {value}")
+    row = rows[k]
+    for field, value in {"phase": row["phase"], "status": f"{row['status']} ({row['source']})",
+                         "step": f"{k} of {len(rows) - 1}"}.items():
+        if shown(dom, field) != value:
+            fail(f"step {k}: #f-{field} shows '{shown(dom, field)}', log.csv row {k} says '{value}'")
 
 
 def main():
@@ -93,11 +125,7 @@ def main():
     dom = chromium(browser, os.path.join(out, "profile"), "--dump-dom", f"file://{os.path.abspath(page)}#step={STEP}")
     with open(os.path.join(out, "dom.html"), "w") as f:
         f.write(dom)
-    errors = re.search(r'<pre id="errors">(.*?)</pre>', dom, re.S)
-    if errors is None or errors.group(1).strip():
-        fail(f"the page reported JavaScript errors: {html.unescape(errors.group(1)) if errors else '(no #errors)'}")
-    if "<title>Sightline replay: ready</title>" not in dom:
-        fail(f"the page did not get ready: {re.search(r'<title>(.*?)</title>', dom).group(1)}")
+    check_no_errors(dom)
 
     # The scene, from the page's hook, against the scenario and the log.
     m = re.search(r'<pre id="test-summary"[^>]*>(.*?)</pre>', dom, re.S)
@@ -114,24 +142,20 @@ def main():
     if summary.get("cube_paths", 0) < 1:
         fail(f"scene: no path of the moving cube (summary {summary})")
 
-    # The figures of row STEP, computed from the CSV.
-    def figures(r):
-        return {"pixel": float(r["pixel_error"]),
-                "clearance": min(float(r["static_distance"]), float(r["dynamic_distance"])) - radius,
-                "compute": float(r["compute_us"]), "time": float(r["t"])}
-    want = figures(row)
-    tolerance = {"pixel": 0.051, "clearance": 0.0006, "compute": 0.51, "time": 0.0051}  # the digits shown
-    for field, value in want.items():
-        got = number(shown(dom, field), field)
-        if abs(got - value) > tolerance[field]:
-            fail(f"step {STEP}: #f-{field} shows {got}, log.csv row {STEP} says {value}")
+    check_figures(dom, rows, STEP, radius)
     # The check tells steps apart: row 0's pixel error is not row STEP's.
-    if abs(figures(rows[0])["pixel"] - want["pixel"]) <= tolerance["pixel"]:
+    if abs(figures(rows[0], radius)["pixel"] - figures(rows[STEP], radius)["pixel"]) <= TOLERANCE["pixel"]:
         fail("rows 0 and STEP have the same pixel error: pick another STEP")
-    for field, value in {"phase": row["phase"], "status": f"{row['status']} ({row['source']})",
-                         "step": f"{STEP} of {len(rows) - 1}"}.items():
-        if shown(dom, field) != value:
-            fail(f"step {STEP}: #f-{field} shows '{shown(dom, field)}', log.csv row {STEP} says '{value}'")
+
+    # Playing from step 0 moves on, and the step it stopped at shows that step's figures.
+    played = chromium(browser, os.path.join(out, "profile"), "--dump-dom",
+                      f"file://{os.path.abspath(page)}#step=0&play", budget_ms=2000)
+    m = re.match(r"(\d+) of ", shown(played, "step"))
+    if not m or int(m.group(1)) == 0:
+        fail(f"#play did not move on from step 0: #f-step shows '{shown(played, 'step')}'")
+    check_no_errors(played)
+    check_figures(played, rows, int(m.group(1)), radius)
+    print(f"replay_browser_test: played from step 0 to step {m.group(1)}: its figures match log.csv")
 
     # A screenshot, not blank: several colours, a fair share of pixels off the background,
     # and the 3D view (left of the side panel) drawn, not just the page around it.

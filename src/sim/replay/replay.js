@@ -1,8 +1,8 @@
 // Sightline flight replay: the scene in three.js (world frame, z up, metres), the camera image
 // on a 2D canvas, the timeline and the step's figures. The flight is the JSON of
 // <script id="flight"> (written by src/sim/replay.cpp). Test hooks (docs/replay.md): the URL
-// hash #step=K opens step K, and window.sightlineReplay.summary() counts what the scene holds
-// (also written, once drawn, into #test-summary).
+// hash #step=K opens step K, #play starts playing, and window.sightlineReplay.summary() counts
+// what the scene holds (also written, once drawn, into #test-summary).
 (function () {
   'use strict';
   const F = JSON.parse(document.getElementById('flight').textContent);
@@ -225,11 +225,15 @@
     $('scrub').value = String(step);
     draw();
   }
+  let size = '';
   function draw() {
     const w = view.clientWidth || 640, h = view.clientHeight || 480;
-    renderer.setSize(w, h);
-    camera.aspect = w / h;
-    camera.updateProjectionMatrix();
+    if (size !== `${w}x${h}`) {  // resizing reallocates the drawing buffer: only when it changed
+      size = `${w}x${h}`;
+      renderer.setSize(w, h);
+      camera.aspect = w / h;
+      camera.updateProjectionMatrix();
+    }
     placeCamera();
     renderer.render(scene, camera);
   }
@@ -239,23 +243,23 @@
   scrub.max = String(n - 1);
   scrub.addEventListener('input', () => { stop(); showStep(Number(scrub.value)); });
   const dt = n > 1 ? S.t[1] - S.t[0] : 0.01;
+  // Playing: a 20 ms timer (not requestAnimationFrame, which headless browsers run rarely)
+  // shows the step that the time elapsed since Play reached.
   let playing = null;
   function stop() {
+    if (playing) clearInterval(playing.timer);
     playing = null;
     $('play').textContent = 'Play';
   }
-  function frame(now) {
-    if (!playing) return;
-    const k = playing.step + Math.floor((now - playing.since) / 1000 * Number($('speed').value) / dt);
+  function tick() {
+    const k = playing.step + Math.floor((performance.now() - playing.since) / 1000 * Number($('speed').value) / dt);
     showStep(k);
     if (k >= n - 1) stop();
-    else requestAnimationFrame(frame);
   }
   $('play').addEventListener('click', () => {
     if (playing) return stop();
-    playing = { step: step >= n - 1 ? 0 : step, since: performance.now() };
+    playing = { step: step >= n - 1 ? 0 : step, since: performance.now(), timer: setInterval(tick, 20) };
     $('play').textContent = 'Pause';
-    requestAnimationFrame(frame);
   });
   window.addEventListener('keydown', (e) => {  // space: play/pause; arrows: a step (shift: 10)
     if (e.target.tagName === 'INPUT' || e.target.tagName === 'SELECT') return;
@@ -287,6 +291,7 @@
   window.sightlineReplay = { summary, showStep, get step() { return step; } };
 
   showStep(hashStep() ?? 0);
+  if (/\bplay\b/.test(location.hash)) $('play').click();  // #play: start playing (the test's too)
   $('test-summary').textContent = JSON.stringify(summary());
   if (!window.sightlineErrors.length) document.title = 'Sightline replay: ready';
 })();
