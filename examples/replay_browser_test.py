@@ -134,8 +134,10 @@ def main():
     summary = json.loads(html.unescape(m.group(1)))
     row = rows[STEP]
     cube_now = math.isfinite(float(row["dyn_x"]))
+    failed = run.returncode == 1
     expected = {"steps": len(rows), "step": STEP, "boxes": boxes, "ellipsoids": boxes + spawns, "vehicle": 1,
-                "cube": 1, "cube_visible": cube_now, "target": 1, "horizon_points": nodes, "errors": 0}
+                "cube": 1, "cube_visible": cube_now, "target": 1, "horizon_points": nodes, "errors": 0,
+                "failure": int(failed)}
     for key, want in expected.items():
         if summary.get(key) != want:
             fail(f"scene: {key} is {summary.get(key)}, expected {want} (summary {summary})")

@@ -121,6 +121,13 @@
     if (points.length > 1) add(line(points, colors.cube, 0.5), 'cube_path');
   });
 
+  // A failure: a red octahedron where the vehicle was at its last step before it.
+  if (F.failure !== 'none') {
+    let k = n - 1;
+    while (k > 0 && F.failure_time !== null && S.t[k] > F.failure_time + 1e-9) --k;
+    add(new THREE.Mesh(new THREE.OctahedronGeometry(0.25), lit(0xd62728, 0.8)), 'failure').position.copy(path[k]);
+  }
+
   // ---- the view: orbit about the scene's centre (drag), zoom (wheel)
   const camera = new THREE.PerspectiveCamera(45, 1, 0.05, 1000);
   camera.up.set(0, 0, 1);
@@ -276,7 +283,8 @@
 
   $('scene').textContent = `${F.name}, seed ${F.seed}: ${F.summary}`;
   $('legend').innerHTML = [['box', '#8a939c'], ['safety ellipsoid', '#ff9f1c'], ['vehicle and path', '#1f5fbf'],
-    ['planned horizon', '#2ca02c'], ['goal', '#9467bd'], ['moving cube', '#d62728']]
+    ['planned horizon', '#2ca02c'], ['goal', '#9467bd'], ['moving cube', '#d62728'],
+    ...(F.failure !== 'none' ? [[`failure: ${F.failure}`, '#d62728']] : [])]
     .map(([name, color]) => `<span class="swatch" style="background:${color}"></span>${name}`).join('');
 
   // ---- the test hook: what the scene holds, counted from the scene itself
@@ -285,7 +293,7 @@
     scene.traverse((o) => { if (o.userData.kind) count[o.userData.kind] = (count[o.userData.kind] || 0) + 1; });
     return { steps: n, step, boxes: count.box || 0, ellipsoids: count.ellipsoid || 0, vehicle: count.vehicle || 0,
              cube: count.cube || 0, cube_visible: cube.visible, cube_paths: count.cube_path || 0,
-             goals: count.goal || 0, target: count.target || 0, horizon_points: plan.visible ? planGeometry.drawRange.count : 0,
+             goals: count.goal || 0, target: count.target || 0, failure: count.failure || 0, horizon_points: plan.visible ? planGeometry.drawRange.count : 0,
              webgl: renderer.capabilities.isWebGL2 ? 2 : 1, errors: window.sightlineErrors.length };
   }
   window.sightlineReplay = { summary, showStep, get step() { return step; } };
