@@ -105,7 +105,8 @@ def plot_trajectory(log, scene, out, failure=None):
         if any(not math.isnan(v) for v in da):
             ax.plot(da, db, color="tab:red", lw=1.5, ls="--", label="dynamic obstacle path", zorder=2)
         if failure:  # where the vehicle was at the failure (the last step before it)
-            at = max((r for r in log if float(r["t"]) <= failure[1] + 1e-9), key=lambda r: float(r["t"]), default=log[-1])
+            before = [r for r in log if float(r["t"]) <= failure[1] + 1e-9]
+            at = before[-1] if before else log[-1]
             ax.plot(float(at[keys[a]]), float(at[keys[b]]), marker="X", ms=14, color="tab:red", mec="k", zorder=5,
                     ls="none", label=f"failure: {failure[0]} at {failure[1]:.2f} s")
         for r in scene:

@@ -5,8 +5,9 @@ Flies a short flight with the moving cube (sightline_fly), opens its replay.html
 file:// URL in Debian's headless Chromium at #step=K, and checks: no JavaScript error, the
 scene holds what the scenario and the log say it should (the page's test hook), the figures
 shown are those of log.csv's row K (computed here from the CSV), playing from step 0 moves on
-and shows the figures of the step it reached, and a screenshot that is not blank. Exits non-zero, saying why, on any of these; Chromium missing is a failure too (the
-quick start installs it).
+and shows the figures of the step it reached, and a screenshot that is not blank. Exits
+non-zero, saying why, on any of these; Chromium missing is a failure too (the quick start
+installs it).
 
 usage: replay_browser_test.py SIGHTLINE_FLY CHROMIUM OUT_DIR SCREENSHOT_PNG
 """
@@ -162,7 +163,8 @@ def main():
     # A screenshot, not blank: several colours, a fair share of pixels off the background,
     # and the 3D view (left of the side panel) drawn, not just the page around it.
     png = os.path.join(out, "replay.png")
-    chromium(browser, os.path.join(out, "profile"), f"--screenshot={png}", f"file://{os.path.abspath(page)}#step={STEP}")
+    chromium(browser, os.path.join(out, "profile"), f"--screenshot={png}",
+             f"file://{os.path.abspath(page)}#step={STEP}")
     import matplotlib.image  # only here: the checks above need no matplotlib
     import numpy as np
     img = matplotlib.image.imread(png)[:, :, :3]

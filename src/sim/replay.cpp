@@ -150,7 +150,8 @@ std::string flight_json(const Scenario& s, const FlightLog& log, const FlightPla
   o += "],\n\"steps\":{\"n\":";
   fmt::format_to(std::back_inserter(o), "{}", log.steps.size());
   column(o, "t", log, [&](const StepRecord& r, std::size_t) { num(o, r.t, 3); });
-  column(o, "goal", log, [&](const StepRecord& r, std::size_t) { fmt::format_to(std::back_inserter(o), "{}", r.goal); });
+  column(o, "goal", log,
+         [&](const StepRecord& r, std::size_t) { fmt::format_to(std::back_inserter(o), "{}", r.goal); });
   column(o, "phase", log, [&](const StepRecord& r, std::size_t) { str(o, to_string(r.phase)); });
   column(o, "status", log, [&](const StepRecord& r, std::size_t) { str(o, to_string(r.status)); });
   column(o, "source", log, [&](const StepRecord& r, std::size_t) { str(o, to_string(r.source)); });

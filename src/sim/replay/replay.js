@@ -143,7 +143,10 @@
     camera.lookAt(orbit.centre);
   }
   let drag = null;
-  view.addEventListener('pointerdown', (e) => { drag = { x: e.clientX, y: e.clientY }; view.setPointerCapture(e.pointerId); });
+  view.addEventListener('pointerdown', (e) => {
+    drag = { x: e.clientX, y: e.clientY };
+    view.setPointerCapture(e.pointerId);
+  });
   view.addEventListener('pointerup', () => { drag = null; });
   view.addEventListener('pointermove', (e) => {
     if (!drag) return;
@@ -293,7 +296,8 @@
     scene.traverse((o) => { if (o.userData.kind) count[o.userData.kind] = (count[o.userData.kind] || 0) + 1; });
     return { steps: n, step, boxes: count.box || 0, ellipsoids: count.ellipsoid || 0, vehicle: count.vehicle || 0,
              cube: count.cube || 0, cube_visible: cube.visible, cube_paths: count.cube_path || 0,
-             goals: count.goal || 0, target: count.target || 0, failure: count.failure || 0, horizon_points: plan.visible ? planGeometry.drawRange.count : 0,
+             goals: count.goal || 0, target: count.target || 0, failure: count.failure || 0,
+             horizon_points: plan.visible ? planGeometry.drawRange.count : 0,
              webgl: renderer.capabilities.isWebGL2 ? 2 : 1, errors: window.sightlineErrors.length };
   }
   window.sightlineReplay = { summary, showStep, get step() { return step; } };
