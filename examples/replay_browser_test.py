@@ -65,10 +65,10 @@ def number(text, field):
 TOLERANCE = {"pixel": 0.051, "clearance": 0.0006, "compute": 0.51, "time": 0.0051}  # the digits shown
 
 
-def figures(r, radius):
+def figures(r):
     """The step's figures from its log.csv row, as the page should show them."""
     return {"pixel": float(r["pixel_error"]),
-            "clearance": min(float(r["static_distance"]), float(r["dynamic_distance"])) - radius,
+            "clearance": min(float(r["static_clearance"]), float(r["dynamic_clearance"])),
             "compute": float(r["compute_us"]), "time": float(r["t"])}
 
 
@@ -81,9 +81,9 @@ def check_no_errors(dom):
         fail(f"the page did not get ready: {re.search(r'<title>(.*?)</title>', dom).group(1)}")
 
 
-def check_figures(dom, rows, k, radius):
+def check_figures(dom, rows, k):
     """The figures the page shows are log.csv's row k."""
-    for field, value in figures(rows[k], radius).items():
+    for field, value in figures(rows[k]).items():
         got = number(shown(dom, field), field)
         if abs(got - value) > TOLERANCE[field]:
             fail(f"step {k}: #f-{field} shows {got}, log.csv row {k} says {value}")
@@ -116,7 +116,6 @@ def main():
         scene = list(csv.DictReader(f))
     boxes = sum(r["kind"] == "box" for r in scene)
     spawns = sum(r["kind"] == "spawn" for r in scene)
-    radius = yaml_number(scenario, "body_radius")
     nodes = int(yaml_number(scenario, "horizon")) + 1
     if spawns == 0:
         fail("the flight has no moving cube: the test would not see one")
@@ -145,9 +144,9 @@ def main():
     if summary.get("cube_paths", 0) < 1:
         fail(f"scene: no path of the moving cube (summary {summary})")
 
-    check_figures(dom, rows, STEP, radius)
+    check_figures(dom, rows, STEP)
     # The check tells steps apart: row 0's pixel error is not row STEP's.
-    if abs(figures(rows[0], radius)["pixel"] - figures(rows[STEP], radius)["pixel"]) <= TOLERANCE["pixel"]:
+    if abs(figures(rows[0])["pixel"] - figures(rows[STEP])["pixel"]) <= TOLERANCE["pixel"]:
         fail("rows 0 and STEP have the same pixel error: pick another STEP")
 
     # Playing from step 0 moves on, and the step it stopped at shows that step's figures.
@@ -157,7 +156,7 @@ def main():
     if not m or int(m.group(1)) == 0:
         fail(f"#play did not move on from step 0: #f-step shows '{shown(played, 'step')}'")
     check_no_errors(played)
-    check_figures(played, rows, int(m.group(1)), radius)
+    check_figures(played, rows, int(m.group(1)))
     print(f"replay_browser_test: played from step 0 to step {m.group(1)}: its figures match log.csv")
 
     # A screenshot, not blank: several colours, a fair share of pixels off the background,

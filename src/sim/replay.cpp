@@ -86,8 +86,24 @@ std::string flight_json(const Scenario& s, const FlightLog& log, const FlightPla
   const EllipsoidShaping& shaping = s.controller.shaping;
   o += "{\"name\":";
   str(o, s.name);
-  fmt::format_to(std::back_inserter(o), ",\"seed\":{},\"body_radius\":", log.seed);
-  num(o, log.body_radius, 3);
+  fmt::format_to(std::back_inserter(o), ",\"seed\":{},\"body\":{{\"shape\":", log.seed);
+  str(o, to_string(log.body.shape));
+  const FireflyGeometry& geo = log.body.firefly;
+  o += ",\"radius\":";
+  num(o, log.body.radius, 3);
+  o += ",\"box\":";
+  vec(o, geo.box_size, 4);
+  fmt::format_to(std::back_inserter(o), ",\"rotors\":{},\"arm\":", geo.rotors);
+  num(o, geo.arm_length, 4);
+  o += ",\"rotor0\":";
+  num(o, geo.rotor0_angle, 6);
+  o += ",\"rotor_height\":";
+  num(o, geo.rotor_height, 4);
+  o += ",\"rotor_radius\":";
+  num(o, geo.rotor_radius, 4);
+  o += ",\"rotor_thickness\":";
+  num(o, geo.rotor_thickness, 4);
+  o += '}';
   o += ",\"failure\":";
   str(o, to_string(log.metrics.failure));
   o += ",\"failure_time\":";
@@ -166,9 +182,9 @@ std::string flight_json(const Scenario& s, const FlightLog& log, const FlightPla
   });
   column(o, "depth", log, [&](const StepRecord& r, std::size_t) { num(o, r.target_depth, 3); });
   column(o, "pixel_error", log, [&](const StepRecord& r, std::size_t) { num(o, r.pixel.norm(), 3); });
-  // The body sphere's clearance to the nearest box or the cube [m], as the metrics count it.
+  // The collision body's clearance from the nearest box or the cube [m], as the metrics count it.
   column(o, "clearance", log, [&](const StepRecord& r, std::size_t) {
-    num(o, std::min(r.static_distance, r.dynamic_distance) - log.body_radius, 4);
+    num(o, std::min(r.static_clearance, r.dynamic_clearance), 4);
   });
   column(o, "compute_us", log, [&](const StepRecord& r, std::size_t) { num(o, r.compute_us, 1); });
   column(o, "cube", log, [&](const StepRecord& r, std::size_t) {

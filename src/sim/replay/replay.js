@@ -74,7 +74,7 @@
     return m;
   });
 
-  // The vehicle: arms, body, a nose towards body x (the camera's side), the collision sphere.
+  // The vehicle: arms, body, a nose towards body x (the camera's side), the collision body.
   const vehicle = add(new THREE.Group(), 'vehicle');
   const dark = lit(0x333a40, 1);
   for (const angle of [Math.PI / 6, Math.PI / 2, 5 * Math.PI / 6]) {
@@ -87,8 +87,21 @@
   nose.rotation.z = -Math.PI / 2;  // the cone's +y axis onto body x
   nose.position.x = 0.12;
   vehicle.add(nose);
-  vehicle.add(new THREE.Mesh(new THREE.SphereGeometry(F.body_radius, 24, 12),
-    new THREE.MeshBasicMaterial({ color: colors.vehicle, wireframe: true, transparent: true, opacity: 0.35 })));
+  const hull = new THREE.MeshBasicMaterial({ color: colors.vehicle, wireframe: true, transparent: true, opacity: 0.35 });
+  const B = F.body;
+  if (B.shape === 'sphere') {
+    vehicle.add(new THREE.Mesh(new THREE.SphereGeometry(B.radius, 24, 12), hull));
+  } else {  // the firefly's collision model: the central box and the rotor discs
+    vehicle.add(new THREE.Mesh(new THREE.BoxGeometry(B.box[0], B.box[1], B.box[2]), hull));
+    for (let i = 0; i < B.rotors; ++i) {
+      const a = B.rotor0 + 2 * Math.PI * i / B.rotors;
+      const disc = new THREE.Mesh(new THREE.CylinderGeometry(B.rotor_radius, B.rotor_radius, B.rotor_thickness, 24),
+        hull);
+      disc.rotation.x = Math.PI / 2;  // the cylinder's y axis onto body z
+      disc.position.set(B.arm * Math.cos(a), B.arm * Math.sin(a), B.rotor_height);
+      vehicle.add(disc);
+    }
+  }
 
   // The flown path: all of it faint, the part up to the step strong.
   const path = S.p.map(v3);
