@@ -11,6 +11,7 @@ vehicle:                         # the plant: RotorS firefly hexarotor
   max_rotor_speed: 838           # [rad/s]
   motor_time_constant_up: 0.0125  # [s]
   motor_time_constant_down: 0.025  # [s]
+  collision_body: firefly        # failure test: firefly (the RotorS model) or sphere
   body_radius: 0.32              # [m] collision sphere
   start: [1, 0, 0.1]             # [m] hover start
   start_yaw: 0                   # [rad]

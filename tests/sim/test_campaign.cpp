@@ -81,8 +81,9 @@ TEST(Campaign, ShardsPartitionTheFlights) {
 // A regression guard on flight quality (issue 29): the paper scene's static row and Table I's
 // weakest row (the cube 0.4 s after the goal, the reference's per-axis spawner), 100 fixed
 // seeds each, as sightline_campaign --table 1 -n 100 flies them. The bounds are the counts
-// measured on 2026-12-23 (Release, portable x86-64 build): 3 static failures (all obstacle
-// contacts) and 11 at a 0.4 s delay (4 obstacle, 7 cube). A change that makes flights worse
+// measured on 2026-12-24 (Release, portable x86-64 build) with the firefly collision body:
+// 2 static failures (obstacle contacts) and 5 at a 0.4 s delay (3 obstacle, 2 cube); with the
+// sphere they were 3 and 11. A change that makes flights worse
 // fails here; one that makes them better lowers the measured counts, to be restated here.
 // The full tables at 1,000 flights a row are docs/experiments.md's, under the heavy label.
 TEST(Campaign, FailuresOnFixedSeedsStayWithinTheMeasuredCounts) {
@@ -101,8 +102,8 @@ TEST(Campaign, FailuresOnFixedSeedsStayWithinTheMeasuredCounts) {
   ASSERT_EQ(results.size(), 200u);
   int failures[2] = {0, 0};
   for (const FlightResult& r : results) failures[r.row] += r.metrics.failed();
-  EXPECT_LE(failures[0], 3) << "static row";
-  EXPECT_LE(failures[1], 11) << "dynamic delay 0.4 s row";
+  EXPECT_LE(failures[0], 2) << "static row";
+  EXPECT_LE(failures[1], 5) << "dynamic delay 0.4 s row";
   // Not vacuous: the rows do fail sometimes, so a broken metric (never failed) shows too.
   EXPECT_GT(failures[0] + failures[1], 0);
 #endif
