@@ -98,6 +98,12 @@ if(SIGHTLINE_BUILD_TESTS AND (NOT DEFINED BUILD_TESTING OR BUILD_TESTING))
                    --stream-log-above 0 -o ${CMAKE_CURRENT_BINARY_DIR}/fly_streamed)
   set_tests_properties(example.fly_streamed PROPERTIES LABELS "example")
   # Progress on stderr (by default for flights of more than 100,000 steps).
+  # A campaign's seeds span all 64 bits (Rng::derive): sightline_fly replays one above 2^63.
+  add_test(NAME example.fly_seed_above_2_63
+           COMMAND ${CMAKE_COMMAND} -DEXIT=0 "-DREGEX=seed 16334689388764525499"
+                   -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake -- $<TARGET_FILE:sightline_fly> --no-plots
+                   --no-replay --seed 16334689388764525499 -o ${CMAKE_CURRENT_BINARY_DIR}/fly_seed_above_2_63)
+  set_tests_properties(example.fly_seed_above_2_63 PROPERTIES LABELS "example")
   add_test(NAME example.fly_progress
            COMMAND ${CMAKE_COMMAND} -DEXIT=0 "-DREGEX=sightline_fly: 10 % \\(100 of 1000 steps\\).*100 % \\(1000 of 1000 steps\\), goals reached: 1"
                    -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake -- $<TARGET_FILE:sightline_fly> --no-plots --progress
@@ -161,6 +167,8 @@ if(SIGHTLINE_BUILD_TESTS AND (NOT DEFINED BUILD_TESTING OR BUILD_TESTING))
   endfunction()
   set(out ${CMAKE_CURRENT_BINARY_DIR}/bad_flag)
   sightline_bad_flag(fly_seed_negative "--seed: -1 must be >= 0" $<TARGET_FILE:sightline_fly> --no-plots -o ${out} --seed -1)
+  sightline_bad_flag(fly_seed_beyond_uint64 "--seed: 18446744073709551616 is not a seed" $<TARGET_FILE:sightline_fly>
+                     --no-plots -o ${out} --seed 18446744073709551616)
   sightline_bad_flag(fly_goals_zero "--goals: 0 must be >= 1" $<TARGET_FILE:sightline_fly> --no-plots -o ${out} --goals 0)
   sightline_bad_flag(fly_dynamic_delay_nan "--dynamic-delay: nan is not a finite number"
                      $<TARGET_FILE:sightline_fly> --no-plots -o ${out} --dynamic-delay nan)

@@ -50,6 +50,22 @@ inline CLI::Validator finite_number(double lo, double hi = HUGE_VAL, bool open_l
       "NUMBER " + range);
 }
 
+/// A seed: a decimal integer in [0, 2^64 - 1], the whole range the campaigns derive seeds from
+/// (so `sightline_fly --seed S` replays any seed flights.csv lists; a minus sign is refused, so
+/// -1 cannot wrap to 2^64 - 1).
+inline CLI::Validator seed_value() {
+  return CLI::Validator(
+      [](std::string& s) -> std::string {
+        if (!s.empty() && s[0] == '-' && whole_integer(s)) return fmt::format("{} must be >= 0", s);
+        unsigned long long v = 0;
+        const auto [p, ec] = std::from_chars(s.data(), s.data() + s.size(), v);
+        if (ec != std::errc{} || p != s.data() + s.size())
+          return fmt::format("{} is not a seed (an integer in [0, 18446744073709551615])", s);
+        return {};
+      },
+      "UINT64");
+}
+
 /// An integer >= lo written in decimal digits (so a seed cannot wrap from -1 to 2^64 - 1).
 inline CLI::Validator integer_at_least(long long lo) {
   return CLI::Validator(

@@ -31,7 +31,7 @@ int main(int argc, char** argv) {
       ->check(sightline_tools::integer_at_least(1));
   app.add_option("--seed", s.seed, "seed of faults, goals, noise and teleports")
       ->capture_default_str()
-      ->check(sightline_tools::integer_at_least(0));
+      ->check(sightline_tools::seed_value());
   app.add_option("--fault-rate", s.fault_rate, "probability that a fault starts at a normal step")
       ->capture_default_str()
       ->check(sightline_tools::finite_number(0.0, 1.0));
