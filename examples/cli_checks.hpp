@@ -5,7 +5,9 @@
 // 0 ok, 1 a flight (or the soak) failed, 2 plotting failed, 3 bad input.
 #include <charconv>
 #include <cmath>
+#include <cstdint>
 #include <cstdlib>
+#include <limits>
 #include <optional>
 #include <string>
 #include <system_error>
@@ -60,6 +62,21 @@ inline CLI::Validator integer_at_least(long long lo) {
         return {};
       },
       fmt::format("INT >= {}", lo));
+}
+
+/// A seed: an integer in [0, 2^64 - 1] written in decimal digits. The flights of a campaign use
+/// the whole range (Rng::derive), so that each can be flown again with sightline_fly --seed.
+inline CLI::Validator seed_number() {
+  return CLI::Validator(
+      [](std::string& s) -> std::string {
+        if (const std::optional<long long> v = whole_integer(s); v && *v < 0) return fmt::format("{} must be >= 0", s);
+        std::uint64_t u = 0;
+        const auto [p, ec] = std::from_chars(s.data(), s.data() + s.size(), u);
+        if (ec != std::errc{} || p != s.data() + s.size() || s.empty())
+          return fmt::format("{} is not an integer in [0, {}]", s, std::numeric_limits<std::uint64_t>::max());
+        return {};
+      },
+      "INT in [0, 2^64 - 1]");
 }
 
 /// Parses the command line. Returns the exit code when the tool should stop: 0 after --help,

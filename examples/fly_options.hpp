@@ -36,7 +36,7 @@ inline void add_fly_options(CLI::App& app, FlyOptions& o) {
   app.add_option("-s,--scenario", o.scenario_file, "YAML scenario file (default: the built-in paper scene)")
       ->check(CLI::ExistingFile);
   app.add_option("-o,--out", o.out_dir, "output folder (created if missing)")->capture_default_str();
-  app.add_option("--seed", o.seed, "flight seed (default: the scenario's seed)")->check(integer_at_least(0));
+  app.add_option("--seed", o.seed, "flight seed (default: the scenario's seed)")->check(seed_number());
   app.add_option("--goals", o.goals, "number of random goals (overrides goals.count)")->check(integer_at_least(1));
   app.add_option("--dynamic-delay", o.dynamic_delay, "enable the dynamic obstacle with this delay [s]")
       ->check(finite_number(0.0));
