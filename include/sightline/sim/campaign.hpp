@@ -30,6 +30,14 @@ struct CampaignRow {
   Scenario scenario;
 };
 
+/// Where a campaign stands, for a progress line.
+struct CampaignProgress {
+  int done = 0;      ///< flights finished [-]
+  int total = 0;     ///< flights of this shard [-]
+  int row = 0;       ///< row of the flight started last (rows are flown in order)
+  int failures = 0;  ///< finished flights that failed [-]
+};
+
 struct CampaignOptions {
   int flights = 500;     ///< flights per row [-]
   int threads = 0;       ///< worker threads; 0 = std::thread::hardware_concurrency()
@@ -37,6 +45,8 @@ struct CampaignOptions {
   int shard_count = 1;   ///< number of shards [-]
   /// Called from the calling thread about five times a second with (finished, total).
   std::function<void(int, int)> progress;
+  /// The same with the current row and the failures so far; called instead of `progress` when set.
+  std::function<void(const CampaignProgress&)> progress_report;
   /// Builds each flight's controller (on the worker threads, so it must be thread-safe);
   /// empty: the paper's NMPC.
   ControllerFactory controller;
@@ -86,7 +96,7 @@ class ComputeTimes final : public FlightObserver {
   const int total = static_cast<int>(jobs.size());
   int threads = o.threads > 0 ? o.threads : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   threads = std::max(1, std::min(threads, total));
-  std::atomic<int> next{0}, done{0};
+  std::atomic<int> next{0}, done{0}, failures{0};
   std::atomic<bool> failed{false};
   std::vector<std::string> errors(static_cast<std::size_t>(threads));
   auto worker = [&](int w) {
@@ -99,6 +109,7 @@ class ComputeTimes final : public FlightObserver {
         flight.add_observer(times);
         // The steps are not held: a flight costs 12 bytes a step (its compute times, twice).
         j.metrics = flight.run({.keep_steps = false}).metrics;
+        if (j.metrics.failed()) ++failures;
         ++done;
       }
     } catch (const std::exception& e) {
@@ -108,14 +119,23 @@ class ComputeTimes final : public FlightObserver {
   };
   std::vector<std::thread> pool;
   for (int w = 0; w < threads; ++w) pool.emplace_back(worker, w);
-  while (o.progress && done < total && !failed) {
-    o.progress(done, total);
+  const auto report = [&] {
+    if (o.progress_report) {
+      const int started = std::clamp(next.load(), 1, std::max(1, total));
+      const int row = total > 0 ? jobs[static_cast<std::size_t>(started - 1)].row : 0;
+      o.progress_report({done.load(), total, row, failures.load()});
+    } else if (o.progress) {
+      o.progress(done, total);
+    }
+  };
+  while ((o.progress || o.progress_report) && done < total && !failed) {
+    report();
     std::this_thread::sleep_for(std::chrono::milliseconds(200));
   }
   for (std::thread& t : pool) t.join();
   for (const std::string& e : errors)
     if (!e.empty()) throw std::runtime_error("campaign flight failed: " + e);
-  if (o.progress) o.progress(done, total);
+  report();
   return jobs;
 }
 
