@@ -90,6 +90,36 @@ if(SIGHTLINE_BUILD_TESTS AND (NOT DEFINED BUILD_TESTING OR BUILD_TESTING))
                    --merge ${merge_dir}/one_row/flights.csv -q -o ${merge_dir}/one_row_as_table1)
   set_tests_properties(example.campaign_merge_one_row_as_table1 PROPERTIES LABELS "example"
                        FIXTURES_REQUIRED sl_merge_one)
+  # Every failed flight of a campaign is listed in failures.md with the command that flies it
+  # again (issue 26, item 5): each listed command is run and must fail with the listed reason
+  # at the listed time. Table I's rows replay through --dynamic-delay on scenario.yaml, Table
+  # II's through row_K.yaml (sightline_fly has no flag for the direction rule); 20 flights per
+  # row fail 7 and 8 times on the fixed seeds, seconds in all.
+  foreach(table IN ITEMS 1 2)
+    add_test(NAME example.campaign_failures_replay_table${table}
+             COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/campaign_replay_test.sh $<TARGET_FILE:sightline_campaign>
+                     ${CMAKE_CURRENT_BINARY_DIR}/campaign_replay${table} 5 --table ${table} -n 20 -j 2)
+    set_tests_properties(example.campaign_failures_replay_table${table} PROPERTIES LABELS "example;campaign"
+                         TIMEOUT 300)
+  endforeach()
+  # table.md names the scene and the spawner, and says "paper scene" only of the paper's boxes
+  # and target: a scene named "paper" with a box moved is not, whatever its name; the paper's
+  # boxes under another name are.
+  file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/moved_pole.yaml
+       "name: paper\nobstacles:\n  - {name: pole_left, center: [1, 0.5, 2], size: [0.15, 0.15, 4]}\n"
+       "dynamic_obstacle: {enabled: true, direction: towards_vehicle}\n")
+  file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/renamed_paper.yaml "name: renamed\n")
+  add_test(NAME example.campaign_table_names_scene_of_its_own
+           COMMAND sightline_campaign -s ${CMAKE_CURRENT_BINARY_DIR}/moved_pole.yaml -n 1 -q
+                   -o ${CMAKE_CURRENT_BINARY_DIR}/campaign_moved_pole)
+  set_tests_properties(example.campaign_table_names_scene_of_its_own PROPERTIES LABELS "example;campaign"
+    PASS_REGULAR_EXPRESSION "Scene: paper \\(a scene of its own: 1 box\\(es\\), target at \\(10, 0, 1\\)\\)\nMoving cube: 0.2 m.*direction rule towards_vehicle"
+    FAIL_REGULAR_EXPRESSION "paper scene")
+  add_test(NAME example.campaign_table_names_paper_scene
+           COMMAND sightline_campaign -s ${CMAKE_CURRENT_BINARY_DIR}/renamed_paper.yaml --table 1 -n 1 -q
+                   -o ${CMAKE_CURRENT_BINARY_DIR}/campaign_renamed_paper)
+  set_tests_properties(example.campaign_table_names_paper_scene PROPERTIES LABELS "example;campaign"
+    PASS_REGULAR_EXPRESSION "Scene: renamed \\(the paper scene: 4 box\\(es\\).*\nMoving cube: 0.2 m.*direction rule per_axis")
   # A flight longer than --stream-log-above streams its log and is not plotted (the threshold
   # 0 makes the default flight one).
   add_test(NAME example.fly_streamed

@@ -1,9 +1,13 @@
 // sightline_campaign: many flights on all cores; the paper's Tables I and II with our numbers
 // beside the paper's. Output folder: flights.csv (one line per flight, byte-identical for the
 // same seeds whatever the thread count), table.md (the same numbers as Markdown), timing.csv
-// and timing.md (compute time per phase: these vary from run to run), compute_time.png.
+// and timing.md (compute time per phase: these vary from run to run), compute_time.png,
+// scenario.yaml (the scene flown), failures.md (each failed flight with the sightline_fly
+// command that flies it again; row_K.yaml where a row differs from scenario.yaml otherwise
+// than sightline_fly's flags can say).
 // A large campaign can be split with --shard K/N and merged with --merge (docs/experiments.md).
 #include <algorithm>
+#include <cctype>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
@@ -13,6 +17,7 @@
 #include <optional>
 #include <sstream>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include <CLI/CLI.hpp>
@@ -21,6 +26,7 @@
 #include <sightline/sim/campaign.hpp>
 
 #include "cli_checks.hpp"
+#include "fly_options.hpp"
 #include "write_file.hpp"
 
 namespace {
@@ -71,6 +77,45 @@ std::vector<CampaignRow> table_rows(const Scenario& base, int table) {
   return rows;
 }
 
+/// The paper's scene: default_scenario()'s boxes (geometry, not names) and target, whatever
+/// the scenario is called.
+bool is_paper_scene(const Scenario& s) {
+  const Scenario paper = default_scenario();
+  if (s.obstacles.size() != paper.obstacles.size() || s.target.position != paper.target.position) return false;
+  for (std::size_t i = 0; i < s.obstacles.size(); ++i)
+    if (s.obstacles[i].center != paper.obstacles[i].center || s.obstacles[i].size != paper.obstacles[i].size)
+      return false;
+  return true;
+}
+
+std::string scene_line(const Scenario& s) {
+  const Vector3& t = s.target.position;
+  return fmt::format("Scene: {} ({}: {} box(es), target at ({:g}, {:g}, {:g}))", s.name,
+                     is_paper_scene(s) ? "the paper scene" : "a scene of its own", s.obstacles.size(), t.x(), t.y(),
+                     t.z());
+}
+
+/// The moving cube's spawner as the rows fly it; delay and speed are the table's columns.
+std::string spawner_line(const std::vector<CampaignRow>& rows) {
+  const CampaignRow* first = nullptr;
+  std::vector<std::string> rules;
+  for (const CampaignRow& r : rows)
+    if (r.scenario.dynamic_obstacle.enabled) {
+      if (!first) first = &r;
+      const std::string rule(to_string(r.scenario.dynamic_obstacle.direction));
+      if (std::find(rules.begin(), rules.end(), rule) == rules.end()) rules.push_back(rule);
+    }
+  if (!first) return "Moving cube: none";
+  const DynamicObstacleSettings& d = first->scenario.dynamic_obstacle;
+  std::string joined;
+  for (const std::string& r : rules) joined += (joined.empty() ? "" : " / ") + r;
+  return fmt::format("Moving cube: {:g} m, spawned on the planned path {:g} s ahead plus {:g} of the goal jump, "
+                     "jitter +-{:g} m, at least {:g} m from the vehicle{}; direction rule {}; delay and speed per row",
+                     d.size, d.lead_time, d.jump_fraction, d.jitter, d.min_appear_distance,
+                     d.min_goal_jump > 0.0 ? fmt::format(", only for goal jumps of {:g} m or more", d.min_goal_jump)
+                                           : std::string(),
+                     joined);
+}
 
 /// The deterministic part: failure rate, pixel errors, torque, thrust, next to the paper's.
 std::string markdown_table(const std::vector<CampaignRow>& rows, const std::vector<RowSummary>& sums, int table,
@@ -79,6 +124,7 @@ std::string markdown_table(const std::vector<CampaignRow>& rows, const std::vect
   const std::vector<PaperRow>* paper = table == 1 ? &kTable1 : table == 2 ? &kTable2 : nullptr;
   o += fmt::format("{}\n\n", paper ? fmt::format("Table {} (ours / paper)", table == 1 ? "I" : "II")
                                    : std::string("Campaign"));
+  o += fmt::format("{}\n{}\n\n", scene_line(base), spawner_line(rows));
   o += "| row | delay [s] | speed [m/s] | flights | failure rate [%] | avg pixel error [px] | max pixel error [px] "
        "| torque [N m] | T_cmd [g] | sigma [cm] |\n";
   o += "|---|---|---|---|---|---|---|---|---|---|\n";
@@ -203,6 +249,62 @@ FlightMetrics row_metrics(int row, const std::vector<FlightResult>& results) {
   return m;
 }
 
+/// `text` as one shell word.
+std::string shell_word(const std::string& text) {
+  const auto safe = [](char c) {
+    return std::isalnum(static_cast<unsigned char>(c)) || std::string_view("_./-+=:,").find(c) != std::string_view::npos;
+  };
+  const bool plain = !text.empty() && std::all_of(text.begin(), text.end(), safe);
+  if (plain) return text;
+  std::string q = "'";
+  for (char c : text) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
+  return q + "'";
+}
+
+/// How sightline_fly flies row `r`'s scenario: `-s scenario.yaml` plus the flags that turn the
+/// base into the row (checked: the flags applied must give the row exactly), else `-s row_K.yaml`,
+/// which is then written.
+std::string fly_arguments(const Scenario& base, const CampaignRow& row, int r, const std::filesystem::path& dir) {
+  const DynamicObstacleSettings &b = base.dynamic_obstacle, &d = row.scenario.dynamic_obstacle;
+  sightline_tools::FlyOptions fo;
+  std::string flags;
+  if (d.enabled && (!b.enabled || d.delay != b.delay)) {
+    fo.dynamic_delay = d.delay;
+    flags += fmt::format(" --dynamic-delay {:g}", d.delay);
+  }
+  if (d.enabled && d.speed != b.speed) {
+    fo.dynamic_speed = d.speed;
+    flags += fmt::format(" --dynamic-speed {:g}", d.speed);
+  }
+  const std::string row_yaml = to_yaml(row.scenario);
+  if (to_yaml(sightline_tools::apply_fly_options(base, fo, true)) == row_yaml)
+    return fmt::format("-s {}{}", shell_word((dir / "scenario.yaml").string()), flags);
+  const std::filesystem::path file = dir / fmt::format("row_{}.yaml", r);
+  write_file(file, row_yaml);
+  return fmt::format("-s {}", shell_word(file.string()));
+}
+
+/// failures.md: every failed flight, per row, with the command that flies it again.
+std::string failures_markdown(const std::vector<CampaignRow>& rows, const std::vector<FlightResult>& results,
+                              const std::vector<std::string>& fly_args, const std::string& fly) {
+  std::string o = "Failed flights, each with the command that flies it again (sightline_fly --seed S: the flight's "
+                  "own seed)\n";
+  for (std::size_t r = 0; r < rows.size(); ++r) {
+    std::string lines;
+    int n = 0;
+    for (const FlightResult& f : results)
+      if (f.row == static_cast<int>(r) && f.metrics.failed()) {
+        ++n;
+        lines += fmt::format("| {} | {} | {} | {:.3f} | `{} {} --seed {}` |\n", f.flight, f.seed,
+                             to_string(f.metrics.failure), f.metrics.failure_time, fly, fly_args[r], f.seed);
+      }
+    o += fmt::format("\n## Row {}: {} ({} failed)\n", r, rows[r].label, n);
+    if (n > 0)
+      o += "\n| flight | seed | failure | time [s] | replay |\n|---|---|---|---|---|\n" + lines;
+  }
+  return o;
+}
+
 /// --shard K/N: two integers written in digits, 1 <= K <= N, nothing else.
 void parse_shard(const std::string& text, int& k, int& n) {
   const auto slash = text.find('/');
@@ -264,13 +366,19 @@ int main(int argc, char** argv) {
     } else {
       const auto t0 = std::chrono::steady_clock::now();
       if (!quiet)
-        o.progress = [t0](int done, int total) {
+        o.progress_report = [t0, &rows](const CampaignProgress& p) {
           const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-          const double rate = s > 0.0 ? done / s : 0.0;
-          const double eta = rate > 0.0 ? (total - done) / rate : 0.0;
-          fmt::print(stderr, "\r[{:>6}/{:<6}] {:5.1f} %  {:6.1f} flights/s  elapsed {:5.0f} s  eta {:5.0f} s ", done,
-                     total, total ? 100.0 * done / total : 100.0, rate, s, eta);
-          if (done == total) fmt::print(stderr, "\n");
+          const double rate = s > 0.0 ? p.done / s : 0.0;
+          const double eta = rate > 0.0 ? (p.total - p.done) / rate : 0.0;
+          // Padded to the longest label so that a shorter one overwrites it on the same line.
+          std::size_t width = 0;
+          for (const CampaignRow& r : rows) width = std::max(width, r.label.size());
+          fmt::print(stderr,
+                     "\r[{:>6}/{:<6}] {:5.1f} %  row {}/{} {:<{}}  failed {}  {:6.1f} flights/s  elapsed {:5.0f} s  "
+                     "eta {:5.0f} s ",
+                     p.done, p.total, p.total ? 100.0 * p.done / p.total : 100.0, p.row + 1, rows.size(),
+                     rows[static_cast<std::size_t>(p.row)].label, width, p.failures, rate, s, eta);
+          if (p.done == p.total) fmt::print(stderr, "\n");
         };
       // Legal but suspicious tunings show in each row's first flight (stderr, not errors).
       for (const CampaignRow& r : rows)
@@ -287,8 +395,22 @@ int main(int argc, char** argv) {
     for (std::size_t r = 0; r < rows.size(); ++r)
       for (const std::string& w : tuning_warnings(rows[r].scenario, row_metrics(static_cast<int>(r), results)))
         fmt::print(stderr, "warning: row '{}': {}\n", rows[r].label, w);
+    int failed_flights = 0;
+    for (const FlightResult& f : results) failed_flights += f.metrics.failed();
+    md += fmt::format("\n{} failed flight(s), each with the command that flies it again: failures.md\n",
+                      failed_flights);
     write_file(dir / "table.md", md);
     fmt::print("{}\n", md);
+    // The scene flown, and how sightline_fly replays each failed flight of it.
+    write_file(dir / "scenario.yaml", to_yaml(base));
+    std::vector<std::string> fly_args;
+    for (std::size_t r = 0; r < rows.size(); ++r)
+      fly_args.push_back(fly_arguments(base, rows[r], static_cast<int>(r), dir));
+    const std::filesystem::path here = std::filesystem::path(argv[0]).parent_path();
+    const std::string fly = !here.empty() && std::filesystem::exists(here / "sightline_fly")
+                                ? shell_word((here / "sightline_fly").string())
+                                : std::string("sightline_fly");
+    write_file(dir / "failures.md", failures_markdown(rows, results, fly_args, fly));
 
     if (merge.empty()) {  // compute times exist only for flights flown in this run
       std::string csv = "row,label,phase,steps,mean_us,p1_us,median_us,p99_us,max_us\n";
@@ -322,7 +444,8 @@ int main(int argc, char** argv) {
         }
       }
     }
-    fmt::print("wrote {}/flights.csv, table.md{}\n", dir.string(), merge.empty() ? ", timing.csv, timing.md" : "");
+    fmt::print("wrote {}/flights.csv, table.md, failures.md, scenario.yaml{}\n", dir.string(),
+               merge.empty() ? ", timing.csv, timing.md" : "");
     return plot_failed ? 2 : 0;
   } catch (const std::exception& e) {
     fmt::print(stderr, "sightline_campaign: {}\n", e.what());
