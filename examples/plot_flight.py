@@ -175,7 +175,19 @@ def plot_compute_time(log, out):
     plt.close(fig)
 
 
-def plot_campaign(timing, out):
+def scene_name(campaign_dir):
+    """The campaign's scene (the top-level `name:` of its scenario.yaml), or None."""
+    try:
+        with open(os.path.join(campaign_dir, "scenario.yaml")) as f:
+            for line in f:
+                if line.startswith("name:"):
+                    return line.split(":", 1)[1].split("#", 1)[0].strip().strip("'\"")
+    except OSError:
+        pass
+    return None
+
+
+def plot_campaign(timing, out, scene=None):
     labels = sorted({r["label"] for r in timing}, key=lambda l: int(next(r["row"] for r in timing if r["label"] == l)))
     fig, ax = plt.subplots(figsize=(max(6, 1.6 * len(labels)), 4.5))
     width = 0.25
@@ -195,7 +207,8 @@ def plot_campaign(timing, out):
     ax.set_xticklabels(labels, rotation=20)
     time_axis(ax, [float(r[k]) for r in timing if int(r["steps"]) > 0 for k in ("p1_us", "median_us", "p99_us")])
     ax.set_ylabel("compute time per step [us] (median, p1-p99)")
-    ax.set_title("controller compute time per flight phase (paper Fig. 6)")
+    title = "controller compute time per flight phase (paper Fig. 6)"
+    ax.set_title(f"{title}\nscene: {scene}" if scene else title)
     ax.legend()
     ax.grid(alpha=0.3, axis="y")
     fig.tight_layout()
@@ -206,7 +219,7 @@ def plot_campaign(timing, out):
 def main(argv):
     if len(argv) == 3 and argv[1] == "--campaign":
         d = argv[2]
-        plot_campaign(read_csv(os.path.join(d, "timing.csv")), os.path.join(d, "compute_time.png"))
+        plot_campaign(read_csv(os.path.join(d, "timing.csv")), os.path.join(d, "compute_time.png"), scene_name(d))
         return 0
     if len(argv) != 2 or argv[1].startswith("-"):
         print(__doc__, file=sys.stderr)
