@@ -147,6 +147,13 @@ if(SIGHTLINE_BUILD_TESTS AND (NOT DEFINED BUILD_TESTING OR BUILD_TESTING))
              COMMAND sightline_campaign --table ${table} -n 500 -q -o ${CMAKE_CURRENT_BINARY_DIR}/table${table})
     set_tests_properties(campaign.table${table} PROPERTIES LABELS "heavy" TIMEOUT 7200)
   endforeach()
+  # A sharded campaign through a real Slurm (examples/slurm/): a single-node cluster started
+  # from Debian's slurm-wlm and munge (installed with apt-get when missing: run as root), the
+  # array and merge jobs of submit.sh, the merged table.md and flights.csv compared byte for
+  # byte with an unsharded run, every daemon stopped on exit. Seconds once installed.
+  add_test(NAME campaign.slurm
+           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/slurm/slurm_test.sh $<TARGET_FILE:sightline_campaign>)
+  set_tests_properties(campaign.slurm PROPERTIES LABELS "heavy" TIMEOUT 1800)
 endif()
 
 # ---- The flight replay in a real browser (issue 26): headless Chromium on a generated page ----
