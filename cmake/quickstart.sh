@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Sightline's quick start on a fresh Debian 12 machine, as root (idempotent, no prompts):
-#   bash cmake/quickstart.sh demo   # install what is missing, build and fly the default scenario
+#   bash cmake/quickstart.sh demo   # install what is missing, build and fly the demo scenario
 #   bash cmake/quickstart.sh test   # install what is missing, build everything, run the tests,
 #                                   # then the sanitizer passes and the bounded fuzz runs
 # CI runs `test` through .ci/run. The normal pass builds in build/, the others in build-asan/,
@@ -24,7 +24,7 @@ packages=(
 
 usage() {
   echo "usage: bash cmake/quickstart.sh {demo|test}" >&2
-  echo "  demo  build sightline_fly and fly the default scenario (Release); plots and replay.html in build/flight" >&2
+  echo "  demo  build sightline_fly and fly examples/scenarios/demo.yaml (Release); plots and replay.html in build/flight" >&2
   echo "  test  build everything with warnings as errors and run ctest -LE heavy, then the" >&2
   echo "        ASan+UBSan, TSan and fuzz passes (SIGHTLINE_TEST_PASSES=\"normal asan tsan fuzz\")" >&2
 }
@@ -56,8 +56,9 @@ jobs="$(nproc)"
 demo() {
   cmake -S . -B build -DCMAKE_BUILD_TYPE=Release -DSIGHTLINE_BUILD_EXAMPLES=ON
   cmake --build build --target sightline_fly -j"${jobs}"
-  # One closed-loop flight of the paper's scene: summary on stdout, log, plots and replay in build/flight.
-  ./build/examples/sightline_fly -o build/flight
+  # One closed-loop flight of the demo (the paper's scene: through the poles and bars, a moving
+  # cube to evade, the target in view): summary on stdout, log, plots and replay in build/flight.
+  ./build/examples/sightline_fly -s examples/scenarios/demo.yaml -o build/flight
 }
 
 passes="${SIGHTLINE_TEST_PASSES:-normal asan tsan fuzz}"

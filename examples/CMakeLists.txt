@@ -120,6 +120,13 @@ if(SIGHTLINE_BUILD_TESTS AND (NOT DEFINED BUILD_TESTING OR BUILD_TESTING))
                    -o ${CMAKE_CURRENT_BINARY_DIR}/campaign_renamed_paper)
   set_tests_properties(example.campaign_table_names_paper_scene PROPERTIES LABELS "example;campaign"
     PASS_REGULAR_EXPRESSION "Scene: renamed \\(the paper scene: 4 box\\(es\\).*\nMoving cube: 0.2 m.*direction rule per_axis")
+  # The quick start's demo (examples/scenarios/demo.yaml, issue 26 item 3): succeeds, passes
+  # the boxes within 1 m, keeps the target in the image, and evades a cube that was in its way
+  # (flown again without the cube, its path passes the cube's centre within 0.45 m).
+  add_test(NAME example.demo
+           COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/demo_test.py $<TARGET_FILE:sightline_fly>
+                   ${CMAKE_CURRENT_SOURCE_DIR}/scenarios/demo.yaml ${CMAKE_CURRENT_BINARY_DIR}/demo_test)
+  set_tests_properties(example.demo PROPERTIES LABELS "example" TIMEOUT 120)
   # A flight longer than --stream-log-above streams its log and is not plotted (the threshold
   # 0 makes the default flight one).
   add_test(NAME example.fly_streamed
