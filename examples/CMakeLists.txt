@@ -205,6 +205,9 @@ if(SIGHTLINE_BUILD_TESTS AND (NOT DEFINED BUILD_TESTING OR BUILD_TESTING))
   endfunction()
   set(out ${CMAKE_CURRENT_BINARY_DIR}/bad_flag)
   sightline_bad_flag(fly_seed_negative "--seed: -1 must be >= 0" $<TARGET_FILE:sightline_fly> --no-plots -o ${out} --seed -1)
+  # Seeds above 2^63 (half a campaign's flight seeds) are flown; 2^64 is not a seed.
+  sightline_bad_flag(fly_seed_beyond_64_bits "--seed: 18446744073709551616 is not an integer in \\[0, 18446744073709551615\\]"
+                     $<TARGET_FILE:sightline_fly> --no-plots -o ${out} --seed 18446744073709551616)
   sightline_bad_flag(fly_goals_zero "--goals: 0 must be >= 1" $<TARGET_FILE:sightline_fly> --no-plots -o ${out} --goals 0)
   sightline_bad_flag(fly_dynamic_delay_nan "--dynamic-delay: nan is not a finite number"
                      $<TARGET_FILE:sightline_fly> --no-plots -o ${out} --dynamic-delay nan)
