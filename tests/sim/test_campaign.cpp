@@ -54,6 +54,30 @@ TEST(Campaign, IdenticalWhateverTheThreadCount) {
   EXPECT_GT(pooled_timing(one, 0, FlightPhase::planning).steps, 0);
 }
 
+TEST(Campaign, ProgressReportsTheCurrentRowAndTheFailuresSoFar) {
+  const auto rows = small_rows();
+  CampaignOptions o;
+  o.flights = 10;
+  o.threads = 2;
+  std::vector<CampaignProgress> reports;
+  o.progress_report = [&reports](const CampaignProgress& p) { reports.push_back(p); };
+  const std::vector<FlightResult> results = run_campaign(rows, o);
+  ASSERT_FALSE(reports.empty());
+  const int failed = static_cast<int>(
+      std::count_if(results.begin(), results.end(), [](const FlightResult& r) { return r.metrics.failed(); }));
+  EXPECT_GT(failed, 0) << "the short flights time out, so that the count below checks a count";
+  for (std::size_t i = 1; i < reports.size(); ++i) {  // rows are flown in order; failures only add up
+    EXPECT_GE(reports[i].row, reports[i - 1].row);
+    EXPECT_GE(reports[i].failures, reports[i - 1].failures);
+    EXPECT_LE(reports[i].failures, reports[i].done);
+  }
+  const CampaignProgress& last = reports.back();
+  EXPECT_EQ(last.done, 20);
+  EXPECT_EQ(last.total, 20);
+  EXPECT_EQ(last.row, 1);
+  EXPECT_EQ(last.failures, failed);
+}
+
 TEST(Campaign, ShardsPartitionTheFlights) {
   const auto rows = small_rows();
   CampaignOptions o;
