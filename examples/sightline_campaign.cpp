@@ -252,7 +252,8 @@ FlightMetrics row_metrics(int row, const std::vector<FlightResult>& results) {
 /// `text` as one shell word.
 std::string shell_word(const std::string& text) {
   const auto safe = [](char c) {
-    return std::isalnum(static_cast<unsigned char>(c)) || std::string_view("_./-+=:,").find(c) != std::string_view::npos;
+    constexpr std::string_view kPlain = "_./-+=:,";
+    return std::isalnum(static_cast<unsigned char>(c)) || kPlain.find(c) != std::string_view::npos;
   };
   const bool plain = !text.empty() && std::all_of(text.begin(), text.end(), safe);
   if (plain) return text;

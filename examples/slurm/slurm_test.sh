@@ -148,11 +148,14 @@ ids=$(SIGHTLINE_CAMPAIGN=$campaign SIGHTLINE_SBATCH_OPTIONS="--output=$work/out/
   "$here/submit.sh" 3 "$work/out" "${args[@]}")
 array=$(awk '$1 == "array" {print $2}' <<< "$ids")
 merge=$(awk '$1 == "merge" {print $2}' <<< "$ids")
-[ -n "$array" ] && [ -n "$merge" ] || fail "submit.sh printed '$ids'"
+if [ -z "$array" ] || [ -z "$merge" ]; then fail "submit.sh printed '$ids'"; fi
 say "submitted array $array and merge $merge"
 "$campaign" "${args[@]}" -q -o "$work/whole" > /dev/null || fail "the unsharded run: $campaign ${args[*]}"
 
-job_states() { scontrol -o show job "$1" 2> /dev/null | grep -o 'JobState=[A-Z_]*' | cut -d= -f2 | sort -u | tr '\n' ' '; }
+# The distinct states of a job (of an array: of its tasks), e.g. "COMPLETED ".
+job_states() {
+  scontrol -o show job "$1" 2> /dev/null | grep -o 'JobState=[A-Z_]*' | cut -d= -f2 | sort -u | tr '\n' ' '
+}
 deadline=$(($(date +%s) + 900))
 while :; do
   s=$(job_states "$merge")
