@@ -90,6 +90,43 @@ if(SIGHTLINE_BUILD_TESTS AND (NOT DEFINED BUILD_TESTING OR BUILD_TESTING))
                    --merge ${merge_dir}/one_row/flights.csv -q -o ${merge_dir}/one_row_as_table1)
   set_tests_properties(example.campaign_merge_one_row_as_table1 PROPERTIES LABELS "example"
                        FIXTURES_REQUIRED sl_merge_one)
+  # Every failed flight of a campaign is listed in failures.md with the command that flies it
+  # again (issue 26, item 5): each listed command is run and must fail with the listed reason
+  # at the listed time. Table I's rows replay through --dynamic-delay on scenario.yaml, Table
+  # II's through row_K.yaml (sightline_fly has no flag for the direction rule); 20 flights per
+  # row fail 7 and 8 times on the fixed seeds, seconds in all.
+  foreach(table IN ITEMS 1 2)
+    add_test(NAME example.campaign_failures_replay_table${table}
+             COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/campaign_replay_test.sh $<TARGET_FILE:sightline_campaign>
+                     ${CMAKE_CURRENT_BINARY_DIR}/campaign_replay${table} 5 --table ${table} -n 20 -j 2)
+    set_tests_properties(example.campaign_failures_replay_table${table} PROPERTIES LABELS "example;campaign"
+                         TIMEOUT 300)
+  endforeach()
+  # table.md names the scene and the spawner, and says "paper scene" only of the paper's boxes
+  # and target: a scene named "paper" with a box moved is not, whatever its name; the paper's
+  # boxes under another name are.
+  file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/moved_pole.yaml
+       "name: paper\nobstacles:\n  - {name: pole_left, center: [1, 0.5, 2], size: [0.15, 0.15, 4]}\n"
+       "dynamic_obstacle: {enabled: true, direction: towards_vehicle}\n")
+  file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/renamed_paper.yaml "name: renamed\n")
+  add_test(NAME example.campaign_table_names_scene_of_its_own
+           COMMAND sightline_campaign -s ${CMAKE_CURRENT_BINARY_DIR}/moved_pole.yaml -n 1 -q
+                   -o ${CMAKE_CURRENT_BINARY_DIR}/campaign_moved_pole)
+  set_tests_properties(example.campaign_table_names_scene_of_its_own PROPERTIES LABELS "example;campaign"
+    PASS_REGULAR_EXPRESSION "Scene: paper \\(a scene of its own: 1 box\\(es\\), target at \\(10, 0, 1\\)\\)\nMoving cube: 0.2 m.*direction rule towards_vehicle"
+    FAIL_REGULAR_EXPRESSION "paper scene")
+  add_test(NAME example.campaign_table_names_paper_scene
+           COMMAND sightline_campaign -s ${CMAKE_CURRENT_BINARY_DIR}/renamed_paper.yaml --table 1 -n 1 -q
+                   -o ${CMAKE_CURRENT_BINARY_DIR}/campaign_renamed_paper)
+  set_tests_properties(example.campaign_table_names_paper_scene PROPERTIES LABELS "example;campaign"
+    PASS_REGULAR_EXPRESSION "Scene: renamed \\(the paper scene: 4 box\\(es\\).*\nMoving cube: 0.2 m.*direction rule per_axis")
+  # The quick start's demo (examples/scenarios/demo.yaml, issue 26 item 3): succeeds, passes
+  # the boxes within 1 m, keeps the target in the image, and evades a cube that was in its way
+  # (flown again without the cube, its path passes the cube's centre within 0.45 m).
+  add_test(NAME example.demo
+           COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/demo_test.py $<TARGET_FILE:sightline_fly>
+                   ${CMAKE_CURRENT_SOURCE_DIR}/scenarios/demo.yaml ${CMAKE_CURRENT_BINARY_DIR}/demo_test)
+  set_tests_properties(example.demo PROPERTIES LABELS "example" TIMEOUT 120)
   # A flight longer than --stream-log-above streams its log and is not plotted (the threshold
   # 0 makes the default flight one).
   add_test(NAME example.fly_streamed
@@ -123,6 +160,13 @@ if(SIGHTLINE_BUILD_TESTS AND (NOT DEFINED BUILD_TESTING OR BUILD_TESTING))
              COMMAND sightline_campaign --table ${table} -n 500 -q -o ${CMAKE_CURRENT_BINARY_DIR}/table${table})
     set_tests_properties(campaign.table${table} PROPERTIES LABELS "heavy" TIMEOUT 7200)
   endforeach()
+  # A sharded campaign through a real Slurm (examples/slurm/): a single-node cluster started
+  # from Debian's slurm-wlm and munge (installed with apt-get when missing: run as root), the
+  # array and merge jobs of submit.sh, the merged table.md and flights.csv compared byte for
+  # byte with an unsharded run, every daemon stopped on exit. Seconds once installed.
+  add_test(NAME campaign.slurm
+           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/slurm/slurm_test.sh $<TARGET_FILE:sightline_campaign>)
+  set_tests_properties(campaign.slurm PROPERTIES LABELS "heavy" TIMEOUT 1800)
 endif()
 
 # ---- The flight replay in a real browser (issue 26): headless Chromium on a generated page ----
@@ -167,8 +211,9 @@ if(SIGHTLINE_BUILD_TESTS AND (NOT DEFINED BUILD_TESTING OR BUILD_TESTING))
   endfunction()
   set(out ${CMAKE_CURRENT_BINARY_DIR}/bad_flag)
   sightline_bad_flag(fly_seed_negative "--seed: -1 must be >= 0" $<TARGET_FILE:sightline_fly> --no-plots -o ${out} --seed -1)
-  sightline_bad_flag(fly_seed_beyond_uint64 "--seed: 18446744073709551616 is not a seed" $<TARGET_FILE:sightline_fly>
-                     --no-plots -o ${out} --seed 18446744073709551616)
+  # Seeds above 2^63 (half a campaign's flight seeds) are flown; 2^64 is not a seed.
+  sightline_bad_flag(fly_seed_beyond_64_bits "--seed: 18446744073709551616 is not an integer in \\[0, 18446744073709551615\\]"
+                     $<TARGET_FILE:sightline_fly> --no-plots -o ${out} --seed 18446744073709551616)
   sightline_bad_flag(fly_goals_zero "--goals: 0 must be >= 1" $<TARGET_FILE:sightline_fly> --no-plots -o ${out} --goals 0)
   sightline_bad_flag(fly_dynamic_delay_nan "--dynamic-delay: nan is not a finite number"
                      $<TARGET_FILE:sightline_fly> --no-plots -o ${out} --dynamic-delay nan)
