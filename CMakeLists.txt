@@ -47,6 +47,26 @@ if(SIGHTLINE_BUILD_BENCHMARKS)
   add_subdirectory(benchmarks)
 endif()
 
+# ---- The Python module `sightline` (pybind11, for Debian's /usr/bin/python3): docs/python.md ----
+# On by default when pybind11 and the Python headers are found; off by default in the sanitizer
+# and fuzz builds (they build only the C++ tests, and ctest there must not find Python tests).
+set(Python3_EXECUTABLE /usr/bin/python3 CACHE FILEPATH "The Python the module is built for")
+set(sightline_python_default OFF)
+if(NOT SIGHTLINE_SANITIZE AND NOT SIGHTLINE_BUILD_FUZZERS)
+  find_package(Python3 COMPONENTS Interpreter Development QUIET)
+  if(Python3_FOUND)
+    find_package(pybind11 CONFIG QUIET)
+    if(pybind11_FOUND)
+      set(sightline_python_default ON)
+    endif()
+  endif()
+endif()
+option(SIGHTLINE_PYTHON "Build the Python module sightline (needs python3-pybind11, python3-dev)"
+       ${sightline_python_default})
+if(SIGHTLINE_PYTHON)
+  add_subdirectory(python)
+endif()
+
 # ---- Installation and package ----
 install(DIRECTORY include/sightline DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
 install(FILES ${SIGHTLINE_GENERATED_CONFIG_HEADER} DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/sightline)
