@@ -13,13 +13,16 @@ cd "${repo_root}"
 
 # Debian 12 packages the build, the tests and the tools need (python3-matplotlib: the plots;
 # clang-14 and libclang-rt-14-dev: libFuzzer for the fuzz pass; chromium: the replay page's
-# browser test, label "browser", run with the others by `ctest -LE heavy`).
+# browser test, label "browser", run with the others by `ctest -LE heavy`; python3-pybind11,
+# python3-dev, python3-numpy and python3-pytest: the Python module and its tests, label
+# "python", run the same way: docs/python.md).
 packages=(
   build-essential cmake pkg-config clang-14 libclang-rt-14-dev
   libeigen3-dev libfmt-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   coinor-libipopt-dev libcli11-dev libyaml-cpp-dev
   python3-matplotlib chromium
+  python3-pybind11 python3-dev python3-numpy python3-pytest
 )
 
 usage() {
