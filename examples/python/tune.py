@@ -68,7 +68,8 @@ def main(argv=None):
     ax.set_xlabel(a.field)
     ax.set_ylabel("failure rate [%]")
     ax.set_ylim(bottom=0)
-    ax.set_title(f"{base.name}: {a.flights} flights per value", fontsize=9)
+    cube = f", moving cube {a.dynamic_delay:g} s after each goal" if a.dynamic_delay >= 0 else ""
+    ax.set_title(f"scene '{base.name}'{cube}: {a.flights} flights per value", fontsize=9)
     ax.grid(alpha=0.3)
     fig.tight_layout()
     png = out / "failure_rate.png"
