@@ -190,3 +190,11 @@ def test_observation_carries_the_scenes_detections():
     np.testing.assert_array_equal(seen[0].obstacles[2].position, s.obstacles[2].center)
     np.testing.assert_array_equal(seen[0].target, s.target.position)
     assert seen[0].state.shape == (9,)
+
+
+def test_the_cpp_nmpc_object_flies_as_a_controller():
+    s = sightline.default_scenario()
+    log = sightline.fly(s, seed=6, controller=sightline.NmpcController(s))
+    assert without_column(sightline.flight_csv(log), "compute_us") == without_column(
+        sightline.flight_csv(sightline.fly(s, seed=6)), "compute_us"
+    )

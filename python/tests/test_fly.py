@@ -84,3 +84,10 @@ def test_replay_page_is_written(out_dir):
     page = path.read_text()
     assert page.startswith("<!DOCTYPE html>") or page.lstrip().lower().startswith("<!doctype html>")
     assert len(page) > 100_000  # three.js is inlined
+
+
+def test_write_replay_without_plans(out_dir):
+    s = sightline.default_scenario()
+    log = sightline.fly(s, seed=1, max_steps=20)
+    sightline.write_replay(str(out_dir / "r.html"), s, log)
+    assert len((out_dir / "r.html").read_text()) > 100_000
