@@ -419,7 +419,8 @@ struct CampaignRun {
   }
 };
 
-CampaignRun campaign_py(py::object what, int flights, int threads, int table, std::pair<int, int> shard) {
+CampaignRun campaign_py(py::object what, int flights, int threads, int table, std::pair<int, int> shard,
+                        py::object progress) {
   CampaignRun run;
   run.table = table;
   if (py::isinstance<Scenario>(what)) {
@@ -447,10 +448,24 @@ CampaignRun campaign_py(py::object what, int flights, int threads, int table, st
   o.threads = threads;
   o.shard_index = shard.first;
   o.shard_count = shard.second;
+  // progress(done, total), about five times a second from this thread, with the GIL; an
+  // exception in it is raised once the campaign is over (the flights are not stopped).
+  std::optional<py::error_already_set> progress_error;
+  if (!progress.is_none())
+    o.progress = [&progress, &progress_error](int done, int total) {
+      py::gil_scoped_acquire gil;
+      if (progress_error) return;
+      try {
+        progress(done, total);
+      } catch (py::error_already_set& e) {
+        progress_error.emplace(std::move(e));
+      }
+    };
   {
     py::gil_scoped_release nogil;
     run.results = run_campaign(run.rows, o);
   }
+  if (progress_error) throw std::move(*progress_error);
   return run;
 }
 
@@ -791,10 +806,11 @@ PYBIND11_MODULE(_sightline, m) {
       .def("flights_csv", &CampaignRun::flights_csv, "sightline_campaign's flights.csv")
       .def("table_md", &CampaignRun::table_md, "sightline_campaign's table.md");
   m.def("campaign", &campaign_py, "rows"_a, "flights"_a, "threads"_a = 0, "table"_a = 0,
-        "shard"_a = std::pair<int, int>{1, 1},
+        "shard"_a = std::pair<int, int>{1, 1}, "progress"_a = py::none(),
         "Flies `flights` flights of each row on `threads` threads (0: all cores) without the GIL. rows: a "
         "Scenario (one row labelled by its name, or the paper's Table 1 or 2 with table=1/2), or a list of "
-        "CampaignRow or (label, Scenario). Same seeds as sightline_campaign.");
+        "CampaignRow or (label, Scenario). Same seeds as sightline_campaign. progress: called with (done, "
+        "total) about five times a second.");
 
   // ---- controllers (sim/controller.hpp, sim/nmpc_controller.hpp)
   py::class_<SolverTimings>(m, "SolverTimings")

@@ -73,3 +73,21 @@ def test_bad_options_are_value_errors():
     s.vehicle.body_radius = -1
     with pytest.raises(ValueError, match="vehicle.body_radius = -1"):
         sightline.campaign(s, flights=1)
+
+
+def test_progress_is_reported_up_to_the_total():
+    seen = []
+    sightline.campaign(sightline.default_scenario(), flights=3, threads=2, progress=lambda d, n: seen.append((d, n)))
+    assert seen and seen[-1] == (3, 3)
+    assert all(n == 3 and 0 <= d <= 3 for d, n in seen)
+    assert [d for d, _ in seen] == sorted(d for d, _ in seen)
+
+
+def test_an_exception_in_progress_is_raised_after_the_campaign():
+    import pytest
+
+    def bad(done, total):
+        raise KeyError("stop")
+
+    with pytest.raises(KeyError, match="stop"):
+        sightline.campaign(sightline.default_scenario(), flights=2, threads=2, progress=bad)
