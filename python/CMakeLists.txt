@@ -54,11 +54,11 @@ if(SIGHTLINE_BUILD_TESTS AND SIGHTLINE_BUILD_EXAMPLES AND (NOT DEFINED BUILD_TES
     set_tests_properties(python.${name} PROPERTIES LABELS "python" ENVIRONMENT "${test_env}" TIMEOUT 600)
   endforeach()
   # Importable from an install prefix (what docs/python.md tells users), not only from the build tree.
-  set(install_prefix ${CMAKE_CURRENT_BINARY_DIR}/install_test)
   add_test(NAME python.install
-           COMMAND /bin/sh -c "rm -rf '${install_prefix}' && '${CMAKE_COMMAND}' --install '${PROJECT_BINARY_DIR}' --prefix '${install_prefix}' >/dev/null && cd / && PYTHONPATH='${install_prefix}/${SIGHTLINE_PYTHON_INSTALL_DIR}' '${Python3_EXECUTABLE}' -c 'import sightline; print(sightline.__file__); print(len(sightline.fly(sightline.default_scenario(), max_steps=3)), \"steps\")'")
-  set_tests_properties(python.install PROPERTIES LABELS "python" TIMEOUT 300
-                       PASS_REGULAR_EXPRESSION "install_test/${SIGHTLINE_PYTHON_INSTALL_DIR}/sightline/__init__.py.*3 steps")
+           COMMAND ${CMAKE_COMMAND} -DBUILD=${PROJECT_BINARY_DIR} -DPREFIX=${CMAKE_CURRENT_BINARY_DIR}/install_test
+                   -DSITE=${SIGHTLINE_PYTHON_INSTALL_DIR} -DPYTHON=${Python3_EXECUTABLE}
+                   -P ${CMAKE_CURRENT_SOURCE_DIR}/install_test.cmake)
+  set_tests_properties(python.install PROPERTIES LABELS "python" TIMEOUT 300 PASS_REGULAR_EXPRESSION "3 steps")
   # The weight sweep example on a tiny campaign: 3 weights x 4 flights, table and plot.
   add_test(NAME python.tune
            COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/examples/python/tune.py --flights 4

@@ -81,6 +81,9 @@ auto field_assign(T C::*member) {
   return [member](C& o, const T& v) { o.*member = v; };
 }
 
+/// .def_property of a read-write field through field_ref/field_assign (keeps the bindings one line each).
+#define SIGHTLINE_PY_RW(Class, field) def_property(#field, field_ref(&Class::field), field_assign(&Class::field))
+
 /// The enum's value from its name (ValueError naming `field` and the choices) or from itself.
 template <class E>
 E enum_from(const py::object& v, const char* field) {
@@ -238,8 +241,9 @@ class PyController : public Controller {
 
  private:
   void keep(py::error_already_set&& e, const char* method, double t) {
-    where_ = std::isfinite(t) ? fmt::format("controller.{}() raised at t = {:.2f} s; the flight stopped there", method, t)
-                              : fmt::format("controller.{}() raised; the flight stopped there", method);
+    where_ = std::isfinite(t)
+                 ? fmt::format("controller.{}() raised at t = {:.2f} s; the flight stopped there", method, t)
+                 : fmt::format("controller.{}() raised; the flight stopped there", method);
     error_.emplace(std::move(e));
   }
   void keep(const std::exception& e, const char* method, double t) {
@@ -522,9 +526,9 @@ PYBIND11_MODULE(_sightline, m) {
              return BoxObstacle{std::move(name), center, size};
            }),
            "name"_a = "", "center"_a = Vector3(Vector3::Zero()), "size"_a = Vector3(Vector3::Constant(0.2)))
-      .def_property("name", field_ref(&BoxObstacle::name), field_assign(&BoxObstacle::name))
-      .def_property("center", field_ref(&BoxObstacle::center), field_assign(&BoxObstacle::center))
-      .def_property("size", field_ref(&BoxObstacle::size), field_assign(&BoxObstacle::size))
+      .SIGHTLINE_PY_RW(BoxObstacle, name)
+      .SIGHTLINE_PY_RW(BoxObstacle, center)
+      .SIGHTLINE_PY_RW(BoxObstacle, size)
       .def("__repr__", [](const BoxObstacle& b) {
         return fmt::format("BoxObstacle('{}', center=({}, {}, {}), size=({}, {}, {}))", b.name, b.center.x(),
                            b.center.y(), b.center.z(), b.size.x(), b.size.y(), b.size.z());
@@ -534,123 +538,124 @@ PYBIND11_MODULE(_sightline, m) {
 
   py::class_<MultirotorParams>(m, "MultirotorParams")
       .def(py::init<>())
-      .def_property("mass", field_ref(&MultirotorParams::mass), field_assign(&MultirotorParams::mass))
-      .def_property("inertia", field_ref(&MultirotorParams::inertia), field_assign(&MultirotorParams::inertia))
-      .def_property("arm_length", field_ref(&MultirotorParams::arm_length), field_assign(&MultirotorParams::arm_length))
-      .def_property("rotor0_angle", field_ref(&MultirotorParams::rotor0_angle), field_assign(&MultirotorParams::rotor0_angle))
-      .def_property("thrust_constant", field_ref(&MultirotorParams::thrust_constant), field_assign(&MultirotorParams::thrust_constant))
-      .def_property("moment_constant", field_ref(&MultirotorParams::moment_constant), field_assign(&MultirotorParams::moment_constant))
-      .def_property("max_rotor_speed", field_ref(&MultirotorParams::max_rotor_speed), field_assign(&MultirotorParams::max_rotor_speed))
-      .def_property("motor_time_constant_up", field_ref(&MultirotorParams::motor_time_constant_up), field_assign(&MultirotorParams::motor_time_constant_up))
-      .def_property("motor_time_constant_down", field_ref(&MultirotorParams::motor_time_constant_down), field_assign(&MultirotorParams::motor_time_constant_down));
+      .SIGHTLINE_PY_RW(MultirotorParams, mass)
+      .SIGHTLINE_PY_RW(MultirotorParams, inertia)
+      .SIGHTLINE_PY_RW(MultirotorParams, arm_length)
+      .SIGHTLINE_PY_RW(MultirotorParams, rotor0_angle)
+      .SIGHTLINE_PY_RW(MultirotorParams, thrust_constant)
+      .SIGHTLINE_PY_RW(MultirotorParams, moment_constant)
+      .SIGHTLINE_PY_RW(MultirotorParams, max_rotor_speed)
+      .SIGHTLINE_PY_RW(MultirotorParams, motor_time_constant_up)
+      .SIGHTLINE_PY_RW(MultirotorParams, motor_time_constant_down);
   py::class_<AttitudeControllerParams>(m, "AttitudeControllerParams")
       .def(py::init<>())
-      .def_property("command_gain", field_ref(&AttitudeControllerParams::command_gain), field_assign(&AttitudeControllerParams::command_gain))
-      .def_property("roll_pitch_kp", field_ref(&AttitudeControllerParams::roll_pitch_kp), field_assign(&AttitudeControllerParams::roll_pitch_kp))
-      .def_property("roll_pitch_kd", field_ref(&AttitudeControllerParams::roll_pitch_kd), field_assign(&AttitudeControllerParams::roll_pitch_kd))
-      .def_property("yaw_rate_kp", field_ref(&AttitudeControllerParams::yaw_rate_kp), field_assign(&AttitudeControllerParams::yaw_rate_kp));
+      .SIGHTLINE_PY_RW(AttitudeControllerParams, command_gain)
+      .SIGHTLINE_PY_RW(AttitudeControllerParams, roll_pitch_kp)
+      .SIGHTLINE_PY_RW(AttitudeControllerParams, roll_pitch_kd)
+      .SIGHTLINE_PY_RW(AttitudeControllerParams, yaw_rate_kp);
   py::class_<VehicleSettings> vehicle_class(m, "VehicleSettings");
   vehicle_class
       .def(py::init<>())
-      .def_property("params", field_ref(&VehicleSettings::params), field_assign(&VehicleSettings::params))
-      .def_property("attitude", field_ref(&VehicleSettings::attitude), field_assign(&VehicleSettings::attitude))
-      .def_property("body_radius", field_ref(&VehicleSettings::body_radius), field_assign(&VehicleSettings::body_radius))
-      .def_property("start", field_ref(&VehicleSettings::start), field_assign(&VehicleSettings::start))
-      .def_property("start_yaw", field_ref(&VehicleSettings::start_yaw), field_assign(&VehicleSettings::start_yaw));
+      .SIGHTLINE_PY_RW(VehicleSettings, params)
+      .SIGHTLINE_PY_RW(VehicleSettings, attitude)
+      .SIGHTLINE_PY_RW(VehicleSettings, body_radius)
+      .SIGHTLINE_PY_RW(VehicleSettings, start)
+      .SIGHTLINE_PY_RW(VehicleSettings, start_yaw);
   py::class_<CameraSettings>(m, "CameraSettings")
       .def(py::init<>())
-      .def_property("fx", field_ref(&CameraSettings::fx), field_assign(&CameraSettings::fx))
-      .def_property("fy", field_ref(&CameraSettings::fy), field_assign(&CameraSettings::fy))
-      .def_property("cols", field_ref(&CameraSettings::cols), field_assign(&CameraSettings::cols))
-      .def_property("rows", field_ref(&CameraSettings::rows), field_assign(&CameraSettings::rows))
-      .def_property("cx", field_ref(&CameraSettings::cx), field_assign(&CameraSettings::cx))
-      .def_property("cy", field_ref(&CameraSettings::cy), field_assign(&CameraSettings::cy))
-      .def_property("p_BC", field_ref(&CameraSettings::p_BC), field_assign(&CameraSettings::p_BC))
-      .def_property("pitch", field_ref(&CameraSettings::pitch), field_assign(&CameraSettings::pitch));
+      .SIGHTLINE_PY_RW(CameraSettings, fx)
+      .SIGHTLINE_PY_RW(CameraSettings, fy)
+      .SIGHTLINE_PY_RW(CameraSettings, cols)
+      .SIGHTLINE_PY_RW(CameraSettings, rows)
+      .SIGHTLINE_PY_RW(CameraSettings, cx)
+      .SIGHTLINE_PY_RW(CameraSettings, cy)
+      .SIGHTLINE_PY_RW(CameraSettings, p_BC)
+      .SIGHTLINE_PY_RW(CameraSettings, pitch);
   py::class_<TargetSettings>(m, "TargetSettings")
       .def(py::init<>())
-      .def_property("position", field_ref(&TargetSettings::position), field_assign(&TargetSettings::position))
-      .def_property("size", field_ref(&TargetSettings::size), field_assign(&TargetSettings::size));
+      .SIGHTLINE_PY_RW(TargetSettings, position)
+      .SIGHTLINE_PY_RW(TargetSettings, size);
   py::class_<FlightVolume>(m, "FlightVolume")
       .def(py::init<>())
-      .def_property("min", field_ref(&FlightVolume::min), field_assign(&FlightVolume::min))
-      .def_property("max", field_ref(&FlightVolume::max), field_assign(&FlightVolume::max));
+      .SIGHTLINE_PY_RW(FlightVolume, min)
+      .SIGHTLINE_PY_RW(FlightVolume, max);
   py::class_<GoalSettings>(m, "GoalSettings")
       .def(py::init<>())
-      .def_property("list", field_ref(&GoalSettings::list), field_assign(&GoalSettings::list), "(x, y) of each goal; assign a whole list (a copy is returned)")
-      .def_property("count", field_ref(&GoalSettings::count), field_assign(&GoalSettings::count))
-      .def_property("x_min", field_ref(&GoalSettings::x_min), field_assign(&GoalSettings::x_min))
-      .def_property("x_max", field_ref(&GoalSettings::x_max), field_assign(&GoalSettings::x_max))
-      .def_property("y_min", field_ref(&GoalSettings::y_min), field_assign(&GoalSettings::y_min))
-      .def_property("y_max", field_ref(&GoalSettings::y_max), field_assign(&GoalSettings::y_max))
-      .def_property("obstacle_margin", field_ref(&GoalSettings::obstacle_margin), field_assign(&GoalSettings::obstacle_margin))
-      .def_property("start_at_random_goal", field_ref(&GoalSettings::start_at_random_goal), field_assign(&GoalSettings::start_at_random_goal))
-      .def_property("period", field_ref(&GoalSettings::period), field_assign(&GoalSettings::period))
-      .def_property("reach_tolerance", field_ref(&GoalSettings::reach_tolerance), field_assign(&GoalSettings::reach_tolerance));
+      .def_property("list", field_ref(&GoalSettings::list), field_assign(&GoalSettings::list),
+                    "(x, y) of each goal; assign a whole list (a copy is returned)")
+      .SIGHTLINE_PY_RW(GoalSettings, count)
+      .SIGHTLINE_PY_RW(GoalSettings, x_min)
+      .SIGHTLINE_PY_RW(GoalSettings, x_max)
+      .SIGHTLINE_PY_RW(GoalSettings, y_min)
+      .SIGHTLINE_PY_RW(GoalSettings, y_max)
+      .SIGHTLINE_PY_RW(GoalSettings, obstacle_margin)
+      .SIGHTLINE_PY_RW(GoalSettings, start_at_random_goal)
+      .SIGHTLINE_PY_RW(GoalSettings, period)
+      .SIGHTLINE_PY_RW(GoalSettings, reach_tolerance);
   py::class_<DynamicObstacleSettings> dynamic_obstacle_class(m, "DynamicObstacleSettings");
   dynamic_obstacle_class
       .def(py::init<>())
-      .def_property("enabled", field_ref(&DynamicObstacleSettings::enabled), field_assign(&DynamicObstacleSettings::enabled))
-      .def_property("delay", field_ref(&DynamicObstacleSettings::delay), field_assign(&DynamicObstacleSettings::delay))
-      .def_property("speed", field_ref(&DynamicObstacleSettings::speed), field_assign(&DynamicObstacleSettings::speed))
-      .def_property("size", field_ref(&DynamicObstacleSettings::size), field_assign(&DynamicObstacleSettings::size))
-      .def_property("lead_time", field_ref(&DynamicObstacleSettings::lead_time), field_assign(&DynamicObstacleSettings::lead_time))
-      .def_property("jump_fraction", field_ref(&DynamicObstacleSettings::jump_fraction), field_assign(&DynamicObstacleSettings::jump_fraction))
-      .def_property("min_appear_distance", field_ref(&DynamicObstacleSettings::min_appear_distance), field_assign(&DynamicObstacleSettings::min_appear_distance))
-      .def_property("jitter", field_ref(&DynamicObstacleSettings::jitter), field_assign(&DynamicObstacleSettings::jitter))
-      .def_property("min_goal_jump", field_ref(&DynamicObstacleSettings::min_goal_jump), field_assign(&DynamicObstacleSettings::min_goal_jump))
-      .def_property("weight", field_ref(&DynamicObstacleSettings::weight), field_assign(&DynamicObstacleSettings::weight));
+      .SIGHTLINE_PY_RW(DynamicObstacleSettings, enabled)
+      .SIGHTLINE_PY_RW(DynamicObstacleSettings, delay)
+      .SIGHTLINE_PY_RW(DynamicObstacleSettings, speed)
+      .SIGHTLINE_PY_RW(DynamicObstacleSettings, size)
+      .SIGHTLINE_PY_RW(DynamicObstacleSettings, lead_time)
+      .SIGHTLINE_PY_RW(DynamicObstacleSettings, jump_fraction)
+      .SIGHTLINE_PY_RW(DynamicObstacleSettings, min_appear_distance)
+      .SIGHTLINE_PY_RW(DynamicObstacleSettings, jitter)
+      .SIGHTLINE_PY_RW(DynamicObstacleSettings, min_goal_jump)
+      .SIGHTLINE_PY_RW(DynamicObstacleSettings, weight);
   py::class_<NoiseSettings>(m, "NoiseSettings")
       .def(py::init<>())
-      .def_property("position", field_ref(&NoiseSettings::position), field_assign(&NoiseSettings::position))
-      .def_property("velocity", field_ref(&NoiseSettings::velocity), field_assign(&NoiseSettings::velocity))
-      .def_property("attitude", field_ref(&NoiseSettings::attitude), field_assign(&NoiseSettings::attitude))
-      .def_property("obstacle", field_ref(&NoiseSettings::obstacle), field_assign(&NoiseSettings::obstacle));
+      .SIGHTLINE_PY_RW(NoiseSettings, position)
+      .SIGHTLINE_PY_RW(NoiseSettings, velocity)
+      .SIGHTLINE_PY_RW(NoiseSettings, attitude)
+      .SIGHTLINE_PY_RW(NoiseSettings, obstacle);
   py::class_<SlackPenalty>(m, "SlackPenalty")
       .def(py::init<>())
-      .def_property("l1", field_ref(&SlackPenalty::l1), field_assign(&SlackPenalty::l1))
-      .def_property("l2", field_ref(&SlackPenalty::l2), field_assign(&SlackPenalty::l2));
+      .SIGHTLINE_PY_RW(SlackPenalty, l1)
+      .SIGHTLINE_PY_RW(SlackPenalty, l2);
   py::class_<EllipsoidShaping>(m, "EllipsoidShaping")
       .def(py::init<>())
-      .def_property("box_scale", field_ref(&EllipsoidShaping::box_scale), field_assign(&EllipsoidShaping::box_scale))
-      .def_property("body_radius", field_ref(&EllipsoidShaping::body_radius), field_assign(&EllipsoidShaping::body_radius))
-      .def_property("uncertainty_gain", field_ref(&EllipsoidShaping::uncertainty_gain), field_assign(&EllipsoidShaping::uncertainty_gain))
-      .def_property("velocity_time", field_ref(&EllipsoidShaping::velocity_time), field_assign(&EllipsoidShaping::velocity_time));
+      .SIGHTLINE_PY_RW(EllipsoidShaping, box_scale)
+      .SIGHTLINE_PY_RW(EllipsoidShaping, body_radius)
+      .SIGHTLINE_PY_RW(EllipsoidShaping, uncertainty_gain)
+      .SIGHTLINE_PY_RW(EllipsoidShaping, velocity_time);
   py::class_<SolverTuning> solver_class(m, "SolverTuning");
   solver_class
       .def(py::init<>())
-      .def_property("tolerance", field_ref(&SolverTuning::tolerance), field_assign(&SolverTuning::tolerance))
-      .def_property("time_budget_us", field_ref(&SolverTuning::time_budget_us), field_assign(&SolverTuning::time_budget_us))
-      .def_property("ipopt_fallback", field_ref(&SolverTuning::ipopt_fallback), field_assign(&SolverTuning::ipopt_fallback))
-      .def_property("ipopt_fallback_budget_s", field_ref(&SolverTuning::ipopt_fallback_budget_s), field_assign(&SolverTuning::ipopt_fallback_budget_s))
-      .def_property("state_limit", field_ref(&SolverTuning::state_limit), field_assign(&SolverTuning::state_limit));
+      .SIGHTLINE_PY_RW(SolverTuning, tolerance)
+      .SIGHTLINE_PY_RW(SolverTuning, time_budget_us)
+      .SIGHTLINE_PY_RW(SolverTuning, ipopt_fallback)
+      .SIGHTLINE_PY_RW(SolverTuning, ipopt_fallback_budget_s)
+      .SIGHTLINE_PY_RW(SolverTuning, state_limit);
   py::class_<ControllerTuning> controller_class(m, "ControllerTuning");
   controller_class
       .def(py::init<>())
-      .def_property("horizon", field_ref(&ControllerTuning::horizon), field_assign(&ControllerTuning::horizon))
-      .def_property("dt", field_ref(&ControllerTuning::dt), field_assign(&ControllerTuning::dt))
-      .def_property("control_period", field_ref(&ControllerTuning::control_period), field_assign(&ControllerTuning::control_period))
-      .def_property("iterations_per_step", field_ref(&ControllerTuning::iterations_per_step), field_assign(&ControllerTuning::iterations_per_step))
-      .def_property("compute_delay", field_ref(&ControllerTuning::compute_delay), field_assign(&ControllerTuning::compute_delay))
-      .def_property("delay_compensation", field_ref(&ControllerTuning::delay_compensation), field_assign(&ControllerTuning::delay_compensation))
-      .def_property("q_stage", field_ref(&ControllerTuning::q_stage), field_assign(&ControllerTuning::q_stage))
-      .def_property("q_terminal", field_ref(&ControllerTuning::q_terminal), field_assign(&ControllerTuning::q_terminal))
-      .def_property("r_input", field_ref(&ControllerTuning::r_input), field_assign(&ControllerTuning::r_input))
-      .def_property("perception_h", field_ref(&ControllerTuning::perception_h), field_assign(&ControllerTuning::perception_h))
-      .def_property("perception_h_terminal", field_ref(&ControllerTuning::perception_h_terminal), field_assign(&ControllerTuning::perception_h_terminal))
-      .def_property("u_lb", field_ref(&ControllerTuning::u_lb), field_assign(&ControllerTuning::u_lb))
-      .def_property("u_ub", field_ref(&ControllerTuning::u_ub), field_assign(&ControllerTuning::u_ub))
-      .def_property("obstacle_penalty", field_ref(&ControllerTuning::obstacle_penalty), field_assign(&ControllerTuning::obstacle_penalty))
-      .def_property("obstacle_sweep", field_ref(&ControllerTuning::obstacle_sweep), field_assign(&ControllerTuning::obstacle_sweep))
-      .def_property("d_min", field_ref(&ControllerTuning::d_min), field_assign(&ControllerTuning::d_min))
-      .def_property("static_weight", field_ref(&ControllerTuning::static_weight), field_assign(&ControllerTuning::static_weight))
-      .def_property("shaping", field_ref(&ControllerTuning::shaping), field_assign(&ControllerTuning::shaping))
-      .def_property("solver", field_ref(&ControllerTuning::solver), field_assign(&ControllerTuning::solver));
+      .SIGHTLINE_PY_RW(ControllerTuning, horizon)
+      .SIGHTLINE_PY_RW(ControllerTuning, dt)
+      .SIGHTLINE_PY_RW(ControllerTuning, control_period)
+      .SIGHTLINE_PY_RW(ControllerTuning, iterations_per_step)
+      .SIGHTLINE_PY_RW(ControllerTuning, compute_delay)
+      .SIGHTLINE_PY_RW(ControllerTuning, delay_compensation)
+      .SIGHTLINE_PY_RW(ControllerTuning, q_stage)
+      .SIGHTLINE_PY_RW(ControllerTuning, q_terminal)
+      .SIGHTLINE_PY_RW(ControllerTuning, r_input)
+      .SIGHTLINE_PY_RW(ControllerTuning, perception_h)
+      .SIGHTLINE_PY_RW(ControllerTuning, perception_h_terminal)
+      .SIGHTLINE_PY_RW(ControllerTuning, u_lb)
+      .SIGHTLINE_PY_RW(ControllerTuning, u_ub)
+      .SIGHTLINE_PY_RW(ControllerTuning, obstacle_penalty)
+      .SIGHTLINE_PY_RW(ControllerTuning, obstacle_sweep)
+      .SIGHTLINE_PY_RW(ControllerTuning, d_min)
+      .SIGHTLINE_PY_RW(ControllerTuning, static_weight)
+      .SIGHTLINE_PY_RW(ControllerTuning, shaping)
+      .SIGHTLINE_PY_RW(ControllerTuning, solver);
   py::class_<DurationSettings>(m, "DurationSettings")
       .def(py::init<>())
-      .def_property("plant_dt", field_ref(&DurationSettings::plant_dt), field_assign(&DurationSettings::plant_dt))
-      .def_property("planning_window", field_ref(&DurationSettings::planning_window), field_assign(&DurationSettings::planning_window))
-      .def_property("emergency_window", field_ref(&DurationSettings::emergency_window), field_assign(&DurationSettings::emergency_window));
+      .SIGHTLINE_PY_RW(DurationSettings, plant_dt)
+      .SIGHTLINE_PY_RW(DurationSettings, planning_window)
+      .SIGHTLINE_PY_RW(DurationSettings, emergency_window);
   enum_field(vehicle_class, "collision_body", &VehicleSettings::collision_body, "vehicle.collision_body");
   enum_field(dynamic_obstacle_class, "direction", &DynamicObstacleSettings::direction, "dynamic_obstacle.direction");
   enum_field(solver_class, "hessian", &SolverTuning::hessian, "controller.solver.hessian");
@@ -661,18 +666,18 @@ PYBIND11_MODULE(_sightline, m) {
                        "A closed-loop experiment (sim/scenario.hpp). Scenario() is the C++ default (no boxes); "
                        "default_scenario() is the paper's scene.")
       .def(py::init<>())
-      .def_property("name", field_ref(&Scenario::name), field_assign(&Scenario::name))
-      .def_property("seed", field_ref(&Scenario::seed), field_assign(&Scenario::seed))
-      .def_property("vehicle", field_ref(&Scenario::vehicle), field_assign(&Scenario::vehicle))
-      .def_property("camera", field_ref(&Scenario::camera), field_assign(&Scenario::camera))
-      .def_property("target", field_ref(&Scenario::target), field_assign(&Scenario::target))
-      .def_property("volume", field_ref(&Scenario::volume), field_assign(&Scenario::volume))
-      .def_property("obstacles", field_ref(&Scenario::obstacles), field_assign(&Scenario::obstacles))
-      .def_property("goals", field_ref(&Scenario::goals), field_assign(&Scenario::goals))
-      .def_property("dynamic_obstacle", field_ref(&Scenario::dynamic_obstacle), field_assign(&Scenario::dynamic_obstacle))
-      .def_property("noise", field_ref(&Scenario::noise), field_assign(&Scenario::noise))
-      .def_property("controller", field_ref(&Scenario::controller), field_assign(&Scenario::controller))
-      .def_property("durations", field_ref(&Scenario::durations), field_assign(&Scenario::durations))
+      .SIGHTLINE_PY_RW(Scenario, name)
+      .SIGHTLINE_PY_RW(Scenario, seed)
+      .SIGHTLINE_PY_RW(Scenario, vehicle)
+      .SIGHTLINE_PY_RW(Scenario, camera)
+      .SIGHTLINE_PY_RW(Scenario, target)
+      .SIGHTLINE_PY_RW(Scenario, volume)
+      .SIGHTLINE_PY_RW(Scenario, obstacles)
+      .SIGHTLINE_PY_RW(Scenario, goals)
+      .SIGHTLINE_PY_RW(Scenario, dynamic_obstacle)
+      .SIGHTLINE_PY_RW(Scenario, noise)
+      .SIGHTLINE_PY_RW(Scenario, controller)
+      .SIGHTLINE_PY_RW(Scenario, durations)
       .def("validate", &Scenario::validate,
            "Raises sightline.InvalidArgument (a ValueError) naming the bad field by its YAML path")
       .def("validate_feasibility", &Scenario::validate_feasibility)
@@ -700,8 +705,8 @@ PYBIND11_MODULE(_sightline, m) {
   py::class_<Goal>(m, "Goal")
       .def(py::init([](Vector3 p, double yaw) { return Goal{p, yaw}; }), "position"_a = Vector3(Vector3::Zero()),
            "yaw"_a = 0.0)
-      .def_property("position", field_ref(&Goal::position), field_assign(&Goal::position))
-      .def_property("yaw", field_ref(&Goal::yaw), field_assign(&Goal::yaw));
+      .SIGHTLINE_PY_RW(Goal, position)
+      .SIGHTLINE_PY_RW(Goal, yaw);
 
   // ---- flights and their logs (sim/flight.hpp, sim/metrics.hpp)
   py::class_<PhaseTiming>(m, "PhaseTiming")
@@ -773,8 +778,8 @@ PYBIND11_MODULE(_sightline, m) {
   py::class_<CampaignRow>(m, "CampaignRow")
       .def(py::init([](std::string label, Scenario s) { return CampaignRow{std::move(label), std::move(s)}; }),
            "label"_a, "scenario"_a)
-      .def_property("label", field_ref(&CampaignRow::label), field_assign(&CampaignRow::label))
-      .def_property("scenario", field_ref(&CampaignRow::scenario), field_assign(&CampaignRow::scenario));
+      .SIGHTLINE_PY_RW(CampaignRow, label)
+      .SIGHTLINE_PY_RW(CampaignRow, scenario);
   py::class_<FlightResult>(m, "FlightResult")
       .def_readonly("row", &FlightResult::row)
       .def_readonly("flight", &FlightResult::flight)
@@ -815,11 +820,11 @@ PYBIND11_MODULE(_sightline, m) {
   // ---- controllers (sim/controller.hpp, sim/nmpc_controller.hpp)
   py::class_<SolverTimings>(m, "SolverTimings")
       .def(py::init<>())
-      .def_property("linearize_us", field_ref(&SolverTimings::linearize_us), field_assign(&SolverTimings::linearize_us))
-      .def_property("condense_us", field_ref(&SolverTimings::condense_us), field_assign(&SolverTimings::condense_us))
-      .def_property("qp_us", field_ref(&SolverTimings::qp_us), field_assign(&SolverTimings::qp_us))
-      .def_property("expand_us", field_ref(&SolverTimings::expand_us), field_assign(&SolverTimings::expand_us))
-      .def_property("total_us", field_ref(&SolverTimings::total_us), field_assign(&SolverTimings::total_us));
+      .SIGHTLINE_PY_RW(SolverTimings, linearize_us)
+      .SIGHTLINE_PY_RW(SolverTimings, condense_us)
+      .SIGHTLINE_PY_RW(SolverTimings, qp_us)
+      .SIGHTLINE_PY_RW(SolverTimings, expand_us)
+      .SIGHTLINE_PY_RW(SolverTimings, total_us);
   py::class_<ControlResult>(m, "ControlResult")
       .def(py::init([](Input command, SolverStatus status, CommandSource source, int qp_iterations) {
              ControlResult r;
@@ -831,19 +836,19 @@ PYBIND11_MODULE(_sightline, m) {
            }),
            "command"_a = Input(Input::Zero()), "status"_a = SolverStatus::solved, "source"_a = CommandSource::optimal,
            "qp_iterations"_a = 0)
-      .def_property("command", field_ref(&ControlResult::command), field_assign(&ControlResult::command))
-      .def_property("status", field_ref(&ControlResult::status), field_assign(&ControlResult::status))
-      .def_property("source", field_ref(&ControlResult::source), field_assign(&ControlResult::source))
-      .def_property("qp_iterations", field_ref(&ControlResult::qp_iterations), field_assign(&ControlResult::qp_iterations))
-      .def_property("timing", field_ref(&ControlResult::timing), field_assign(&ControlResult::timing));
+      .SIGHTLINE_PY_RW(ControlResult, command)
+      .SIGHTLINE_PY_RW(ControlResult, status)
+      .SIGHTLINE_PY_RW(ControlResult, source)
+      .SIGHTLINE_PY_RW(ControlResult, qp_iterations)
+      .SIGHTLINE_PY_RW(ControlResult, timing);
   py::class_<Obstacle>(m, "Obstacle")
       .def(py::init<>())
-      .def_property("position", field_ref(&Obstacle::position), field_assign(&Obstacle::position))
-      .def_property("velocity", field_ref(&Obstacle::velocity), field_assign(&Obstacle::velocity))
-      .def_property("size", field_ref(&Obstacle::size), field_assign(&Obstacle::size))
-      .def_property("uncertainty", field_ref(&Obstacle::uncertainty), field_assign(&Obstacle::uncertainty))
-      .def_property("d_min", field_ref(&Obstacle::d_min), field_assign(&Obstacle::d_min))
-      .def_property("weight", field_ref(&Obstacle::weight), field_assign(&Obstacle::weight));
+      .SIGHTLINE_PY_RW(Obstacle, position)
+      .SIGHTLINE_PY_RW(Obstacle, velocity)
+      .SIGHTLINE_PY_RW(Obstacle, size)
+      .SIGHTLINE_PY_RW(Obstacle, uncertainty)
+      .SIGHTLINE_PY_RW(Obstacle, d_min)
+      .SIGHTLINE_PY_RW(Obstacle, weight);
   py::class_<PyObservation>(m, "Observation",
                             "What a controller is told at one control step: state (x, y, z, vx, vy, vz, roll, pitch, "
                             "yaw), goal, new_goal, target, obstacles")
@@ -861,12 +866,12 @@ PYBIND11_MODULE(_sightline, m) {
            "target"_a = Vector3(Vector3::Zero()), "obstacles"_a = std::vector<Obstacle>{})
       .def_static("of_scenario", &scenario_observation, "scenario"_a, "state"_a, "goal"_a, "t"_a = 0.0,
                   "new_goal"_a = true, "The scenario's target and boxes as detected without noise")
-      .def_property("t", field_ref(&PyObservation::t), field_assign(&PyObservation::t))
-      .def_property("state", field_ref(&PyObservation::state), field_assign(&PyObservation::state))
-      .def_property("goal", field_ref(&PyObservation::goal), field_assign(&PyObservation::goal))
-      .def_property("new_goal", field_ref(&PyObservation::new_goal), field_assign(&PyObservation::new_goal))
-      .def_property("target", field_ref(&PyObservation::target), field_assign(&PyObservation::target))
-      .def_property("obstacles", field_ref(&PyObservation::obstacles), field_assign(&PyObservation::obstacles));
+      .SIGHTLINE_PY_RW(PyObservation, t)
+      .SIGHTLINE_PY_RW(PyObservation, state)
+      .SIGHTLINE_PY_RW(PyObservation, goal)
+      .SIGHTLINE_PY_RW(PyObservation, new_goal)
+      .SIGHTLINE_PY_RW(PyObservation, target)
+      .SIGHTLINE_PY_RW(PyObservation, obstacles);
 
   py::class_<Controller, PyController>(m, "Controller",
                                        "Subclass in Python (call super().__init__()) and define reset(obs), "

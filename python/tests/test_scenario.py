@@ -79,13 +79,14 @@ def test_bad_field_raises_value_error_naming_it():
         ("controller.horizon", 0, "controller.horizon = 0: must lie in [1, 100]"),
         ("controller.obstacle_penalty.l2", 0.0, "controller.obstacle_penalty.l2 = 0: must be > 0"),
         ("dynamic_obstacle.jump_fraction", 2.0, "dynamic_obstacle.jump_fraction = 2: must lie in [0, 1]"),
-        ("durations.plant_dt", 0.003, "durations.plant_dt = 0.003: must divide controller.control_period = 0.01 exactly"),
+        ("durations.plant_dt", 0.003,
+         "durations.plant_dt = 0.003: must divide controller.control_period = 0.01 exactly"),
     ],
 )
 def test_validation_messages_are_the_cpp_ones(field, value, message):
     s = sightline.default_scenario()
     sightline.set_field(s, field, value)
-    with pytest.raises(ValueError, match=None) as e:
+    with pytest.raises(ValueError) as e:
         s.validate()
     assert str(e.value) == message
 
