@@ -229,12 +229,18 @@ class PyController : public Controller {
     return std::nullopt;
   }
 
-  /// Raises RuntimeError (from the kept exception) if a call failed; clears it. GIL held.
-  void raise_kept() {
+  /// Raises RuntimeError (from the kept exception, with the flight's log as .log) if a call
+  /// failed; clears it. GIL held.
+  void raise_kept(const FlightLog& log) {
     if (!error_) return;
     py::error_already_set e = std::move(*error_);
     error_.reset();
     py::raise_from(e, PyExc_RuntimeError, where_.c_str());
+    PyObject *type = nullptr, *value = nullptr, *trace = nullptr;
+    PyErr_Fetch(&type, &value, &trace);
+    PyErr_NormalizeException(&type, &value, &trace);
+    if (value != nullptr) py::handle(value).attr("log") = py::cast(log);
+    PyErr_Restore(type, value, trace);
     throw py::error_already_set();
   }
   void clear_kept() { error_.reset(); }
@@ -395,7 +401,7 @@ FlightLog fly_py(const Scenario& scenario, std::optional<std::uint64_t> seed, py
       py::gil_scoped_release nogil;
       log = flight.run(o);
     }
-    if (pyc != nullptr) pyc->raise_kept();
+    if (pyc != nullptr) pyc->raise_kept(log);
     if (replay) {
       write_replay_html(replay_file, flight.scenario(), log, plans->plans());
       replay_file.close();

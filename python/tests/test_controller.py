@@ -146,6 +146,9 @@ def test_exception_in_step_stops_the_flight_and_is_raised_after_it():
     with pytest.raises(RuntimeError, match=r"controller\.step\(\) raised at t = 0\.50 s") as e:
         sightline.fly(pd_scenario(), seed=1, controller=Broken())
     assert isinstance(e.value.__cause__, ZeroDivisionError)
+    # The flight up to there comes with the error: it stopped at the step that raised.
+    assert len(e.value.log) == 51 and str(e.value.log.metrics.failure) == "non_finite_command"
+    assert e.value.log.t[-1] == pytest.approx(0.5)
     # The same object flies again once fixed; the kept error does not leak into the next flight.
     ok = HoverPd()
     assert not sightline.fly(pd_scenario(), seed=1, controller=ok).metrics.failed
