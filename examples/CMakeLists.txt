@@ -93,12 +93,17 @@ if(SIGHTLINE_BUILD_TESTS AND (NOT DEFINED BUILD_TESTING OR BUILD_TESTING))
   # Every failed flight of a campaign is listed in failures.md with the command that flies it
   # again (issue 26, item 5): each listed command is run and must fail with the listed reason
   # at the listed time. Table I's rows replay through --dynamic-delay on scenario.yaml, Table
-  # II's through row_K.yaml (sightline_fly has no flag for the direction rule); 20 flights per
-  # row fail 7 and 8 times on the fixed seeds, seconds in all.
+  # II's through row_K.yaml (sightline_fly has no flag for the direction rule). The default
+  # configuration fails too seldom for a short test, so these fly the first version's (the
+  # sphere body, obstacle_penalty 1e3/1e2): 20 flights per row fail 7 and 8 times on the fixed
+  # seeds, seconds in all.
+  file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/campaign_replay_first_version.yaml
+       "vehicle: {collision_body: sphere}\ncontroller: {obstacle_penalty: {l1: 1000, l2: 100}}\n")
   foreach(table IN ITEMS 1 2)
     add_test(NAME example.campaign_failures_replay_table${table}
              COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/campaign_replay_test.sh $<TARGET_FILE:sightline_campaign>
-                     ${CMAKE_CURRENT_BINARY_DIR}/campaign_replay${table} 5 --table ${table} -n 20 -j 2)
+                     ${CMAKE_CURRENT_BINARY_DIR}/campaign_replay${table} 5 --table ${table} -n 20 -j 2
+                     -s ${CMAKE_CURRENT_BINARY_DIR}/campaign_replay_first_version.yaml)
     set_tests_properties(example.campaign_failures_replay_table${table} PROPERTIES LABELS "example;campaign"
                          TIMEOUT 300)
   endforeach()

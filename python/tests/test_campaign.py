@@ -7,11 +7,19 @@ import time
 import sightline
 
 
+def cli_table(out_dir):
+    """The CLI's table.md less its last line, which points to failures.md (a file only the CLI
+    writes): the rest is the table, byte for byte."""
+    body, _, footer = (out_dir / "table.md").read_text().rpartition("\n\n")
+    assert footer.endswith("failed flight(s), each with the command that flies it again: failures.md\n"), footer
+    return body + "\n"
+
+
 def test_table1_equals_the_cli(run_tool, out_dir):
     run_tool("campaign", "--table", 1, "-n", 2, "-j", 2, "-q", "-o", out_dir)
     c = sightline.campaign(sightline.default_scenario(), flights=2, threads=2, table=1)
     assert c.flights_csv() == (out_dir / "flights.csv").read_text()
-    assert c.table_md() == (out_dir / "table.md").read_text()
+    assert c.table_md() == cli_table(out_dir)
     assert len(c.results) == 12 and len(c.rows) == 6
     assert [r.label for r in c.rows][0] == "static"
 
@@ -26,7 +34,7 @@ def test_one_row_from_a_file_equals_the_cli(run_tool, out_dir, scenarios_dir):
     c = sightline.campaign(s, flights=3, threads=2)
     assert c.rows[0].label == "crate  moved"
     assert c.flights_csv() == (out_dir / "flights.csv").read_text()
-    assert c.table_md() == (out_dir / "table.md").read_text()
+    assert c.table_md() == cli_table(out_dir)
     sums = c.summaries()
     assert sums[0].flights == 3
     assert sums[0].failure_rate_pct == 100.0 * sum(r.metrics.failed for r in c.results) / 3

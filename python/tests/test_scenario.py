@@ -19,7 +19,7 @@ def test_default_scenario_fields_read_as_in_cpp():
     assert str(s.controller.obstacle_mode) == "soft"
     assert str(s.dynamic_obstacle.direction) == "per_axis"
     assert s.noise.obstacle == 0.02
-    assert s.controller.obstacle_penalty.l1 == 1e3
+    assert s.controller.obstacle_penalty.l1 == 3e3
 
 
 def test_fields_change_in_place_and_round_trip_through_yaml(tmp_path):

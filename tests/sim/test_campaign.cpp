@@ -104,10 +104,11 @@ TEST(Campaign, ShardsPartitionTheFlights) {
 
 // A regression guard on flight quality (issue 29): the paper scene's static row and Table I's
 // weakest row (the cube 0.4 s after the goal, the reference's per-axis spawner), 100 fixed
-// seeds each, as sightline_campaign --table 1 -n 100 flies them. The bounds are the counts
-// measured on 2026-12-24 (Release, portable x86-64 build) with the firefly collision body:
-// 2 static failures (obstacle contacts) and 5 at a 0.4 s delay (3 obstacle, 2 cube); with the
-// sphere they were 3 and 11. A change that makes flights worse
+// seeds each, as sightline_campaign --table 1 -n 100 flies them, with the default firefly body
+// and the 0.4 s row once more with the sphere body, which still fails often enough to show a
+// change. The bounds are the counts measured on 2026-12-24 (Release, portable x86-64 build,
+// obstacle_penalty 3e3/3e2): 0 static failures and 1 at a 0.4 s delay (a cube contact) with the
+// firefly; 8 at 0.4 s with the sphere (4 obstacle, 4 cube). A change that makes flights worse
 // fails here; one that makes them better lowers the measured counts, to be restated here.
 // The full tables at 1,000 flights a row are docs/experiments.md's, under the heavy label.
 TEST(Campaign, FailuresOnFixedSeedsStayWithinTheMeasuredCounts) {
@@ -115,20 +116,26 @@ TEST(Campaign, FailuresOnFixedSeedsStayWithinTheMeasuredCounts) {
   GTEST_SKIP() << "a flight-quality figure of the Release build; sanitizer builds check memory, not outcomes";
 #else
   Scenario s = default_scenario();
+  ASSERT_EQ(s.vehicle.collision_body, BodyShape::firefly);
   CampaignRow still{"static", s};
   s.dynamic_obstacle.enabled = true;
   s.dynamic_obstacle.delay = 0.4;
   CampaignRow cube{"dynamic delay 0.4 s", s};
+  s.vehicle.collision_body = BodyShape::sphere;
+  CampaignRow sphere{"dynamic delay 0.4 s sphere", s};
   CampaignOptions o;
   o.flights = 100;
   o.threads = 2;
-  const std::vector<FlightResult> results = run_campaign({still, cube}, o);
-  ASSERT_EQ(results.size(), 200u);
-  int failures[2] = {0, 0};
+  const std::vector<FlightResult> results = run_campaign({still, cube, sphere}, o);
+  ASSERT_EQ(results.size(), 300u);
+  int failures[3] = {0, 0, 0};
   for (const FlightResult& r : results) failures[r.row] += r.metrics.failed();
-  EXPECT_LE(failures[0], 2) << "static row";
-  EXPECT_LE(failures[1], 5) << "dynamic delay 0.4 s row";
-  // Not vacuous: the rows do fail sometimes, so a broken metric (never failed) shows too.
-  EXPECT_GT(failures[0] + failures[1], 0);
+  EXPECT_LE(failures[0], 0) << "static row";
+  EXPECT_LE(failures[1], 1) << "dynamic delay 0.4 s row";
+  EXPECT_LE(failures[2], 8) << "dynamic delay 0.4 s row, sphere body";
+  // Not vacuous: the sphere's row does fail, so a broken metric (never failed) shows too, and
+  // the firefly's verdicts are the less strict.
+  EXPECT_GT(failures[2], 0);
+  EXPECT_LE(failures[1], failures[2]);
 #endif
 }

@@ -188,7 +188,11 @@ struct ControllerTuning {
   Vector<4> u_lb = QuadrotorModel::input_lower_bound();            ///< input lower bounds
   Vector<4> u_ub = QuadrotorModel::input_upper_bound();            ///< input upper bounds
   ConstraintMode obstacle_mode = ObstacleDistanceSettings{}.mode;  ///< minimum-distance rows
-  SlackPenalty obstacle_penalty = ObstacleDistanceSettings{}.penalty;  ///< when soft
+  /// When soft. Three times the problem's default (ObstacleDistanceSettings{}.penalty, 1e3/1e2):
+  /// of l1 = 1e3 ... 1e5 (l2 = l1 / 10) on Table I with the firefly body, 1,000 flights a row,
+  /// 3e3 failed least (11 flights of 6,000, against 85 at 1e3 and 16-23 at 1e4-1e5;
+  /// docs/experiments.md, "Lever 0").
+  SlackPenalty obstacle_penalty{3e3, 3e2};
   /// Rows bound the closest approach between nodes: the scenario's choice (the problem's
   /// default is the paper's node rows).
   bool obstacle_sweep = true;

@@ -81,7 +81,7 @@ controller:
   u_lb: [5, -0.45, -0.45, -1]
   u_ub: [20, 0.45, 0.45, 1]
   obstacle_mode: soft            # off, hard or soft
-  obstacle_penalty: {l1: 1000, l2: 100}
+  obstacle_penalty: {l1: 3000, l2: 300}
   obstacle_sweep: true           # rows bound the closest approach between nodes
   d_min: 1                       # d'Wd >= d_min
   static_weight: 5               # avoidance-cost weight of each box
