@@ -151,15 +151,7 @@ PyObservation scenario_observation(const Scenario& s, const State& state, const 
   p.goal = goal;
   p.new_goal = new_goal;
   p.target = s.target.position;
-  for (const BoxObstacle& b : s.obstacles) {
-    Obstacle o;
-    o.position = b.center;
-    o.size = b.size;
-    o.uncertainty = s.noise.obstacle;
-    o.d_min = s.controller.d_min;
-    o.weight = s.controller.static_weight;
-    p.obstacles.push_back(o);
-  }
+  for (const BoxObstacle& b : s.obstacles) p.obstacles.push_back(static_detection(s, b, b.center));
   return p;
 }
 

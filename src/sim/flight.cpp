@@ -261,13 +261,7 @@ struct Flight::Impl {
   }
   Obstacle detect_static(int i) {
     const BoxObstacle& b = s_.obstacles[static_cast<std::size_t>(i)];
-    Obstacle o;
-    o.position = noisy(b.center);
-    o.size = b.size;
-    o.uncertainty = s_.noise.obstacle;
-    o.d_min = s_.controller.d_min;
-    o.weight = s_.controller.static_weight;
-    return o;
+    return static_detection(s_, b, noisy(b.center));
   }
   Obstacle detect_dynamic(const Vector3& p, const Vector3& v) {
     Obstacle o;

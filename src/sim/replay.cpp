@@ -126,9 +126,7 @@ std::string flight_json(const Scenario& s, const FlightLog& log, const FlightPla
   o += "},\n\"boxes\":[";
   for (std::size_t i = 0; i < s.obstacles.size(); ++i) {
     const BoxObstacle& b = s.obstacles[i];
-    Obstacle det;  // as the loop detects it (sim/flight.cpp): the ellipsoid the NMPC avoids
-    det.size = b.size;
-    det.uncertainty = s.noise.obstacle;
+    const Obstacle det = static_detection(s, b, b.center);  // the ellipsoid the NMPC avoids
     o += i > 0 ? ",\n{\"name\":" : "\n{\"name\":";
     str(o, b.name);
     o += ",\"c\":";

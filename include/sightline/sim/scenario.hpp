@@ -255,6 +255,20 @@ struct Scenario {
   void validate_feasibility() const;
 };
 
+/// A static box as the flight loop's controller sees it, detected at `position` (its centre
+/// plus the detection noise in a flight, the centre itself elsewhere): its size, the scenario's
+/// detection uncertainty, d_min and avoidance weight. One definition for the loop, the replay
+/// page's ellipsoids and hand-made observations.
+[[nodiscard]] inline Obstacle static_detection(const Scenario& s, const BoxObstacle& b, const Vector3& position) {
+  Obstacle o;
+  o.position = position;
+  o.size = b.size;
+  o.uncertainty = s.noise.obstacle;
+  o.d_min = s.controller.d_min;
+  o.weight = s.controller.static_weight;
+  return o;
+}
+
 /// The paper's reference scene: two poles, two bars, the target at (10, 0, 1), start near
 /// (1, 0, 0.1), one random goal per 10 s, no dynamic obstacle, 2 cm detection noise.
 [[nodiscard]] inline Scenario default_scenario() {
