@@ -96,9 +96,12 @@ inline std::string spawner_line(const std::vector<CampaignRow>& rows) {
   const sightline::DynamicObstacleSettings& d = first->scenario.dynamic_obstacle;
   std::string joined;
   for (const std::string& r : rules) joined += (joined.empty() ? "" : " / ") + r;
-  return fmt::format("Moving cube: {:g} m, spawned on the planned path {:g} s ahead plus {:g} of the goal jump, "
-                     "jitter +-{:g} m, at least {:g} m from the vehicle{}; direction rule {}; delay and speed per row",
-                     d.size, d.lead_time, d.jump_fraction, d.jitter, d.min_appear_distance,
+  return fmt::format("Moving cube: {:g} m, spawned on the planned path {:g} s ahead plus {:g} of the goal jump "
+                     "(the plan {}), jitter +-{:g} m, at least {:g} m from the vehicle{}; direction rule {}; delay and "
+                     "speed per row",
+                     d.size, d.lead_time, d.jump_fraction,
+                     d.placement == sightline::SpawnPlacement::at_goal ? "when the goal is given" : "when it appears",
+                     d.jitter, d.min_appear_distance,
                      d.min_goal_jump > 0.0 ? fmt::format(", only for goal jumps of {:g} m or more", d.min_goal_jump)
                                            : std::string(),
                      joined);

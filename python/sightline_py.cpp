@@ -500,6 +500,7 @@ PYBIND11_MODULE(_sightline, m) {
   // ---- enums (assignable as their names: s.controller.obstacle_mode = "hard")
   bind_enum<DirectionRule>(m, "DirectionRule",
                            {DirectionRule::sphere, DirectionRule::per_axis, DirectionRule::towards_vehicle});
+  bind_enum<SpawnPlacement>(m, "SpawnPlacement", {SpawnPlacement::at_goal, SpawnPlacement::at_appearance});
   bind_enum<HessianModel>(m, "HessianModel", {HessianModel::gauss_newton, HessianModel::exact});
   bind_enum<QpFactorization>(m, "QpFactorization", {QpFactorization::riccati, QpFactorization::dense});
   bind_enum<QpMethod>(m, "QpMethod", {QpMethod::automatic, QpMethod::condensed, QpMethod::stagewise});
@@ -656,6 +657,7 @@ PYBIND11_MODULE(_sightline, m) {
       .SIGHTLINE_PY_RW(DurationSettings, emergency_window);
   enum_field(vehicle_class, "collision_body", &VehicleSettings::collision_body, "vehicle.collision_body");
   enum_field(dynamic_obstacle_class, "direction", &DynamicObstacleSettings::direction, "dynamic_obstacle.direction");
+  enum_field(dynamic_obstacle_class, "placement", &DynamicObstacleSettings::placement, "dynamic_obstacle.placement");
   enum_field(solver_class, "hessian", &SolverTuning::hessian, "controller.solver.hessian");
   enum_field(solver_class, "qp_factorization", &SolverTuning::qp_factorization, "controller.solver.qp_factorization");
   enum_field(solver_class, "qp_method", &SolverTuning::qp_method, "controller.solver.qp_method");

@@ -231,8 +231,8 @@ void read_goals(const Reader& r, const YAML::Node& n, GoalSettings& g) {
 void read_dynamic(const Reader& r, const YAML::Node& n, DynamicObstacleSettings& d) {
   const std::string p = "dynamic_obstacle";
   r.mapping(n, p,
-            {"enabled", "delay", "speed", "direction", "size", "lead_time", "jump_fraction", "min_appear_distance",
-             "jitter", "min_goal_jump", "weight"});
+            {"enabled", "delay", "speed", "direction", "size", "lead_time", "jump_fraction", "placement",
+             "min_appear_distance", "jitter", "min_goal_jump", "weight"});
   r.opt(n, "enabled", p, [&](const auto& x, const auto& k) { d.enabled = r.boolean(x, k); });
   r.opt(n, "delay", p, [&](const auto& x, const auto& k) { d.delay = r.number(x, k); });
   r.opt(n, "speed", p, [&](const auto& x, const auto& k) { d.speed = r.number(x, k); });
@@ -242,6 +242,9 @@ void read_dynamic(const Reader& r, const YAML::Node& n, DynamicObstacleSettings&
   r.opt(n, "size", p, [&](const auto& x, const auto& k) { d.size = r.number(x, k); });
   r.opt(n, "lead_time", p, [&](const auto& x, const auto& k) { d.lead_time = r.number(x, k); });
   r.opt(n, "jump_fraction", p, [&](const auto& x, const auto& k) { d.jump_fraction = r.number(x, k); });
+  r.opt(n, "placement", p, [&](const auto& x, const auto& k) {
+    d.placement = r.choice(x, k, {SpawnPlacement::at_goal, SpawnPlacement::at_appearance});
+  });
   r.opt(n, "min_appear_distance", p,
         [&](const auto& x, const auto& k) { d.min_appear_distance = r.number(x, k); });
   r.opt(n, "jitter", p, [&](const auto& x, const auto& k) { d.jitter = r.number(x, k); });
@@ -501,6 +504,8 @@ std::string to_yaml(const Scenario& s) {
   line(fmt::format("  size: {}                      # [m] cube edge", d.size));
   line(fmt::format("  lead_time: {}                   # [s] along the planned path", d.lead_time));
   line(fmt::format("  jump_fraction: {}  # [-] of the goal jump, towards the new goal", d.jump_fraction));
+  line(fmt::format("  placement: {}            # at_goal or at_appearance: when the plan gives the spawn point",
+                   to_string(d.placement)));
   line(fmt::format("  min_appear_distance: {}  # [m] cube surface to vehicle centre when it appears",
                    d.min_appear_distance));
   line(fmt::format("  jitter: {}                   # [m] per axis", d.jitter));

@@ -57,6 +57,7 @@ dynamic_obstacle:                # a cube on the planned path, placed at each ne
   size: 0.2                      # [m] cube edge
   lead_time: 2                   # [s] along the planned path
   jump_fraction: 0.25            # [-] of the goal jump, towards the new goal
+  placement: at_goal             # at_goal or at_appearance: when the plan gives the spawn point
   min_appear_distance: 1         # [m] cube surface to vehicle centre when it appears
   jitter: 0.15                   # [m] per axis
   min_goal_jump: 0               # [m]

@@ -103,6 +103,7 @@ struct Flight::Impl {
     double t_goal = 0.0, t_spawn = 0.0, t_appeared = -kInf;
     Vector3 dyn_pos = Vector3::Zero(), dyn_vel = Vector3::Zero();
     Vector3 dyn_pending_pos = Vector3::Zero(), dyn_pending_vel = Vector3::Zero();
+    SpawnDraw dyn_draw;
     Vector3 previous_goal = start.position;
     for (std::int64_t step = 0; step < total; ++step) {
       const double t = static_cast<double>(step) * tc;
@@ -116,7 +117,8 @@ struct Flight::Impl {
             (goal.position - previous_goal).norm() >= s_.dynamic_obstacle.min_goal_jump) {
           dyn_scheduled = true;
           t_spawn = t + s_.dynamic_obstacle.delay;
-          spawn_point(goal.position - previous_goal, dyn_pending_pos, dyn_pending_vel);
+          draw_spawn(goal.position - previous_goal, dyn_draw);
+          if (s_.dynamic_obstacle.placement == SpawnPlacement::at_goal) place_spawn(dyn_draw, dyn_pending_pos, dyn_pending_vel);
         }
         previous_goal = goal.position;
       }
@@ -124,6 +126,8 @@ struct Flight::Impl {
         if (const std::optional<MultirotorState> moved = disturbance_->move(step, goal, plant_)) plant_.reset(*moved);
       if (dyn_scheduled && t >= t_spawn - 1e-9) {
         dyn_scheduled = false;
+        if (s_.dynamic_obstacle.placement == SpawnPlacement::at_appearance)
+          place_spawn(dyn_draw, dyn_pending_pos, dyn_pending_vel);
         dyn_pos = dyn_pending_pos;
         dyn_vel = dyn_pending_vel;
         keep_clear_of_vehicle(dyn_pos);
@@ -291,19 +295,24 @@ struct Flight::Impl {
     p = me + hi * dir;
   }
 
-  // Where the cube will appear, fixed when the goal is given: the planned position lead_time
-  // ahead (linear between nodes), plus jump_fraction of the goal jump, plus jitter.
-  void spawn_point(const Vector3& jump, Vector3& p, Vector3& v) {
+  // The spawner's random draws, taken when the goal is given (whatever the placement, so that
+  // both placements fly the same draws on a seed).
+  struct SpawnDraw {
+    Vector3 jump = Vector3::Zero();    // the goal jump
+    Vector3 jitter = Vector3::Zero();  // [m]
+    Vector3 velocity = Vector3::Zero();  // per_axis, sphere: the velocity; towards_vehicle: unused
+  };
+  void draw_spawn(const Vector3& jump, SpawnDraw& draw) {
     const DynamicObstacleSettings& d = s_.dynamic_obstacle;
-    p = controller_->planned_position(d.lead_time).value_or(plant_.position());
+    draw.jump = jump;
     const double jx = spawn_rng_.uniform(-1.0, 1.0), jy = spawn_rng_.uniform(-1.0, 1.0),
                  jz = spawn_rng_.uniform(-1.0, 1.0);
-    p += d.jump_fraction * jump + d.jitter * Vector3(jx, jy, jz);
+    draw.jitter = d.jitter * Vector3(jx, jy, jz);
     switch (d.direction) {
       case DirectionRule::per_axis: {
         const double vx = spawn_rng_.uniform(-1.0, 1.0), vy = spawn_rng_.uniform(-1.0, 1.0),
                      vz = spawn_rng_.uniform(-1.0, 1.0);
-        v = d.speed * Vector3(vx, vy, vz);
+        draw.velocity = d.speed * Vector3(vx, vy, vz);
         break;
       }
       case DirectionRule::sphere: {
@@ -312,14 +321,24 @@ struct Flight::Impl {
           const double ux = spawn_rng_.normal(), uy = spawn_rng_.normal(), uz = spawn_rng_.normal();
           u = Vector3(ux, uy, uz);
         } while (u.norm() < 1e-9);
-        v = d.speed * u.normalized();
+        draw.velocity = d.speed * u.normalized();
         break;
       }
-      case DirectionRule::towards_vehicle: {
-        const Vector3 to = plant_.position() - p;
-        v = to.norm() > 1e-9 ? Vector3(d.speed * to.normalized()) : Vector3::Zero();
-        break;
-      }
+      case DirectionRule::towards_vehicle: draw.velocity.setZero(); break;
+    }
+  }
+
+  // Where the cube will appear and how it moves, from the plan as it is now (when the goal is
+  // given, or when the cube appears): the planned position lead_time ahead (linear between
+  // nodes), plus jump_fraction of the goal jump, plus the jitter.
+  void place_spawn(const SpawnDraw& draw, Vector3& p, Vector3& v) const {
+    const DynamicObstacleSettings& d = s_.dynamic_obstacle;
+    p = controller_->planned_position(d.lead_time).value_or(plant_.position());
+    p += d.jump_fraction * draw.jump + draw.jitter;
+    v = draw.velocity;
+    if (d.direction == DirectionRule::towards_vehicle) {
+      const Vector3 to = plant_.position() - p;
+      v = to.norm() > 1e-9 ? Vector3(d.speed * to.normalized()) : Vector3::Zero();
     }
   }
 

@@ -94,6 +94,43 @@ TEST(Flight, DynamicObstacleAppearsOnThePlannedPathAfterTheDelay) {
   EXPECT_LT((later.dynamic_position - (log.spawns[0].position + 0.2 * log.spawns[0].velocity)).norm(), 1e-9);
 }
 
+TEST(Flight, SpawnAtAppearancePutsTheCubeOnThePathBeingFlownAndAimsFromThere) {
+  Scenario s = short_flight();
+  s.goals.period = 3.0;
+  s.goals.reach_tolerance = 100.0;  // only the spawn matters here
+  s.dynamic_obstacle.enabled = true;
+  s.dynamic_obstacle.delay = 0.8;
+  s.dynamic_obstacle.jitter = 0.0;
+  s.dynamic_obstacle.jump_fraction = 0.0;
+  s.dynamic_obstacle.lead_time = 1.0;
+  s.dynamic_obstacle.min_appear_distance = 0.0;
+  s.dynamic_obstacle.direction = DirectionRule::towards_vehicle;
+  s.dynamic_obstacle.speed = 0.5;
+  const FlightLog at_goal = fly(s, 3);
+  s.dynamic_obstacle.placement = sightline::SpawnPlacement::at_appearance;
+  const FlightLog at_appearance = fly(s, 3);
+  ASSERT_EQ(at_goal.spawns.size(), 1u);
+  ASSERT_EQ(at_appearance.spawns.size(), 1u);
+  const auto k = static_cast<std::size_t>(std::lround(0.8 / 0.01));  // the step it appears
+  const auto k1 = static_cast<std::size_t>(std::lround(1.8 / 0.01));  // lead_time later
+  ASSERT_GT(at_appearance.steps.size(), k1);
+  // Until the cube appears the two flights are the same flight.
+  EXPECT_EQ(at_goal.steps[k].position, at_appearance.steps[k].position);
+  // At the goal the plan was still the hover plan at the start: that cube sits near the start.
+  // Read when it appears, the plan 1 s ahead is where the vehicle then flies (in the flight
+  // whose cube is left behind at the start; the other one swerves round its cube).
+  const Vector3 later = at_goal.steps[k1].position;
+  EXPECT_LT((at_appearance.spawns[0].position - later).norm(), 0.3);
+  EXPECT_GT((at_goal.spawns[0].position - later).norm(), 1.0);
+  EXPECT_LT((at_goal.spawns[0].position - s.vehicle.start).norm(), 0.2);
+  // towards_vehicle aims at the vehicle's position at placement: at the goal the start, when
+  // it appears the vehicle's position then.
+  const Vector3 aim_goal = (s.vehicle.start - at_goal.spawns[0].position).normalized();
+  const Vector3 aim_now = (at_appearance.steps[k].position - at_appearance.spawns[0].position).normalized();
+  EXPECT_LT((at_goal.spawns[0].velocity - 0.5 * aim_goal).norm(), 0.05);
+  EXPECT_LT((at_appearance.spawns[0].velocity - 0.5 * aim_now).norm(), 1e-9);
+}
+
 TEST(Flight, ComputeDelayHoldsThePreviousCommandAndCompensationPredictsOverIt) {
   Scenario s = short_flight();
   s.goals.period = 1.5;

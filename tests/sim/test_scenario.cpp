@@ -63,6 +63,7 @@ TEST(Scenario, RoundTripIsExact) {
   s.goals.list = {Vector2(0.1, -2.0), Vector2(4.0, 2.5)};
   s.dynamic_obstacle.enabled = true;
   s.dynamic_obstacle.direction = sightline::DirectionRule::towards_vehicle;
+  s.dynamic_obstacle.placement = sightline::SpawnPlacement::at_appearance;
   s.controller.obstacle_mode = sightline::ConstraintMode::hard;
   s.controller.obstacle_sweep = false;
   s.controller.compute_delay = 0.004;
@@ -90,6 +91,7 @@ TEST(Scenario, RoundTripIsExact) {
   EXPECT_EQ(t.controller.solver.state_limit, 1e5);
   EXPECT_EQ(t.controller.solver.qp_factorization, sightline::QpFactorization::dense);
   EXPECT_EQ(t.controller.solver.qp_method, sightline::QpMethod::stagewise);
+  EXPECT_EQ(t.dynamic_obstacle.placement, sightline::SpawnPlacement::at_appearance);
   EXPECT_EQ(t.obstacles.size(), 3u);
   EXPECT_EQ(t.goals.list.size(), 2u);
 

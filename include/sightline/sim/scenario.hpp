@@ -103,7 +103,7 @@ struct GoalSettings {
 enum class DirectionRule {
   sphere,           ///< uniform on the unit sphere, times `speed`
   per_axis,         ///< each axis uniform in [-speed, speed] (the reference implementation)
-  towards_vehicle,  ///< straight at the vehicle's position when the goal is given, times `speed`
+  towards_vehicle,  ///< straight at the vehicle's position when the spawn point is placed, times `speed`
 };
 
 [[nodiscard]] constexpr std::string_view to_string(DirectionRule r) noexcept {
@@ -115,11 +115,28 @@ enum class DirectionRule {
   return "unknown";
 }
 
+/// When the moving cube's spawn point is taken from the plan.
+enum class SpawnPlacement {
+  at_goal,        ///< when the goal is given (the reference's spawner: the old hover plan)
+  at_appearance,  ///< when the cube appears, `delay` later: on the plan then being flown
+};
+
+[[nodiscard]] constexpr std::string_view to_string(SpawnPlacement p) noexcept {
+  switch (p) {
+    case SpawnPlacement::at_goal: return "at_goal";
+    case SpawnPlacement::at_appearance: return "at_appearance";
+  }
+  return "unknown";
+}
+
 /// The moving cube of the paper's dynamic-obstacle experiments (the reference's spawner).
 /// When a new goal is given, its spawn point is fixed on the vehicle's currently planned path:
 /// the plan's position `lead_time` ahead, plus `jump_fraction` of the goal jump, plus jitter.
 /// It appears there, to the world and to the controller at once, `delay` seconds later, then
 /// moves at constant velocity. The longer the delay, the nearer the vehicle is when it appears.
+/// With `placement: at_appearance` the plan (and, for towards_vehicle, the vehicle's position)
+/// is read when the cube appears instead, so the cube is put in the way of the path being
+/// flown; the random draws are the same, taken when the goal is given.
 struct DynamicObstacleSettings {
   bool enabled = false;        ///< spawn at all
   double delay = 0.2;          ///< [s] after the new goal
@@ -128,6 +145,7 @@ struct DynamicObstacleSettings {
   double size = 0.2;           ///< [m] cube edge
   double lead_time = 2.0;      ///< [s] how far along the planned path (2 s: the horizon's end)
   double jump_fraction = 0.25; ///< [-] fraction of the goal jump added towards the new goal
+  SpawnPlacement placement = SpawnPlacement::at_goal;  ///< when the plan gives the spawn point
   /// [m] if, when it appears, the cube's surface is nearer than this to the vehicle's centre,
   /// it is moved away from the vehicle to this distance (no collisions that nothing can avoid)
   double min_appear_distance = 1.0;
