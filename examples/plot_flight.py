@@ -188,6 +188,7 @@ def scene_name(campaign_dir):
 
 
 def plot_campaign(timing, out, scene=None):
+    timing = [r for r in timing if r.get("clock", "wall") == "wall"]  # the wall time; timing.md has the CPU time
     labels = sorted({r["label"] for r in timing}, key=lambda l: int(next(r["row"] for r in timing if r["label"] == l)))
     fig, ax = plt.subplots(figsize=(max(6, 1.6 * len(labels)), 4.5))
     width = 0.25

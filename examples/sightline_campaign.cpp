@@ -279,25 +279,42 @@ int main(int argc, char** argv) {
     write_file(dir / "failures.md", failures_markdown(rows, results, fly_args, fly));
 
     if (merge.empty()) {  // compute times exist only for flights flown in this run
-      std::string csv = "row,label,phase,steps,mean_us,p1_us,median_us,p99_us,max_us\n";
-      std::string tmd = "Compute time per step [us] (prepare + feedback), by phase: median / p99 / max\n\n"
-                        "| row | planning | steady | emergency |\n|---|---|---|---|\n";
+      // Wall time includes whatever the operating system gave other threads (a loaded machine's
+      // time slices); the thread's CPU time is the controller's own work. A step "misses its
+      // period" when either exceeds the control period.
+      std::string csv = "row,label,phase,clock,steps,mean_us,p1_us,median_us,p99_us,max_us,over_period\n";
+      std::string tmd = "Compute time per step [us] (prepare + feedback), by phase: median / p99 / max of the wall "
+                        "time, then the p99 / max of the thread's CPU time; the steps whose wall or CPU time "
+                        "exceeded the control period\n\n"
+                        "| row | planning | steady | emergency | CPU p99 / max | over the period (wall / CPU) |\n"
+                        "|---|---|---|---|---|---|\n";
       for (std::size_t r = 0; r < rows.size(); ++r) {
+        const double period_us = 1e6 * rows[r].scenario.controller.control_period;
         tmd += fmt::format("| {} |", rows[r].label);
+        long over_wall = 0, over_cpu = 0;
+        std::vector<double> cpu_all;
         for (int p = 0; p < kNumFlightPhases; ++p) {
-          std::vector<double> all;
-          for (const FlightResult& f : results)
-            if (f.row == static_cast<int>(r))
-              for (float us : f.compute_us[static_cast<std::size_t>(p)]) all.push_back(us);
-          std::vector<double> copy = all;
-          const double p1 = percentile(copy, 0.01);
-          const PhaseTiming t = phase_timing(std::move(all));
-          csv += fmt::format("{},{},{},{},{:.1f},{:.1f},{:.1f},{:.1f},{:.1f}\n", r, rows[r].label,
-                             to_string(static_cast<FlightPhase>(p)), t.steps, t.mean_us, p1, t.median_us, t.p99_us,
-                             t.max_us);
-          tmd += t.steps ? fmt::format(" {:.0f} / {:.0f} / {:.0f} |", t.median_us, t.p99_us, t.max_us) : " - |";
+          for (int clock = 0; clock < 2; ++clock) {
+            std::vector<double> all;
+            for (const FlightResult& f : results)
+              if (f.row == static_cast<int>(r))
+                for (float us : (clock == 0 ? f.compute_us : f.compute_cpu_us)[static_cast<std::size_t>(p)])
+                  all.push_back(us);
+            const long over = std::count_if(all.begin(), all.end(), [&](double us) { return us > period_us; });
+            (clock == 0 ? over_wall : over_cpu) += over;
+            if (clock == 1) cpu_all.insert(cpu_all.end(), all.begin(), all.end());
+            std::vector<double> copy = all;
+            const double p1 = percentile(copy, 0.01);
+            const PhaseTiming t = phase_timing(std::move(all));
+            csv += fmt::format("{},{},{},{},{},{:.1f},{:.1f},{:.1f},{:.1f},{:.1f},{}\n", r, rows[r].label,
+                               to_string(static_cast<FlightPhase>(p)), clock == 0 ? "wall" : "cpu", t.steps,
+                               t.mean_us, p1, t.median_us, t.p99_us, t.max_us, over);
+            if (clock == 0)
+              tmd += t.steps ? fmt::format(" {:.0f} / {:.0f} / {:.0f} |", t.median_us, t.p99_us, t.max_us) : " - |";
+          }
         }
-        tmd += "\n";
+        const PhaseTiming cpu = phase_timing(std::move(cpu_all));
+        tmd += fmt::format(" {:.0f} / {:.0f} | {} / {} |\n", cpu.p99_us, cpu.max_us, over_wall, over_cpu);
       }
       write_file(dir / "timing.csv", csv);
       write_file(dir / "timing.md", tmd);

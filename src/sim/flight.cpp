@@ -8,6 +8,7 @@
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
+#include <ctime>
 #include <iterator>
 #include <limits>
 #include <memory>
@@ -33,6 +34,15 @@ std::unique_ptr<Controller> make_paper_controller(const Scenario& s) {
 }
 
 namespace {
+
+// This thread's CPU time [us]: the controller's own work, without the time the operating
+// system gave other threads (which the wall time includes).
+double thread_cpu_us() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return 1e6 * static_cast<double>(ts.tv_sec) + 1e-3 * static_cast<double>(ts.tv_nsec);
+}
+
 std::unique_ptr<Controller> checked(std::unique_ptr<Controller> c) {
   if (!c) throw InvalidArgument("Flight.controller", "null", "must be a controller");
   return c;
@@ -154,10 +164,12 @@ struct Flight::Impl {
       obs.target = s_.target.position;
       obs.obstacles = std::span<const Obstacle>(detections_.data(), static_cast<std::size_t>(n_static + dyn_present));
       const M::State x_hat = estimate();
+      const double cpu0 = thread_cpu_us();
       const auto t0 = std::chrono::steady_clock::now();
       obs.state = compensated(x_hat);
       const ControlResult& sum = controller_->step(obs);
       r.compute_us = std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count();
+      r.compute_cpu_us = thread_cpu_us() - cpu0;
       r.command = sum.command;
       r.status = sum.status;
       r.source = sum.source;

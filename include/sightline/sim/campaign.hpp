@@ -59,6 +59,7 @@ struct FlightResult {
   std::uint64_t seed = 0;
   FlightMetrics metrics{};
   std::array<std::vector<float>, kNumFlightPhases> compute_us;  ///< every step's compute time, by phase
+  std::array<std::vector<float>, kNumFlightPhases> compute_cpu_us;  ///< the same steps' CPU time
 };
 
 namespace detail {
@@ -68,6 +69,7 @@ class ComputeTimes final : public FlightObserver {
   explicit ComputeTimes(FlightResult& r) : r_(r) {}
   void on_step(const StepRecord& s) override {
     r_.compute_us[static_cast<std::size_t>(s.phase)].push_back(static_cast<float>(s.compute_us));
+    r_.compute_cpu_us[static_cast<std::size_t>(s.phase)].push_back(static_cast<float>(s.compute_cpu_us));
   }
 
  private:

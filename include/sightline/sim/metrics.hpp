@@ -72,6 +72,7 @@ struct StepRecord {
   CommandSource source = CommandSource::optimal;
   int qp_iterations = 0;                    ///< active-set iterations of the step
   double compute_us = 0.0;                  ///< [us] wall time of the controller (prepare + feedback)
+  double compute_cpu_us = 0.0;              ///< [us] its thread's CPU time over the same interval
   Vector2 pixel = Vector2::Zero();          ///< [px] target image point relative to the centre
   double target_depth = 0.0;                ///< [m] target's z in the camera frame
   double torque_norm = 0.0;                 ///< [N m] mean |torque| commanded by the attitude controller
