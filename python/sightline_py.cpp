@@ -618,6 +618,7 @@ PYBIND11_MODULE(_sightline, m) {
       .def(py::init<>())
       .SIGHTLINE_PY_RW(EllipsoidShaping, box_scale)
       .SIGHTLINE_PY_RW(EllipsoidShaping, body_radius)
+      .SIGHTLINE_PY_RW(EllipsoidShaping, body_aspect)
       .SIGHTLINE_PY_RW(EllipsoidShaping, uncertainty_gain)
       .SIGHTLINE_PY_RW(EllipsoidShaping, velocity_time);
   py::class_<SolverTuning> solver_class(m, "SolverTuning");

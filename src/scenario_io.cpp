@@ -294,10 +294,11 @@ void read_controller(const Reader& r, const YAML::Node& n, ControllerTuning& c) 
   r.opt(n, "d_min", p, [&](const auto& x, const auto& k) { c.d_min = r.number(x, k); });
   r.opt(n, "static_weight", p, [&](const auto& x, const auto& k) { c.static_weight = r.number(x, k); });
   r.opt(n, "shaping", p, [&](const YAML::Node& x, const std::string& k) {
-    r.mapping(x, k, {"box_scale", "body_radius", "uncertainty_gain", "velocity_time"});
+    r.mapping(x, k, {"box_scale", "body_radius", "body_aspect", "uncertainty_gain", "velocity_time"});
     EllipsoidShaping& s = c.shaping;
     r.opt(x, "box_scale", k, [&](const auto& y, const auto& kk) { s.box_scale = r.number(y, kk); });
     r.opt(x, "body_radius", k, [&](const auto& y, const auto& kk) { s.body_radius = r.number(y, kk); });
+    r.opt(x, "body_aspect", k, [&](const auto& y, const auto& kk) { s.body_aspect = r.number(y, kk); });
     r.opt(x, "uncertainty_gain", k, [&](const auto& y, const auto& kk) { s.uncertainty_gain = r.number(y, kk); });
     r.opt(x, "velocity_time", k, [&](const auto& y, const auto& kk) { s.velocity_time = r.number(y, kk); });
   });
@@ -538,8 +539,8 @@ std::string to_yaml(const Scenario& s) {
                    t.obstacle_sweep));
   line(fmt::format("  d_min: {}                       # d'Wd >= d_min", t.d_min));
   line(fmt::format("  static_weight: {}               # avoidance-cost weight of each box", t.static_weight));
-  line(fmt::format("  shaping: {{box_scale: {}, body_radius: {}, uncertainty_gain: {}, velocity_time: {}}}",
-                   t.shaping.box_scale, t.shaping.body_radius, t.shaping.uncertainty_gain,
+  line(fmt::format("  shaping: {{box_scale: {}, body_radius: {}, body_aspect: {}, uncertainty_gain: {}, velocity_time: {}}}",
+                   t.shaping.box_scale, t.shaping.body_radius, t.shaping.body_aspect, t.shaping.uncertainty_gain,
                    t.shaping.velocity_time));
   const SolverTuning& v = t.solver;
   line("  solver:");

@@ -241,6 +241,25 @@ TEST(EllipsoidShapingValidation, RejectsNegativeBodyRadius) {
   EXPECT_TRUE(rejects([&] { ObstacleSet set(s); }, "EllipsoidShaping.body_radius", "-0.32", "must be >= 0"));
 }
 
+TEST(EllipsoidShapingValidation, RejectsNegativeBodyAspect) {
+  EllipsoidShaping s;
+  s.body_aspect = -0.5;
+  EXPECT_TRUE(rejects([&] { ObstacleSet set(s); }, "EllipsoidShaping.body_aspect", "-0.5", "must be >= 0"));
+}
+
+TEST(EllipsoidShaping, BodyAspectScalesOnlyTheVerticalPadding) {
+  Obstacle cube;  // 0.2 m, at rest, certain
+  EllipsoidShaping s;
+  const Vector3 sphere = s.semi_axes(cube);
+  EXPECT_NEAR(sphere.x(), 0.5 * std::sqrt(3.0) * 0.2 + 0.32, 1e-15);
+  EXPECT_EQ(sphere.x(), sphere.z());
+  s.body_aspect = 0.25;
+  const Vector3 flat = s.semi_axes(cube);
+  EXPECT_EQ(flat.x(), sphere.x());
+  EXPECT_EQ(flat.y(), sphere.y());
+  EXPECT_NEAR(flat.z(), sphere.z() - 0.75 * 0.32, 1e-15);
+}
+
 TEST(EllipsoidShapingValidation, RejectsNegativeUncertaintyGain) {
   EllipsoidShaping s;
   s.uncertainty_gain = -3.0;

@@ -42,18 +42,23 @@ struct Obstacle {
 struct EllipsoidShaping {
   double box_scale = 1.7320508075688772;  ///< sqrt(3): the ellipsoid through the box's corners [-]
   double body_radius = 0.32;              ///< vehicle radius added to every semi-axis [m]
+  /// The vertical semi-axis gets body_aspect * body_radius instead [-]: 1 a sphere; a flat
+  /// vehicle (the firefly: 0.63 m across, 0.16 m tall) less.
+  double body_aspect = 1.0;
   double uncertainty_gain = 3.0;          ///< standard deviations of position uncertainty added [-]
   double velocity_time = 0.5;             ///< stretch along the motion per unit speed [s]
 
   void validate() const {
     check::positive("EllipsoidShaping.box_scale", box_scale);
     check::non_negative("EllipsoidShaping.body_radius", body_radius);
+    check::non_negative("EllipsoidShaping.body_aspect", body_aspect);
     check::non_negative("EllipsoidShaping.uncertainty_gain", uncertainty_gain);
     check::non_negative("EllipsoidShaping.velocity_time", velocity_time);
   }
 
   [[nodiscard]] Vector3 semi_axes(const Obstacle& o) const {
-    return (0.5 * box_scale * o.size.array() + body_radius + uncertainty_gain * o.uncertainty +
+    const Eigen::Array3d body(body_radius, body_radius, body_aspect * body_radius);
+    return (0.5 * box_scale * o.size.array() + body + uncertainty_gain * o.uncertainty +
             velocity_time * o.velocity.array().abs())
         .matrix();
   }

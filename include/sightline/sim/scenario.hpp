@@ -490,6 +490,7 @@ inline void Scenario::validate() const {
   check::non_negative("controller.static_weight", c.static_weight);
   check::positive("controller.shaping.box_scale", c.shaping.box_scale);
   check::non_negative("controller.shaping.body_radius", c.shaping.body_radius);
+  check::non_negative("controller.shaping.body_aspect", c.shaping.body_aspect);
   check::non_negative("controller.shaping.uncertainty_gain", c.shaping.uncertainty_gain);
   check::non_negative("controller.shaping.velocity_time", c.shaping.velocity_time);
   check::positive("controller.solver.tolerance", c.solver.tolerance);

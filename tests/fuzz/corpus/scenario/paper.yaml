@@ -86,7 +86,7 @@ controller:
   obstacle_sweep: true           # rows bound the closest approach between nodes
   d_min: 1                       # d'Wd >= d_min
   static_weight: 5               # avoidance-cost weight of each box
-  shaping: {box_scale: 1.7320508075688772, body_radius: 0.32, uncertainty_gain: 3, velocity_time: 0.5}
+  shaping: {box_scale: 1.7320508075688772, body_radius: 0.32, body_aspect: 1, uncertainty_gain: 3, velocity_time: 0.5}
   solver:
     tolerance: 1e-06             # SQP: infeasibility and reduced gradient
     hessian: exact               # SQP: exact or gauss_newton
