@@ -12,6 +12,20 @@
 // fixed tau*: dc/dp = 2 W d(tau*), dc/dv = -2 tau* W d(tau*). The row is C1 in x; it equals
 // the node-only row when the closest approach is at the node itself (tau* = 0).
 //
+// Speed margin (speed_margin = kappa > 0 [s]). The row also subtracts a margin that grows with
+// the rate at which the node closes on the ellipsoid, s = -dq/dt = -2 d_k' W dv [1/s]
+// (q = d'Wd, d_k the node's offset):
+//   c_i(x) = f(tau*) - d_min,i - kappa phi(s),
+//   phi(s) = 0 (s <= 0), s^2 / (2 delta) (0 < s < delta), s - delta/2 (s >= delta),
+// a ramp smoothed to C1 over delta = speed_margin_smoothing [1/s]. Approaching (s > delta) the
+// row is q + kappa dq/dt >= d_min (+ delta/2): q predicted kappa seconds ahead at the current
+// rate, or the barrier condition dq/dt >= -(q - d_min)/kappa; receding it is today's row, so
+// kappa = 0 is today's row exactly. With phi' = 0 for s <= 0, min(s/delta, 1) above, and
+// ds/dp = -2 W dv, ds/dv = -2 W d_k, the margin adds to the Jacobian above
+//   dc/dp += 2 kappa phi'(s) W dv,   dc/dv += 2 kappa phi'(s) W d_k.
+// With the sweep the margin is nonzero only where tau* = 0 (s > 0 means d_k' W dv < 0, which
+// clamps tau* to 0), so the row stays C1 and its other terms keep the envelope Jacobian.
+//
 // The obstacles are the shared scene's (Environment::obstacles): the avoidance cost reads the
 // same set. Any model whose state holds a position and a velocity at `position_index` and
 // `velocity_index` can use it (ObstacleDistanceT); ObstacleDistance is the quadrotor's.
@@ -33,12 +47,19 @@ struct ObstacleDistanceSettings {
   /// (constant velocities back from it), not the node alone: no passing between nodes.
   /// Off by default: the paper's node rows; the flight scenarios turn it on.
   bool sweep = false;
+  /// kappa [s]: the row's margin per unit of closing rate of d'Wd (see the file comment);
+  /// 0: off, the rows above exactly.
+  double speed_margin = 0.0;
+  /// delta [1/s]: the closing rate over which the margin's ramp is smoothed to C1.
+  double speed_margin_smoothing = 1.0;
 
   void validate() const {
     if (mode != ConstraintMode::off && mode != ConstraintMode::hard && mode != ConstraintMode::soft)
       throw InvalidArgument("ObstacleDistance.mode", fmt::format("{}", static_cast<int>(mode)),
                             "must be off, hard or soft");
     penalty.validate("ObstacleDistance.penalty");
+    check::non_negative("ObstacleDistance.speed_margin", speed_margin);
+    check::positive("ObstacleDistance.speed_margin_smoothing", speed_margin_smoothing);
   }
 };
 
@@ -81,20 +102,23 @@ class ObstacleDistanceT {
 
   /// c_i(x) for the obstacles present, rows [0, env.obstacles.size()); the rest are zero.
   /// `sweep` >= 0 is the length [s] of the interval before the node whose closest approach the
-  /// row bounds (0: the node alone).
+  /// row bounds (0: the node alone); `speed_margin` >= 0 is kappa [s] and `smoothing` > 0
+  /// delta [1/s] of the speed margin (0: none).
   static void distances(const NodeContext& c, const Environment& env, const State& x, Values& g,
-                        Jacobian* J = nullptr, double sweep = 0.0) {
+                        Jacobian* J = nullptr, double sweep = 0.0, double speed_margin = 0.0,
+                        double smoothing = 1.0) {
     g.setZero();
     if (J) set_zero(*J);
     const ObstacleSet& obs = env.obstacles;
     for (int i = 0; i < obs.size(); ++i) {
       const Vector3 w = obs.weights(i);
-      Vector3 d = x.template segment<3>(PositionIndex) - obs.predicted_position(i, c.t);
+      const Vector3 dk = x.template segment<3>(PositionIndex) - obs.predicted_position(i, c.t);
+      Vector3 d = dk;
       double tau = 0.0;
       Vector3 dv = Vector3::Zero();
+      if (sweep > 0.0 || speed_margin > 0.0) dv = x.template segment<3>(VelocityIndex) - obs[i].velocity;
+      const Vector3 Wdv = w.cwiseProduct(dv);
       if (sweep > 0.0) {
-        dv = x.template segment<3>(VelocityIndex) - obs[i].velocity;
-        const Vector3 Wdv = w.cwiseProduct(dv);
         const double curvature = dv.dot(Wdv);
         // Closest approach back in time; a relative speed of ~0 leaves tau = 0.
         if (curvature > 1e-12) tau = std::clamp(d.dot(Wdv) / curvature, 0.0, sweep);
@@ -102,9 +126,24 @@ class ObstacleDistanceT {
       }
       const Vector3 Wd = w.cwiseProduct(d);
       g[i] = d.dot(Wd) - obs[i].d_min;
+      // The speed margin on the node's closing rate s = -2 d_k' W dv, and phi'(s).
+      double slope = 0.0;
+      if (speed_margin > 0.0) {
+        const double s = -2.0 * dk.dot(Wdv);
+        if (s > 0.0) {
+          const double phi = s < smoothing ? 0.5 * s * s / smoothing : s - 0.5 * smoothing;
+          slope = s < smoothing ? s / smoothing : 1.0;
+          g[i] -= speed_margin * phi;
+        }
+      }
       if (J) {
         J->template block<1, 3>(i, PositionIndex) = 2.0 * Wd.transpose();
         if (tau > 0.0) J->template block<1, 3>(i, VelocityIndex) = -2.0 * tau * Wd.transpose();
+        if (slope > 0.0) {
+          const double k = 2.0 * speed_margin * slope;
+          J->template block<1, 3>(i, PositionIndex) += k * Wdv.transpose();
+          J->template block<1, 3>(i, VelocityIndex) += k * w.cwiseProduct(dk).transpose();
+        }
       }
     }
   }
@@ -116,7 +155,8 @@ class ObstacleDistanceT {
     if (s_.mode == ConstraintMode::off || env.obstacles.size() == 0) return;
     Values g;
     Jacobian J;
-    distances(c, env, x, g, jacobian ? &J : nullptr, s_.sweep ? c.dt : 0.0);
+    distances(c, env, x, g, jacobian ? &J : nullptr, s_.sweep ? c.dt : 0.0, s_.speed_margin,
+              s_.speed_margin_smoothing);
     const bool soft = s_.mode == ConstraintMode::soft;
     for (int i = 0; i < env.obstacles.size(); ++i) {
       const int r = rows.add(g[i] + env.obstacles[i].d_min, env.obstacles[i].d_min, kInf, soft ? slack_offset + i : -1);
@@ -125,11 +165,11 @@ class ObstacleDistanceT {
   }
 
   /// The node rows' curvature in closed form, d^2 (d'Wd) = 2 W on the position block; the
-  /// swept rows' is left to differences.
+  /// swept rows' and those with a speed margin are left to differences.
   template <class Hessian>
   void add_row_curvature(const NodeContext&, const Environment& env, const State&, std::span<double> y,
                          Hessian& H) const {
-    if (s_.mode == ConstraintMode::off || s_.sweep) return;
+    if (s_.mode == ConstraintMode::off || s_.sweep || s_.speed_margin > 0.0) return;
     for (int i = 0; i < env.obstacles.size(); ++i) {
       const auto r = static_cast<std::size_t>(i);
       if (y[r] == 0.0) continue;
