@@ -346,6 +346,50 @@ TEST(AvoidanceCost, IsTheInverseEllipsoidSumAndFiniteAtTheCentre) {
   EXPECT_NEAR(r[0] * r[0], 5.0 / 0.01, 1e-9);
 }
 
+TEST(AvoidanceCost, TheSquaredShapeIsTheWeightOverTheSquaredEllipsoid) {
+  // The reference implementation's least squares: residual 1 / q with weight w, cost w / q^2.
+  Environment env;
+  Obstacle a, b;
+  a.position = Vector3(1.0, 0.0, 1.0);
+  b.position = Vector3(-1.0, 2.0, 0.5);
+  b.weight = 50.0;
+  env.obstacles.push_back(a);
+  env.obstacles.push_back(b);
+  AvoidanceCost inverse;
+  AvoidanceCost squared(0.01, AvoidanceShape::inverse_squared);
+  EXPECT_EQ(squared.shape(), AvoidanceShape::inverse_squared);
+  EXPECT_EQ(to_string(squared.shape()), "inverse_squared");
+  M::State x = M::State::Zero();
+  AvoidanceCost::Residual ri, rs;
+  for (const Vector3& p : {Vector3(0.3, 0.4, 0.8), Vector3(0.9, 0.1, 1.1), Vector3(3.0, -2.0, 2.0)}) {
+    x.segment<3>(0) = p;
+    inverse.evaluate({0, 0, false}, env, x, M::Input::Zero(), ri, nullptr, nullptr);
+    squared.evaluate({0, 0, false}, env, x, M::Input::Zero(), rs, nullptr, nullptr);
+    double expected = 0.0;
+    for (int i = 0; i < 2; ++i) {
+      const Vector3 d = p - env.obstacles[i].position;
+      const double q = d.dot(env.obstacles.weights(i).cwiseProduct(d)) + 0.01;
+      expected += env.obstacles[i].weight / (q * q);
+      // Per obstacle: the squared residual is the inverse one's squared over sqrt(w).
+      EXPECT_NEAR(rs[i], ri[i] * ri[i] / std::sqrt(env.obstacles[i].weight), 1e-12 * rs[i]);
+    }
+    EXPECT_NEAR(rs.squaredNorm(), expected, 1e-12 * expected);
+    EXPECT_EQ(rs.tail<kMaxObstacles - 2>().norm(), 0.0);
+  }
+  // Steeper near the ellipsoid (q < 1), flatter beyond it (q > 1), equal at q + eps = 1.
+  x.segment<3>(0) = a.position + Vector3(0.0, 0.0, 0.05);
+  inverse.evaluate({0, 0, false}, env, x, M::Input::Zero(), ri, nullptr, nullptr);
+  squared.evaluate({0, 0, false}, env, x, M::Input::Zero(), rs, nullptr, nullptr);
+  EXPECT_GT(rs[0] * rs[0], ri[0] * ri[0]);
+  // At the centre: finite, w / eps^2.
+  x.segment<3>(0) = a.position;
+  AvoidanceCost::JacobianX J;
+  AvoidanceCost::JacobianU Ju;
+  squared.evaluate({0, 0, false}, env, x, M::Input::Zero(), rs, &J, &Ju);
+  EXPECT_TRUE(rs.allFinite() && J.allFinite());
+  EXPECT_NEAR(rs[0] * rs[0], 5.0 / (0.01 * 0.01), 1e-6);
+}
+
 TEST(AvoidanceCost, PredictsMovingObstaclesAlongTheHorizon) {
   Environment env;
   Obstacle o;
@@ -364,8 +408,8 @@ TEST(AvoidanceCost, PredictsMovingObstaclesAlongTheHorizon) {
 
 TEST(AvoidanceCost, JacobiansMatchFiniteDifferencesIncludingCentimetresAway) {
   Sampler s(13);
-  AvoidanceCost term;
-  for (int trial = 0; trial < 1000; ++trial) {
+  for (int trial = 0; trial < 2000; ++trial) {
+    const AvoidanceCost term(0.01, trial % 4 < 2 ? AvoidanceShape::inverse : AvoidanceShape::inverse_squared);
     Environment env;
     const M::State x = s.state();
     const int n = 1 + trial % kMaxObstacles;
@@ -387,8 +431,8 @@ TEST(AvoidanceCost, JacobiansMatchFiniteDifferencesIncludingCentimetresAway) {
 
 TEST(AvoidanceCost, ItsGaussNewtonModelIsTheOneOfItsResidual) {
   Sampler s(15);
-  const AvoidanceCost term;
-  for (int trial = 0; trial < 90; ++trial) {
+  for (int trial = 0; trial < 180; ++trial) {
+    const AvoidanceCost term(0.01, trial % 4 < 2 ? AvoidanceShape::inverse : AvoidanceShape::inverse_squared);
     Environment env;
     const M::State x = s.state();
     const int n = trial % (kMaxObstacles + 1);  // 0 .. all slots
@@ -445,6 +489,103 @@ TEST(ObstacleDistance, ValueAndJacobian) {
     ASSERT_TRUE(rep.ok(kTol)) << rep.to_string();
   }
   EXPECT_GT(interior, 50);  // the swept branch with its velocity columns is exercised
+}
+
+TEST(ObstacleDistance, SpeedMarginValueAndJacobian) {
+  // c = f(tau*) - d_min - kappa phi(s), s = -2 d_k' W dv the node's closing rate: against its
+  // definition computed here, and its Jacobian (position and velocity) against differences,
+  // with the sweep off and on, on both sides of the smoothed ramp.
+  Sampler s(16);
+  const double delta = 1.0;
+  int approaching = 0, ramp = 0, receding = 0;
+  for (int trial = 0; trial < 800; ++trial) {
+    const double sweep = trial % 2 == 0 ? 0.0 : 0.2;
+    const double kappa = (trial / 2) % 2 == 0 ? 0.1 : 0.35;
+    Environment env;
+    M::State x = s.state();
+    x.segment<3>(M::kVx) = s.vec(-4.0, 4.0);  // fast passes
+    for (int i = 0; i < 3; ++i) {
+      Obstacle o;
+      o.position = x.segment<3>(0) + s.uni(0.1, 3.0) * s.unit();
+      o.velocity = s.vec(-0.5, 0.5);
+      o.d_min = s.uni(0.5, 2.0);
+      env.obstacles.push_back(o);
+    }
+    const NodeContext c{3, 0.6, false};
+    ObstacleDistance::Values g, g0;
+    ObstacleDistance::Jacobian J;
+    ObstacleDistance::distances(c, env, x, g, &J, sweep, kappa, delta);
+    ObstacleDistance::distances(c, env, x, g0, nullptr, sweep);  // without the margin
+    for (int i = 0; i < 3; ++i) {
+      const Vector3 dk = x.segment<3>(0) - env.obstacles.predicted_position(i, 0.6);
+      const Vector3 dv = x.segment<3>(M::kVx) - env.obstacles[i].velocity;
+      const double rate = -2.0 * dk.dot(env.obstacles.weights(i).cwiseProduct(dv));
+      double phi = 0.0;
+      if (rate >= delta) {
+        phi = rate - 0.5 * delta;
+        ++approaching;
+      } else if (rate > 0.0) {
+        phi = 0.5 * rate * rate / delta;
+        ++ramp;
+      } else {
+        ++receding;
+      }
+      EXPECT_NEAR(g[i], g0[i] - kappa * phi, 1e-12 * (1.0 + std::abs(g0[i]) + kappa * phi));
+      if (rate > 0.0) {
+        // Approaching: the closest approach is at the node, the row is the node's q - kappa phi.
+        const double q = dk.dot(env.obstacles.weights(i).cwiseProduct(dk));
+        EXPECT_NEAR(g0[i] + env.obstacles[i].d_min, q, 1e-12 * (1.0 + q));
+      } else {
+        EXPECT_EQ(g[i], g0[i]) << "receding: the row without the margin";
+      }
+    }
+    const DerivativeReport rep = compare_jacobian<kMaxObstacles, 9>(
+        [&](const M::State& xx, ObstacleDistance::Values& out) {
+          ObstacleDistance::distances(c, env, xx, out, nullptr, sweep, kappa, delta);
+        },
+        x, J);
+    ASSERT_TRUE(rep.ok(kTol)) << "trial " << trial << ": " << rep.to_string();
+  }
+  EXPECT_GT(approaching, 200);
+  EXPECT_GT(ramp, 10);
+  EXPECT_GT(receding, 200);
+}
+
+TEST(ObstacleDistance, TheSpeedMarginIsASettingThatTightensApproachingRows) {
+  ObstacleDistanceSettings st;
+  EXPECT_EQ(st.speed_margin, 0.0);  // off by default
+  st.sweep = true;
+  st.speed_margin = 0.2;
+  const ObstacleDistance with(st);
+  st.speed_margin = 0.0;
+  const ObstacleDistance without(st);
+  Environment env;
+  Obstacle o;
+  o.position = Vector3(2.0, 0.0, 1.0);
+  env.obstacles.push_back(o);
+  M::State x = M::State::Zero();
+  x.segment<3>(0) = Vector3(0.0, 0.0, 1.0);
+  const NodeContext c{1, 0.2, false, 0.2};
+  for (double vx : {3.0, -3.0}) {  // towards the obstacle, then away from it
+    x[M::kVx] = vx;
+    PathRows<9, kMaxObstacles> a, b;
+    with.append_rows(c, env, x, a, 0, true);
+    without.append_rows(c, env, x, b, 0, true);
+    ASSERT_EQ(a.count, 1);
+    ASSERT_EQ(b.count, 1);
+    EXPECT_EQ(a.lower[0], b.lower[0]);
+    if (vx > 0.0)
+      EXPECT_LT(a.g[0], b.g[0] - 0.1);
+    else
+      EXPECT_EQ(a.g[0], b.g[0]);
+  }
+  st.speed_margin = -0.1;
+  try {
+    ObstacleDistance bad(st);
+    ADD_FAILURE() << "a negative speed margin was accepted";
+  } catch (const InvalidArgument& e) {
+    EXPECT_NE(std::string(e.what()).find("ObstacleDistance.speed_margin"), std::string::npos) << e.what();
+  }
 }
 
 // ---------------------------------------------------------------- user terms by autodiff

@@ -27,13 +27,18 @@ using Solver = SqpSolver<PaperOcp>;
 using Vec13 = Vector<13>;
 using Mat13 = Matrix<13, 13>;
 
-/// The paper's problem with every curvature source on: obstacles (swept rows or node rows),
-/// the field-of-view rows, perception and avoidance costs.
-PaperOcp curvature_problem(unsigned seed, bool sweep) {
+/// The paper's problem with every curvature source on: obstacles (swept rows or node rows,
+/// with or without the speed margin), the field-of-view rows, perception and avoidance costs
+/// (either shape).
+PaperOcp curvature_problem(unsigned seed, bool sweep, double speed_margin = 0.0,
+                           AvoidanceShape shape = AvoidanceShape::inverse) {
   PaperProblemSettings ps;
   ps.obstacles.sweep = sweep;
+  ps.obstacles.speed_margin = speed_margin;
   ps.field_of_view.mode = ConstraintMode::soft;
-  return sightline_test::paper_instance(seed, 3, ps).ocp;
+  PaperOcp ocp = sightline_test::paper_instance(seed, 3, ps).ocp;
+  ocp.term<AvoidanceCost>().set_shape(shape);
+  return ocp;
 }
 
 /// A state near the straight flight of the instance, moving and tilted.
@@ -50,8 +55,11 @@ TEST(Ocp, AddCurvatureIsTheHessianOfTheNodeLagrangian) {
   std::mt19937 rng(3);
   std::normal_distribution<double> mult(0.0, 20.0);
   int checked = 0;
-  for (bool sweep : {false, true}) {
-    const PaperOcp ocp = curvature_problem(5 + sweep, sweep);
+  for (int variant = 0; variant < 4; ++variant) {
+    const bool sweep = variant % 2 == 1;
+    const bool levers = variant >= 2;  // the speed margin (rows by differences) and w / q^2
+    const PaperOcp ocp = curvature_problem(5 + sweep, sweep, levers ? 0.15 : 0.0,
+                                           levers ? AvoidanceShape::inverse_squared : AvoidanceShape::inverse);
     auto ws = ocp.curvature_workspace();
     const int N = ocp.horizon();
     for (int trial = 0; trial < 30; ++trial) {
@@ -115,14 +123,14 @@ TEST(Ocp, AddCurvatureIsTheHessianOfTheNodeLagrangian) {
           };
           rep = compare_jacobian<13, 13>(gradx, z, Hn, cs);
         }
-        ASSERT_TRUE(rep.ok(cs.tolerance)) << "sweep " << sweep << " node " << k << " trial " << trial << ": "
+        ASSERT_TRUE(rep.ok(cs.tolerance)) << "variant " << variant << " node " << k << " trial " << trial << ": "
                                           << rep.to_string();
         ASSERT_LT((H - H.transpose()).cwiseAbs().maxCoeff(), 1e-9 * (1.0 + H.cwiseAbs().maxCoeff()));
         ++checked;
       }
     }
   }
-  EXPECT_EQ(checked, 240);
+  EXPECT_EQ(checked, 480);
 }
 
 TEST(PerceptionCost, ProjectionCurvatureMatchesFiniteDifferences) {
@@ -161,8 +169,9 @@ TEST(PerceptionCost, ProjectionCurvatureMatchesFiniteDifferences) {
 // A term's add_cost_curvature(scale) is scale sum_i r_i d^2 r_i: the Jacobian of J(z)' r(x)
 // with r held at x, differenced from the analytic J, and H is added to, not overwritten.
 template <class Term>
-void expect_cost_curvature_matches_finite_differences(unsigned seed, int& closed, int& declined) {
-  const PaperOcp ocp = curvature_problem(9, false);
+void expect_cost_curvature_matches_finite_differences(unsigned seed, int& closed, int& declined,
+                                                      AvoidanceShape shape = AvoidanceShape::inverse) {
+  const PaperOcp ocp = curvature_problem(9, false, 0.0, shape);
   const auto& term = ocp.term<Term>();
   std::mt19937 rng(seed);
   std::normal_distribution<double> n(0.0, 1.0);
@@ -205,6 +214,10 @@ TEST(AvoidanceCost, CostCurvatureMatchesFiniteDifferences) {
   int closed = 0, declined = 0;
   expect_cost_curvature_matches_finite_differences<AvoidanceCost>(7, closed, declined);
   EXPECT_EQ(declined, 0);
+  expect_cost_curvature_matches_finite_differences<AvoidanceCost>(17, closed, declined,
+                                                                  AvoidanceShape::inverse_squared);
+  EXPECT_EQ(declined, 0);
+  EXPECT_EQ(closed, 400);
 }
 
 TEST(Ocp, AddCurvatureAddsNothingForLinearTermsAndZeroMultipliers) {
