@@ -263,7 +263,7 @@ void read_controller(const Reader& r, const YAML::Node& n, ControllerTuning& c) 
   r.mapping(n, p,
             {"horizon", "dt", "control_period", "iterations_per_step", "compute_delay", "delay_compensation", "q_stage", "q_terminal", "r_input",
              "perception_h", "perception_h_terminal", "u_lb", "u_ub", "obstacle_mode", "obstacle_penalty",
-             "obstacle_sweep", "d_min", "static_weight", "shaping", "solver"});
+             "obstacle_sweep", "speed_margin", "avoidance_shape", "d_min", "static_weight", "shaping", "solver"});
   r.opt(n, "horizon", p, [&](const auto& x, const auto& k) { c.horizon = r.integer(x, k); });
   r.opt(n, "dt", p, [&](const auto& x, const auto& k) { c.dt = r.number(x, k); });
   r.opt(n, "control_period", p, [&](const auto& x, const auto& k) { c.control_period = r.number(x, k); });
@@ -288,6 +288,10 @@ void read_controller(const Reader& r, const YAML::Node& n, ControllerTuning& c) 
     r.opt(x, "l2", k, [&](const auto& y, const auto& kk) { c.obstacle_penalty.l2 = r.number(y, kk); });
   });
   r.opt(n, "obstacle_sweep", p, [&](const auto& x, const auto& k) { c.obstacle_sweep = r.boolean(x, k); });
+  r.opt(n, "speed_margin", p, [&](const auto& x, const auto& k) { c.speed_margin = r.number(x, k); });
+  r.opt(n, "avoidance_shape", p, [&](const auto& x, const auto& k) {
+    c.avoidance_shape = r.choice(x, k, {AvoidanceShape::inverse, AvoidanceShape::inverse_squared});
+  });
   r.opt(n, "d_min", p, [&](const auto& x, const auto& k) { c.d_min = r.number(x, k); });
   r.opt(n, "static_weight", p, [&](const auto& x, const auto& k) { c.static_weight = r.number(x, k); });
   r.opt(n, "shaping", p, [&](const YAML::Node& x, const std::string& k) {
@@ -531,6 +535,10 @@ std::string to_yaml(const Scenario& s) {
   line(fmt::format("  obstacle_penalty: {{l1: {}, l2: {}}}", t.obstacle_penalty.l1, t.obstacle_penalty.l2));
   line(fmt::format("  obstacle_sweep: {}              # rows bound the closest approach between nodes",
                    t.obstacle_sweep));
+  line(fmt::format("  speed_margin: {}                # [s] rows bound d'Wd this far ahead at its closing rate; 0 = off",
+                   t.speed_margin));
+  line(fmt::format("  avoidance_shape: {}       # inverse (w/q) or inverse_squared (w/q^2)",
+                   to_string(t.avoidance_shape)));
   line(fmt::format("  d_min: {}                       # d'Wd >= d_min", t.d_min));
   line(fmt::format("  static_weight: {}               # avoidance-cost weight of each box", t.static_weight));
   line(fmt::format("  shaping: {{box_scale: {}, body_radius: {}, uncertainty_gain: {}, velocity_time: {}}}",

@@ -65,6 +65,8 @@ TEST(Scenario, RoundTripIsExact) {
   s.dynamic_obstacle.direction = sightline::DirectionRule::towards_vehicle;
   s.controller.obstacle_mode = sightline::ConstraintMode::hard;
   s.controller.obstacle_sweep = false;
+  s.controller.speed_margin = 0.1 + 0.2;
+  s.controller.avoidance_shape = sightline::AvoidanceShape::inverse_squared;
   s.controller.compute_delay = 0.004;
   s.controller.delay_compensation = true;
   s.controller.q_stage[4] = 0.1 + 0.2;
@@ -82,6 +84,8 @@ TEST(Scenario, RoundTripIsExact) {
   EXPECT_EQ(t.controller.q_stage[4], s.controller.q_stage[4]);
   EXPECT_EQ(t.seed, s.seed);
   EXPECT_FALSE(t.controller.obstacle_sweep);
+  EXPECT_EQ(t.controller.speed_margin, 0.1 + 0.2);
+  EXPECT_EQ(t.controller.avoidance_shape, sightline::AvoidanceShape::inverse_squared);
   EXPECT_EQ(t.controller.compute_delay, 0.004);
   EXPECT_TRUE(t.controller.delay_compensation);
   EXPECT_EQ(t.controller.solver.tolerance, 1.0 / 7.0);
@@ -131,6 +135,12 @@ TEST(Scenario, BadFilesNameTheKey) {
   EXPECT_EQ(key, "dynamic_obstacle.direction");
   error_of("controller: {obstacle_sweep: 2}\n", &key);
   EXPECT_EQ(key, "controller.obstacle_sweep");
+  m = error_of("controller: {speed_margin: -0.1}\n", &key);
+  EXPECT_EQ(key, "controller.speed_margin");
+  EXPECT_NE(m.find("-0.1"), std::string::npos) << m;
+  m = error_of("controller: {avoidance_shape: cubic}\n", &key);
+  EXPECT_EQ(key, "controller.avoidance_shape");
+  EXPECT_NE(m.find("inverse_squared"), std::string::npos) << m;  // the choices are listed
   error_of("controller: {compute_delay: 0.5}\n", &key);  // beyond the 10 ms control period
   EXPECT_EQ(key, "controller.compute_delay");
   error_of("controller: {obstacle_mode: maybe}\n", &key);

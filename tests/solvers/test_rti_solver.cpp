@@ -667,17 +667,23 @@ TEST(RtiSolver, RestartFromHoverAfterBadQpDataDoesNotAllocate) {
 
 TEST(RtiSolver, PrepareAndFeedbackDoNotAllocate) {
   Instance in = random_instance(12, 3);
-  PaperProblemSettings ps;
-  ps.ocp.du_max = Input(5.0, 0.2, 0.2, 0.5);  // rate rows too
-  ps.field_of_view.mode = ConstraintMode::soft;
-  PaperOcp ocp = make_paper_ocp(ps);
-  ocp.term<NavigationCost>().set_reference(in.ocp.term<NavigationCost>().reference(0));
-  for (int i = 0; i < 3; ++i) ocp.add_obstacle(in.ocp.environment().obstacles[i]);
-  Solver rti(ocp);
-  fly(rti, in.x0, 5);  // first steps: initialisation
-  long allocations = 0;
-  fly(rti, in.x0, 50, &allocations);
-  EXPECT_EQ(allocations, 0);
+  // The paper's rows, then the swept rows with a speed margin and the squared avoidance shape.
+  for (bool levers : {false, true}) {
+    PaperProblemSettings ps;
+    ps.ocp.du_max = Input(5.0, 0.2, 0.2, 0.5);  // rate rows too
+    ps.field_of_view.mode = ConstraintMode::soft;
+    ps.obstacles.sweep = levers;
+    ps.obstacles.speed_margin = levers ? 0.2 : 0.0;
+    PaperOcp ocp = make_paper_ocp(ps);
+    if (levers) ocp.term<AvoidanceCost>().set_shape(AvoidanceShape::inverse_squared);
+    ocp.term<NavigationCost>().set_reference(in.ocp.term<NavigationCost>().reference(0));
+    for (int i = 0; i < 3; ++i) ocp.add_obstacle(in.ocp.environment().obstacles[i]);
+    Solver rti(ocp);
+    fly(rti, in.x0, 5);  // first steps: initialisation
+    long allocations = 0;
+    fly(rti, in.x0, 50, &allocations);
+    EXPECT_EQ(allocations, 0) << (levers ? "speed margin, squared shape" : "paper rows");
+  }
   // The guard itself works: an Eigen allocation and an operator new under it are both seen.
   sightline_test::AllocationCounter counter;
   Eigen::VectorXd v(100);

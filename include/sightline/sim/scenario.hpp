@@ -196,6 +196,12 @@ struct ControllerTuning {
   /// Rows bound the closest approach between nodes: the scenario's choice (the problem's
   /// default is the paper's node rows).
   bool obstacle_sweep = true;
+  /// kappa [s] of the rows' speed margin (ObstacleDistanceSettings::speed_margin): the row bounds
+  /// d'Wd predicted kappa seconds ahead at its closing rate; 0 = off (the default).
+  double speed_margin = ObstacleDistanceSettings{}.speed_margin;
+  /// The avoidance cost's residual: inverse (w/q, the paper's, the default) or inverse_squared
+  /// (w/q^2, the reference implementation's least squares).
+  AvoidanceShape avoidance_shape = AvoidanceShape::inverse;
   double d_min = Obstacle{}.d_min;          ///< d'Wd >= d_min for every obstacle [-]
   double static_weight = Obstacle{}.weight;  ///< avoidance-cost weight of each static obstacle [-]
   EllipsoidShaping shaping{};        ///< how box size, speed and uncertainty shape W
@@ -468,6 +474,10 @@ inline void Scenario::validate() const {
                             fmt::format("must not exceed controller.u_ub[{}] = {}", i, c.u_ub[i]));
   check::non_negative("controller.obstacle_penalty.l1", c.obstacle_penalty.l1);
   check::positive("controller.obstacle_penalty.l2", c.obstacle_penalty.l2);
+  check::non_negative("controller.speed_margin", c.speed_margin);
+  if (c.avoidance_shape != AvoidanceShape::inverse && c.avoidance_shape != AvoidanceShape::inverse_squared)
+    throw InvalidArgument("controller.avoidance_shape", fmt::format("{}", static_cast<int>(c.avoidance_shape)),
+                          "must be inverse or inverse_squared");
   check::positive("controller.d_min", c.d_min);
   check::non_negative("controller.static_weight", c.static_weight);
   check::positive("controller.shaping.box_scale", c.shaping.box_scale);

@@ -20,6 +20,7 @@ namespace sightline {
   ps.ocp.u_ub = c.u_ub;
   ps.obstacles.mode = c.obstacle_mode;
   ps.obstacles.sweep = c.obstacle_sweep;
+  ps.obstacles.speed_margin = c.speed_margin;
   ps.obstacles.penalty = c.obstacle_penalty;
   ps.perception.camera = s.camera.params();
   ps.perception.h = c.perception_h;
@@ -28,12 +29,13 @@ namespace sightline {
 }
 
 /// The scenario's run-time settings of a problem built from scenario_problem_settings(): the
-/// navigation and action weights, the target and the ellipsoid shaping.
+/// navigation and action weights, the avoidance shape, the target and the ellipsoid shaping.
 template <class OcpT>
 void configure_for_scenario(OcpT& ocp, const Scenario& s) {
   const ControllerTuning& c = s.controller;
   ocp.template term<NavigationCost>().set_weights(c.q_stage.asDiagonal(), c.q_terminal.asDiagonal());
   ocp.template term<ActionCost>().set_weight(c.r_input.asDiagonal());
+  ocp.template term<AvoidanceCost>().set_shape(c.avoidance_shape);
   ocp.set_target(s.target.position);
   ocp.set_ellipsoid_shaping(c.shaping);
 }

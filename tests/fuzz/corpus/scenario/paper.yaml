@@ -83,6 +83,8 @@ controller:
   obstacle_mode: soft            # off, hard or soft
   obstacle_penalty: {l1: 3000, l2: 300}
   obstacle_sweep: true           # rows bound the closest approach between nodes
+  speed_margin: 0                # [s] rows bound d'Wd this far ahead at its closing rate; 0 = off
+  avoidance_shape: inverse       # inverse (w/q) or inverse_squared (w/q^2)
   d_min: 1                       # d'Wd >= d_min
   static_weight: 5               # avoidance-cost weight of each box
   shaping: {box_scale: 1.7320508075688772, body_radius: 0.32, uncertainty_gain: 3, velocity_time: 0.5}
