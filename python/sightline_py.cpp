@@ -505,6 +505,7 @@ PYBIND11_MODULE(_sightline, m) {
   bind_enum<QpMethod>(m, "QpMethod", {QpMethod::automatic, QpMethod::condensed, QpMethod::stagewise});
   bind_enum<ConstraintMode>(m, "ConstraintMode", {ConstraintMode::off, ConstraintMode::hard, ConstraintMode::soft});
   bind_enum<BodyShape>(m, "BodyShape", {BodyShape::sphere, BodyShape::firefly});
+  bind_enum<AvoidanceShape>(m, "AvoidanceShape", {AvoidanceShape::inverse, AvoidanceShape::inverse_squared});
   bind_enum<FlightPhase>(m, "FlightPhase", {FlightPhase::planning, FlightPhase::steady, FlightPhase::emergency});
   bind_enum<FailureReason>(m, "FailureReason",
                            {FailureReason::none, FailureReason::obstacle_collision, FailureReason::dynamic_collision,
@@ -645,6 +646,7 @@ PYBIND11_MODULE(_sightline, m) {
       .SIGHTLINE_PY_RW(ControllerTuning, u_ub)
       .SIGHTLINE_PY_RW(ControllerTuning, obstacle_penalty)
       .SIGHTLINE_PY_RW(ControllerTuning, obstacle_sweep)
+      .SIGHTLINE_PY_RW(ControllerTuning, speed_margin)
       .SIGHTLINE_PY_RW(ControllerTuning, d_min)
       .SIGHTLINE_PY_RW(ControllerTuning, static_weight)
       .SIGHTLINE_PY_RW(ControllerTuning, shaping)
@@ -660,6 +662,7 @@ PYBIND11_MODULE(_sightline, m) {
   enum_field(solver_class, "qp_factorization", &SolverTuning::qp_factorization, "controller.solver.qp_factorization");
   enum_field(solver_class, "qp_method", &SolverTuning::qp_method, "controller.solver.qp_method");
   enum_field(controller_class, "obstacle_mode", &ControllerTuning::obstacle_mode, "controller.obstacle_mode");
+  enum_field(controller_class, "avoidance_shape", &ControllerTuning::avoidance_shape, "controller.avoidance_shape");
   py::class_<Scenario>(m, "Scenario",
                        "A closed-loop experiment (sim/scenario.hpp). Scenario() is the C++ default (no boxes); "
                        "default_scenario() is the paper's scene.")

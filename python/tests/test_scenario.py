@@ -32,6 +32,8 @@ def test_fields_change_in_place_and_round_trip_through_yaml(tmp_path):
     s.controller.solver.qp_method = sightline.QpMethod.stagewise
     s.controller.obstacle_penalty.l1 = 250.0
     s.controller.q_stage[0] = 7.0
+    s.controller.speed_margin = 0.15
+    s.controller.avoidance_shape = "inverse_squared"
     s.dynamic_obstacle.enabled = True
     s.seed = 42
     assert s.vehicle.start[2] == 0.25
@@ -49,6 +51,8 @@ def test_fields_change_in_place_and_round_trip_through_yaml(tmp_path):
     assert str(t.controller.solver.qp_method) == "stagewise"
     assert t.controller.obstacle_penalty.l1 == 250.0
     assert t.controller.q_stage[0] == 7.0
+    assert t.controller.speed_margin == 0.15
+    assert str(t.controller.avoidance_shape) == "inverse_squared"
     np.testing.assert_array_equal(t.goals.list[1], [4.0, -0.5])
     assert t.seed == 42
 
@@ -78,6 +82,7 @@ def test_bad_field_raises_value_error_naming_it():
     [
         ("controller.horizon", 0, "controller.horizon = 0: must lie in [1, 100]"),
         ("controller.obstacle_penalty.l2", 0.0, "controller.obstacle_penalty.l2 = 0: must be > 0"),
+        ("controller.speed_margin", -0.5, "controller.speed_margin = -0.5: must be >= 0"),
         ("dynamic_obstacle.jump_fraction", 2.0, "dynamic_obstacle.jump_fraction = 2: must lie in [0, 1]"),
         ("durations.plant_dt", 0.003,
          "durations.plant_dt = 0.003: must divide controller.control_period = 0.01 exactly"),
