@@ -619,6 +619,12 @@ PYBIND11_MODULE(_sightline, m) {
       .SIGHTLINE_PY_RW(EllipsoidShaping, body_radius)
       .SIGHTLINE_PY_RW(EllipsoidShaping, uncertainty_gain)
       .SIGHTLINE_PY_RW(EllipsoidShaping, velocity_time);
+  py::class_<AttitudeModelTuning>(m, "AttitudeModelTuning")
+      .def(py::init<>())
+      .SIGHTLINE_PY_RW(AttitudeModelTuning, tau_roll)
+      .SIGHTLINE_PY_RW(AttitudeModelTuning, tau_pitch)
+      .SIGHTLINE_PY_RW(AttitudeModelTuning, k_roll)
+      .SIGHTLINE_PY_RW(AttitudeModelTuning, k_pitch);
   py::class_<SolverTuning> solver_class(m, "SolverTuning");
   solver_class
       .def(py::init<>())
@@ -648,7 +654,8 @@ PYBIND11_MODULE(_sightline, m) {
       .SIGHTLINE_PY_RW(ControllerTuning, d_min)
       .SIGHTLINE_PY_RW(ControllerTuning, static_weight)
       .SIGHTLINE_PY_RW(ControllerTuning, shaping)
-      .SIGHTLINE_PY_RW(ControllerTuning, solver);
+      .SIGHTLINE_PY_RW(ControllerTuning, solver)
+      .SIGHTLINE_PY_RW(ControllerTuning, attitude_model);
   py::class_<DurationSettings>(m, "DurationSettings")
       .def(py::init<>())
       .SIGHTLINE_PY_RW(DurationSettings, plant_dt)

@@ -263,7 +263,7 @@ void read_controller(const Reader& r, const YAML::Node& n, ControllerTuning& c) 
   r.mapping(n, p,
             {"horizon", "dt", "control_period", "iterations_per_step", "compute_delay", "delay_compensation", "q_stage", "q_terminal", "r_input",
              "perception_h", "perception_h_terminal", "u_lb", "u_ub", "obstacle_mode", "obstacle_penalty",
-             "obstacle_sweep", "d_min", "static_weight", "shaping", "solver"});
+             "obstacle_sweep", "d_min", "static_weight", "shaping", "solver", "attitude_model"});
   r.opt(n, "horizon", p, [&](const auto& x, const auto& k) { c.horizon = r.integer(x, k); });
   r.opt(n, "dt", p, [&](const auto& x, const auto& k) { c.dt = r.number(x, k); });
   r.opt(n, "control_period", p, [&](const auto& x, const auto& k) { c.control_period = r.number(x, k); });
@@ -297,6 +297,14 @@ void read_controller(const Reader& r, const YAML::Node& n, ControllerTuning& c) 
     r.opt(x, "body_radius", k, [&](const auto& y, const auto& kk) { s.body_radius = r.number(y, kk); });
     r.opt(x, "uncertainty_gain", k, [&](const auto& y, const auto& kk) { s.uncertainty_gain = r.number(y, kk); });
     r.opt(x, "velocity_time", k, [&](const auto& y, const auto& kk) { s.velocity_time = r.number(y, kk); });
+  });
+  r.opt(n, "attitude_model", p, [&](const YAML::Node& x, const std::string& k) {
+    r.mapping(x, k, {"tau_roll", "tau_pitch", "k_roll", "k_pitch"});
+    AttitudeModelTuning& a = c.attitude_model;
+    r.opt(x, "tau_roll", k, [&](const auto& y, const auto& kk) { a.tau_roll = r.number(y, kk); });
+    r.opt(x, "tau_pitch", k, [&](const auto& y, const auto& kk) { a.tau_pitch = r.number(y, kk); });
+    r.opt(x, "k_roll", k, [&](const auto& y, const auto& kk) { a.k_roll = r.number(y, kk); });
+    r.opt(x, "k_pitch", k, [&](const auto& y, const auto& kk) { a.k_pitch = r.number(y, kk); });
   });
   r.opt(n, "solver", p, [&](const YAML::Node& x, const std::string& k) {
     r.mapping(x, k,
@@ -536,6 +544,9 @@ std::string to_yaml(const Scenario& s) {
   line(fmt::format("  shaping: {{box_scale: {}, body_radius: {}, uncertainty_gain: {}, velocity_time: {}}}",
                    t.shaping.box_scale, t.shaping.body_radius, t.shaping.uncertainty_gain,
                    t.shaping.velocity_time));
+  line(fmt::format("  attitude_model: {{tau_roll: {}, tau_pitch: {}, k_roll: {}, k_pitch: {}}}  # NMPC model [s], [-]",
+                   t.attitude_model.tau_roll, t.attitude_model.tau_pitch, t.attitude_model.k_roll,
+                   t.attitude_model.k_pitch));
   const SolverTuning& v = t.solver;
   line("  solver:");
   line(fmt::format("    tolerance: {}               # SQP: infeasibility and reduced gradient", v.tolerance));

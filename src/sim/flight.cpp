@@ -50,7 +50,8 @@ struct Flight::Impl {
         camera_(s_.camera.params()),
         goal_rng_(Rng::derive(seed, 1)),
         noise_rng_(Rng::derive(seed, 2)),
-        spawn_rng_(Rng::derive(seed, 3)) {
+        spawn_rng_(Rng::derive(seed, 3)),
+        nominal_model_(s_.controller.attitude_model.params()) {
     detections_.resize(s_.obstacles.size() + 1);  // the boxes, then the cube
   }
 
@@ -230,7 +231,7 @@ struct Flight::Impl {
     return s;
   }
   // The state the command will start from: the measurement predicted over the compute delay
-  // with the NMPC's model (the nominal QuadrotorModel) under the command still applied (when
+  // with the NMPC's model (controller.attitude_model's QuadrotorModel) under the command still applied (when
   // compensating).
   [[nodiscard]] QuadrotorModel::State compensated(const QuadrotorModel::State& x_hat) const {
     if (!s_.controller.delay_compensation || !(delay_ > 0.0)) return x_hat;
@@ -333,7 +334,7 @@ struct Flight::Impl {
   AttitudeController attitude_;
   CameraParams camera_;
   Rng goal_rng_, noise_rng_, spawn_rng_;
-  QuadrotorModel nominal_model_{};                 // delay compensation
+  QuadrotorModel nominal_model_;                   // delay compensation: the NMPC's model
   Rk4<QuadrotorModel> predictor_{};
   QuadrotorModel::Input applied_ = QuadrotorModel::Input::Zero();  // command the plant runs on
   int delay_substeps_ = 0;                         // plant steps on the previous command

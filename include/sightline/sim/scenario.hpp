@@ -164,6 +164,27 @@ struct SolverTuning {
   QpMethod qp_method = RtiSettings{}.qp_method;  ///< automatic, condensed or stagewise
 };
 
+/// The attitude constants of the NMPC's model (controller.attitude_model), roll' = (k_roll
+/// roll_cmd - roll) / tau_roll and the same in pitch: QuadrotorParams' (the reference's) by
+/// default. `sightline_identify_attitude` fits them to the plant and its attitude controller
+/// (sim/attitude_identification.hpp) and prints them as this section.
+struct AttitudeModelTuning {
+  double tau_roll = QuadrotorParams{}.tau_roll;    ///< [s]
+  double tau_pitch = QuadrotorParams{}.tau_pitch;  ///< [s]
+  double k_roll = QuadrotorParams{}.k_roll;        ///< [-]
+  double k_pitch = QuadrotorParams{}.k_pitch;      ///< [-]
+
+  /// The model's parameters with these constants (gravity: the model's own).
+  [[nodiscard]] QuadrotorParams params() const {
+    QuadrotorParams p;
+    p.tau_roll = tau_roll;
+    p.tau_pitch = tau_pitch;
+    p.k_roll = k_roll;
+    p.k_pitch = k_pitch;
+    return p;
+  }
+};
+
 /// The NMPC's tuning. Defaults: the problem's own (OcpSettings, NavigationCost, ActionCost,
 /// PerceptionParams, QuadrotorModel, ObstacleDistanceSettings: the reference implementation's,
 /// PARAMETERS.md), read from there so that there is one source; the scenario's own choices are
@@ -200,6 +221,7 @@ struct ControllerTuning {
   double static_weight = Obstacle{}.weight;  ///< avoidance-cost weight of each static obstacle [-]
   EllipsoidShaping shaping{};        ///< how box size, speed and uncertainty shape W
   SolverTuning solver{};             ///< the solver's own settings
+  AttitudeModelTuning attitude_model{};  ///< the model's roll and pitch response (the reference's)
 };
 
 struct DurationSettings {
@@ -474,6 +496,10 @@ inline void Scenario::validate() const {
   check::non_negative("controller.shaping.body_radius", c.shaping.body_radius);
   check::non_negative("controller.shaping.uncertainty_gain", c.shaping.uncertainty_gain);
   check::non_negative("controller.shaping.velocity_time", c.shaping.velocity_time);
+  check::positive("controller.attitude_model.tau_roll", c.attitude_model.tau_roll);
+  check::positive("controller.attitude_model.tau_pitch", c.attitude_model.tau_pitch);
+  check::positive("controller.attitude_model.k_roll", c.attitude_model.k_roll);
+  check::positive("controller.attitude_model.k_pitch", c.attitude_model.k_pitch);
   check::positive("controller.solver.tolerance", c.solver.tolerance);
   if (c.solver.hessian != HessianModel::exact && c.solver.hessian != HessianModel::gauss_newton)
     throw InvalidArgument("controller.solver.hessian", fmt::format("{}", static_cast<int>(c.solver.hessian)),

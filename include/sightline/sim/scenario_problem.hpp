@@ -18,6 +18,7 @@ namespace sightline {
   ps.ocp.dt = c.dt;
   ps.ocp.u_lb = c.u_lb;
   ps.ocp.u_ub = c.u_ub;
+  ps.model = c.attitude_model.params();
   ps.obstacles.mode = c.obstacle_mode;
   ps.obstacles.sweep = c.obstacle_sweep;
   ps.obstacles.penalty = c.obstacle_penalty;
