@@ -38,6 +38,20 @@ target_compile_definitions(sightline_fly PRIVATE SIGHTLINE_PLOT_SCRIPT="${CMAKE_
 sightline_add_example(sightline_campaign sightline_campaign.cpp)
 target_link_libraries(sightline_campaign PRIVATE CLI11::CLI11)
 target_compile_definitions(sightline_campaign PRIVATE SIGHTLINE_PLOT_SCRIPT="${CMAKE_CURRENT_SOURCE_DIR}/plot_flight.py")
+# Identification of the closed attitude loop (issue 29, item 2), and the plan-tracking error.
+sightline_add_example(sightline_identify_attitude identify_attitude.cpp)
+target_link_libraries(sightline_identify_attitude PRIVATE CLI11::CLI11)
+sightline_add_example(sightline_plan_tracking plan_tracking.cpp)
+target_link_libraries(sightline_plan_tracking PRIVATE CLI11::CLI11)
+if(SIGHTLINE_BUILD_TESTS AND (NOT DEFINED BUILD_TESTING OR BUILD_TESTING))
+  add_test(NAME example.identify_attitude COMMAND sightline_identify_attitude
+           --yaml ${CMAKE_CURRENT_BINARY_DIR}/identified_attitude.yaml)
+  set_tests_properties(example.identify_attitude PROPERTIES LABELS "example"
+                       PASS_REGULAR_EXPRESSION "attitude_model: \\{tau_roll: [0-9.]+, tau_pitch")
+  add_test(NAME example.plan_tracking COMMAND sightline_plan_tracking -n 1 --lookahead 0.2)
+  set_tests_properties(example.plan_tracking PROPERTIES LABELS "example"
+                       PASS_REGULAR_EXPRESSION "\\| paper \\| 0 \\| 0\\.[0-9]+")
+endif()
 if(SIGHTLINE_BUILD_TESTS AND (NOT DEFINED BUILD_TESTING OR BUILD_TESTING))
   # One flight of the default scenario, CSV and summary only (plots need matplotlib).
   add_test(NAME example.fly COMMAND sightline_fly --no-plots -o ${CMAKE_CURRENT_BINARY_DIR}/fly_test)
