@@ -21,3 +21,8 @@ sightline_add_test(test_determinism test_determinism.cpp)
 # The replay page's writer: plans recorded, markers filled in, bad input named (the page in a
 # browser: example.replay_browser, label "browser").
 sightline_add_test(test_replay test_replay.cpp)
+# The closed attitude loop identified from step responses (first- and second-order fits), the
+# scenario's attitude_model in the NMPC, and the plan-tracking error.
+sightline_add_test(test_attitude_identification test_attitude_identification.cpp)
+target_compile_definitions(test_attitude_identification PRIVATE
+                           SIGHTLINE_SCENARIO_DIR="${PROJECT_SOURCE_DIR}/examples/scenarios")
