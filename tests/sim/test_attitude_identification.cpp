@@ -286,6 +286,13 @@ TEST(PlanTracker, ComparesThePlanMadeOneLookaheadAgo) {
   EXPECT_NEAR(tracker.stats().rms(), 0.5, 1e-12);
   EXPECT_NEAR(tracker.stats().mean(), 0.5, 1e-12);
   EXPECT_NEAR(tracker.stats().max, 0.5, 1e-12);
+  // A new goal: the plans made for the old one are not compared with the flight to the new one.
+  r.goal = 1;
+  r.position = Vector3(100.0, 0.0, 0.0);
+  for (int k = 0; k < 3; ++k) tracker.on_step(r);
+  EXPECT_EQ(tracker.stats().samples, 7);
+  tracker.on_step(r);  // step 0 of goal 1's plan, three steps on
+  EXPECT_EQ(tracker.stats().samples, 8);
 }
 
 TEST(PlanTracker, BadLookaheadIsNamed) {

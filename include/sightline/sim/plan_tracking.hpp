@@ -45,8 +45,9 @@ struct PlanTrackingStats {
 
 /// Observes a flight: after each control step it keeps the controller's planned position
 /// `lookahead` ahead, and compares the one kept `lookahead` earlier with the step's true
-/// position. A step without a plan (planned_position() empty) is not compared. The ring of
-/// plans is sized at construction; on_step() does not allocate.
+/// position. A step without a plan (planned_position() empty), or whose goal is not the one the
+/// plan was made for (the lookahead after a new goal: the old plan hovered, the vehicle left),
+/// is not compared. The ring of plans is sized at construction; on_step() does not allocate.
 class PlanTracker final : public FlightObserver {
  public:
   /// `controller` must outlive the flight; `lookahead` [s] must be a positive multiple of
@@ -59,22 +60,27 @@ class PlanTracker final : public FlightObserver {
       throw InvalidArgument("PlanTracker.lookahead", fmt::format("{}", lookahead),
                             fmt::format("must be a positive multiple of the control period {}", control_period));
     lookahead_ = lookahead;
-    ring_.assign(static_cast<std::size_t>(std::lround(steps)), std::nullopt);
+    ring_.assign(static_cast<std::size_t>(std::lround(steps)), Plan{});
   }
 
   void on_step(const StepRecord& step) override {
-    std::optional<Vector3>& slot = ring_[next_];
-    if (slot) stats_.add((step.position - *slot).norm());
-    slot = controller_->planned_position(lookahead_);
+    Plan& slot = ring_[next_];
+    if (slot.position && slot.goal == step.goal) stats_.add((step.position - *slot.position).norm());
+    slot.position = controller_->planned_position(lookahead_);
+    slot.goal = step.goal;
     next_ = (next_ + 1) % ring_.size();
   }
 
   [[nodiscard]] const PlanTrackingStats& stats() const noexcept { return stats_; }
 
  private:
+  struct Plan {
+    std::optional<Vector3> position;  // [m] the planned position lookahead ahead
+    int goal = -1;                    // the goal it was planned for
+  };
   const Controller* controller_;
   double lookahead_ = 0.0;
-  std::vector<std::optional<Vector3>> ring_;  // the plans of the last lookahead / period steps
+  std::vector<Plan> ring_;  // the plans of the last lookahead / period steps
   std::size_t next_ = 0;                      // the oldest: the plan made lookahead ago
   PlanTrackingStats stats_{};
 };
