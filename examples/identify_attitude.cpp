@@ -91,9 +91,9 @@ int main(int argc, char** argv) {
     const AxisFits pitch = identify(s, AttitudeAxis::pitch, steps(bound(2)), duration);
     identify(s, AttitudeAxis::yaw_rate, steps(bound(3)), 2.0 * duration);
     const sightline::AttitudeModelTuning paper{};
-    fmt::print("\nThe NMPC's model now: tau_roll {}, tau_pitch {}, k_roll {}, k_pitch {}.\n", s.controller.attitude_model.tau_roll,
-               s.controller.attitude_model.tau_pitch, s.controller.attitude_model.k_roll,
-               s.controller.attitude_model.k_pitch);
+    const sightline::AttitudeModelTuning& now = s.controller.attitude_model;
+    fmt::print("\nThe NMPC's model now: tau_roll {}, tau_pitch {}, k_roll {}, k_pitch {}.\n", now.tau_roll,
+               now.tau_pitch, now.k_roll, now.k_pitch);
     const std::string yaml = fmt::format(
         "# The closed attitude loop's first-order fit (sightline_identify_attitude{}); the reference's\n"
         "# model is tau {} s, k {}.\n"

@@ -19,7 +19,8 @@
 
 int main(int argc, char** argv) {
   CLI::App app{"Plan-tracking error of closed-loop flights: the plan's position --lookahead ahead against the\n"
-               "vehicle's true position that much later, per row, on the campaign's seeds (flight i: derive(seed, i))."};
+               "vehicle's true position that much later, per row, on the campaign's seeds\n"
+               "(flight i: derive(seed, i))."};
   std::string scenario_file;
   int flights = 20, table = 0;
   double lookahead = 0.2;
@@ -42,21 +43,23 @@ int main(int argc, char** argv) {
     const auto& a = base.controller.attitude_model;
     fmt::print("Attitude model tau_roll {}, tau_pitch {}, k_roll {}, k_pitch {}; {} flights a row, lookahead {} s\n\n",
                a.tau_roll, a.tau_pitch, a.k_roll, a.k_pitch, flights, lookahead);
-    fmt::print("| row | failed | tracking RMS [m] | mean of flight RMS [m] | mean [m] | max [m] |\n|---|---|---|---|---|---|\n");
+    fmt::print("| row | failed | tracking RMS [m] | mean of flight RMS [m] | mean [m] | max [m] |\n");
+    fmt::print("|---|---|---|---|---|---|\n");
     for (const sightline::CampaignRow& row : rows) {
       sightline::PlanTrackingStats all;
       double flight_rms = 0.0;
       int failed = 0;
       for (int i = 0; i < flights; ++i) {
-        sightline::Flight flight(row.scenario, sightline::Rng::derive(row.scenario.seed, static_cast<std::uint64_t>(i)));
+        const std::uint64_t seed = sightline::Rng::derive(row.scenario.seed, static_cast<std::uint64_t>(i));
+        sightline::Flight flight(row.scenario, seed);
         sightline::PlanTracker tracker(flight.controller(), lookahead, row.scenario.controller.control_period);
         flight.add_observer(tracker);
         failed += flight.run({.keep_steps = false}).metrics.failed() ? 1 : 0;
         all.merge(tracker.stats());
         flight_rms += tracker.stats().rms();
       }
-      fmt::print("| {} | {} | {:.4f} | {:.4f} | {:.4f} | {:.3f} |\n", row.label, failed, all.rms(), flight_rms / flights,
-                 all.mean(), all.max);
+      fmt::print("| {} | {} | {:.4f} | {:.4f} | {:.4f} | {:.3f} |\n", row.label, failed, all.rms(),
+                 flight_rms / flights, all.mean(), all.max);
     }
     return 0;
   } catch (const std::exception& e) {

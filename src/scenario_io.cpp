@@ -544,7 +544,7 @@ std::string to_yaml(const Scenario& s) {
   line(fmt::format("  shaping: {{box_scale: {}, body_radius: {}, uncertainty_gain: {}, velocity_time: {}}}",
                    t.shaping.box_scale, t.shaping.body_radius, t.shaping.uncertainty_gain,
                    t.shaping.velocity_time));
-  line(fmt::format("  attitude_model: {{tau_roll: {}, tau_pitch: {}, k_roll: {}, k_pitch: {}}}  # NMPC model [s], [-]",
+  line(fmt::format("  attitude_model: {{tau_roll: {}, tau_pitch: {}, k_roll: {}, k_pitch: {}}}  # [s], [-]",
                    t.attitude_model.tau_roll, t.attitude_model.tau_pitch, t.attitude_model.k_roll,
                    t.attitude_model.k_pitch));
   const SolverTuning& v = t.solver;
