@@ -114,6 +114,18 @@ class ShootingSolver {
   /// Allocation-free.
   void set_initial_guess(std::span<const State> xs, std::span<const Input> us);
 
+  /// set_initial_guess() with a trajectory solved elsewhere (another solver's) whose first input
+  /// `command` is being applied now: its inputs also become the failure policy's last good plan
+  /// (of age 0) and `command` the problem's last input, as if this solver had solved it. Throws
+  /// as set_initial_guess() does (and on a non-finite command), the solver unchanged.
+  /// Allocation-free.
+  void adopt_solution(std::span<const State> xs, std::span<const Input> us, const Input& command) {
+    if (!command.allFinite()) check::finite(fmt::format("{}.adopt_solution.command", name_), command);
+    set_initial_guess(xs, us);
+    plans_.record([&](int k) { return u_[static_cast<std::size_t>(k)]; });
+    ocp_.set_last_input(command);
+  }
+
   /// NLP objective of the current trajectory (costs plus slack penalties).
   [[nodiscard]] double objective() const;
 
