@@ -299,6 +299,22 @@ int main(int argc, char** argv) {
         }
         tmd += "\n";
       }
+      // The emergency re-solves (controller.emergency), whatever their phase: how many steps and
+      // what they cost. Only when some were flown, so default campaigns write what they wrote.
+      std::string resolves;
+      for (std::size_t r = 0; r < rows.size(); ++r) {
+        std::vector<double> all;
+        for (const FlightResult& f : results)
+          if (f.row == static_cast<int>(r))
+            for (float us : f.emergency_solve_us) all.push_back(us);
+        if (all.empty()) continue;
+        const PhaseTiming t = phase_timing(std::move(all));
+        resolves += fmt::format("| {} | {} | {:.0f} / {:.0f} / {:.0f} |\n", rows[r].label, t.steps, t.median_us,
+                                t.p99_us, t.max_us);
+      }
+      if (!resolves.empty())
+        tmd += "\nEmergency re-solves (controller.emergency), steps and compute time [us]: median / p99 / max\n\n"
+               "| row | steps | compute |\n|---|---|---|\n" + resolves;
       write_file(dir / "timing.csv", csv);
       write_file(dir / "timing.md", tmd);
       fmt::print("{}\n", tmd);

@@ -346,6 +346,7 @@ const std::vector<std::pair<const char*, ColumnMaker>>& log_column_makers() {
       {"status", SIGHTLINE_PY_COLUMN(string_column, status)},
       {"source", SIGHTLINE_PY_COLUMN(string_column, source)},
       {"qp_iterations", SIGHTLINE_PY_COLUMN(int_column, qp_iterations)},
+      {"emergency", SIGHTLINE_PY_COLUMN(string_column, emergency)},
       {"compute_us", SIGHTLINE_PY_COLUMN(column, compute_us)},
       {"pixel", SIGHTLINE_PY_COLUMN(columns<2>, pixel)},
       {"target_depth", SIGHTLINE_PY_COLUMN(column, target_depth)},
@@ -627,6 +628,16 @@ PYBIND11_MODULE(_sightline, m) {
       .SIGHTLINE_PY_RW(SolverTuning, ipopt_fallback)
       .SIGHTLINE_PY_RW(SolverTuning, ipopt_fallback_budget_s)
       .SIGHTLINE_PY_RW(SolverTuning, state_limit);
+  py::class_<EmergencySettings>(m, "EmergencySettings")
+      .def(py::init<>())
+      .SIGHTLINE_PY_RW(EmergencySettings, enabled)
+      .SIGHTLINE_PY_RW(EmergencySettings, guesses)
+      .SIGHTLINE_PY_RW(EmergencySettings, max_iterations)
+      .SIGHTLINE_PY_RW(EmergencySettings, on_margin)
+      .SIGHTLINE_PY_RW(EmergencySettings, offset)
+      .SIGHTLINE_PY_RW(EmergencySettings, brake_time)
+      .SIGHTLINE_PY_RW(EmergencySettings, feasibility_tolerance)
+      .SIGHTLINE_PY_RW(EmergencySettings, time_budget_us);
   py::class_<ControllerTuning> controller_class(m, "ControllerTuning");
   controller_class
       .def(py::init<>())
@@ -648,7 +659,8 @@ PYBIND11_MODULE(_sightline, m) {
       .SIGHTLINE_PY_RW(ControllerTuning, d_min)
       .SIGHTLINE_PY_RW(ControllerTuning, static_weight)
       .SIGHTLINE_PY_RW(ControllerTuning, shaping)
-      .SIGHTLINE_PY_RW(ControllerTuning, solver);
+      .SIGHTLINE_PY_RW(ControllerTuning, solver)
+      .SIGHTLINE_PY_RW(ControllerTuning, emergency);
   py::class_<DurationSettings>(m, "DurationSettings")
       .def(py::init<>())
       .SIGHTLINE_PY_RW(DurationSettings, plant_dt)
@@ -726,6 +738,7 @@ PYBIND11_MODULE(_sightline, m) {
       .def_readonly("min_clearance", &FlightMetrics::min_clearance)
       .def_readonly("fallback_count", &FlightMetrics::fallback_count)
       .def_readonly("failed_qp_count", &FlightMetrics::failed_qp_count)
+      .def_readonly("emergency_solves", &FlightMetrics::emergency_solves)
       .def_property_readonly("failed", &FlightMetrics::failed)
       .def_property_readonly("timing", [](const FlightMetrics& f) {
         py::dict d;

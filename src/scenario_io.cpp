@@ -263,7 +263,7 @@ void read_controller(const Reader& r, const YAML::Node& n, ControllerTuning& c) 
   r.mapping(n, p,
             {"horizon", "dt", "control_period", "iterations_per_step", "compute_delay", "delay_compensation", "q_stage", "q_terminal", "r_input",
              "perception_h", "perception_h_terminal", "u_lb", "u_ub", "obstacle_mode", "obstacle_penalty",
-             "obstacle_sweep", "d_min", "static_weight", "shaping", "solver"});
+             "obstacle_sweep", "d_min", "static_weight", "shaping", "solver", "emergency"});
   r.opt(n, "horizon", p, [&](const auto& x, const auto& k) { c.horizon = r.integer(x, k); });
   r.opt(n, "dt", p, [&](const auto& x, const auto& k) { c.dt = r.number(x, k); });
   r.opt(n, "control_period", p, [&](const auto& x, const auto& k) { c.control_period = r.number(x, k); });
@@ -318,6 +318,21 @@ void read_controller(const Reader& r, const YAML::Node& n, ControllerTuning& c) 
     r.opt(x, "qp_method", k, [&](const auto& y, const auto& kk) {
       t.qp_method = r.choice(y, kk, {QpMethod::automatic, QpMethod::condensed, QpMethod::stagewise});
     });
+  });
+  r.opt(n, "emergency", p, [&](const YAML::Node& x, const std::string& k) {
+    r.mapping(x, k,
+              {"enabled", "guesses", "max_iterations", "on_margin", "offset", "brake_time", "feasibility_tolerance",
+               "time_budget_us"});
+    EmergencySettings& e = c.emergency;
+    r.opt(x, "enabled", k, [&](const auto& y, const auto& kk) { e.enabled = r.boolean(y, kk); });
+    r.opt(x, "guesses", k, [&](const auto& y, const auto& kk) { e.guesses = r.integer(y, kk); });
+    r.opt(x, "max_iterations", k, [&](const auto& y, const auto& kk) { e.max_iterations = r.integer(y, kk); });
+    r.opt(x, "on_margin", k, [&](const auto& y, const auto& kk) { e.on_margin = r.boolean(y, kk); });
+    r.opt(x, "offset", k, [&](const auto& y, const auto& kk) { e.offset = r.number(y, kk); });
+    r.opt(x, "brake_time", k, [&](const auto& y, const auto& kk) { e.brake_time = r.number(y, kk); });
+    r.opt(x, "feasibility_tolerance", k,
+          [&](const auto& y, const auto& kk) { e.feasibility_tolerance = r.number(y, kk); });
+    r.opt(x, "time_budget_us", k, [&](const auto& y, const auto& kk) { e.time_budget_us = r.number(y, kk); });
   });
 }
 
@@ -546,6 +561,19 @@ std::string to_yaml(const Scenario& s) {
   line(fmt::format("    state_limit: {}          # an estimate entry beyond it is invalid input", v.state_limit));
   line(fmt::format("    qp_factorization: {}       # riccati or dense (the condensed QP's)", to_string(v.qp_factorization)));
   line(fmt::format("    qp_method: {}            # automatic, condensed or stagewise", to_string(v.qp_method)));
+  const EmergencySettings& e = t.emergency;
+  line("  emergency:                       # multi-start SQP re-solves when an obstacle appears or the plan is in its margin");
+  line(fmt::format("    enabled: {}                  # off: one RTI every step", e.enabled));
+  line(fmt::format("    guesses: {}                      # the first n of current, left, right, over, under, brake",
+                   e.guesses));
+  line(fmt::format("    max_iterations: {}              # SQP iterations per start", e.max_iterations));
+  line(fmt::format("    on_margin: {}                 # also when the plan is inside an obstacle's d_min", e.on_margin));
+  line(fmt::format("    offset: {}                     # [m] the bent starts' offset at the obstacle", e.offset));
+  line(fmt::format("    brake_time: {}                 # [s] the braking start's velocity time constant", e.brake_time));
+  line(fmt::format("    feasibility_tolerance: {}   # slack, defect and row violation of a feasible result",
+                   e.feasibility_tolerance));
+  line(fmt::format("    time_budget_us: {}               # [us] wall-clock guard per step; 0 = none (deterministic)",
+                   e.time_budget_us));
   line("durations:");
   line(fmt::format("  plant_dt: {}                # [s]", s.durations.plant_dt));
   line(fmt::format("  planning_window: {}           # [s]", s.durations.planning_window));

@@ -158,6 +158,7 @@ struct Flight::Impl {
       r.status = sum.status;
       r.source = sum.source;
       r.qp_iterations = sum.qp_iterations;
+      r.emergency = sum.emergency;
       r.position = x_true.segment<3>(M::kPx);
       r.velocity = x_true.segment<3>(M::kVx);
       r.euler = x_true.segment<3>(M::kRoll);
@@ -366,7 +367,7 @@ std::string flight_csv_header() {
   return "t,goal,phase,px,py,pz,vx,vy,vz,roll,pitch,yaw,cmd_thrust,cmd_roll,cmd_pitch,cmd_yaw_rate,status,source,"
          "qp_iterations,compute_us,pixel_u,pixel_v,pixel_error,target_depth,torque_norm,thrust_g,static_distance,"
          "dynamic_distance,goal_distance,goal_x,goal_y,goal_z,dyn_x,dyn_y,dyn_z,static_clearance,dynamic_clearance,"
-         "ground_clearance\n";
+         "ground_clearance,emergency\n";
 }
 
 void append_flight_csv_row(std::string& o, const StepRecord& s, const Goal& g) {
@@ -374,13 +375,14 @@ void append_flight_csv_row(std::string& o, const StepRecord& s, const Goal& g) {
       std::back_inserter(o),
       "{:.3f},{},{},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{},{},"
       "{},{:.1f},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},{:.6g},"
-      "{:.6g},{:.6g},{:.6g},{:.6g}\n",
+      "{:.6g},{:.6g},{:.6g},{:.6g},{}\n",
       s.t, s.goal, to_string(s.phase), s.position.x(), s.position.y(), s.position.z(), s.velocity.x(), s.velocity.y(),
       s.velocity.z(), s.euler.x(), s.euler.y(), s.euler.z(), s.command[0], s.command[1], s.command[2], s.command[3],
       to_string(s.status), to_string(s.source), s.qp_iterations, s.compute_us, s.pixel.x(), s.pixel.y(),
       s.pixel.norm(), s.target_depth, s.torque_norm, s.thrust_g, s.static_distance, s.dynamic_distance,
       s.goal_distance, g.position.x(), g.position.y(), g.position.z(), s.dynamic_position.x(),
-      s.dynamic_position.y(), s.dynamic_position.z(), s.static_clearance, s.dynamic_clearance, s.ground_clearance);
+      s.dynamic_position.y(), s.dynamic_position.z(), s.static_clearance, s.dynamic_clearance, s.ground_clearance,
+      to_string(s.emergency));
 }
 
 std::string flight_csv(const FlightLog& log) {

@@ -21,3 +21,6 @@ sightline_add_test(test_determinism test_determinism.cpp)
 # The replay page's writer: plans recorded, markers filled in, bad input named (the page in a
 # browser: example.replay_browser, label "browser").
 sightline_add_test(test_replay test_replay.cpp)
+# The emergency re-solves: multi-start on a constructed saddle, the ranking, the RTI continuing,
+# no allocation, bad settings, flights counting them and unchanged when off.
+sightline_add_test(test_emergency test_emergency.cpp)

@@ -2,6 +2,8 @@
 #include <cmath>
 #include <fstream>
 #include <string>
+#include <utility>
+#include <vector>
 
 #include <gtest/gtest.h>
 
@@ -74,6 +76,14 @@ TEST(Scenario, RoundTripIsExact) {
   s.controller.solver.state_limit = 1e5;
   s.controller.solver.qp_factorization = sightline::QpFactorization::dense;
   s.controller.solver.qp_method = sightline::QpMethod::stagewise;
+  s.controller.emergency.enabled = true;
+  s.controller.emergency.guesses = 4;
+  s.controller.emergency.max_iterations = 7;
+  s.controller.emergency.on_margin = false;
+  s.controller.emergency.offset = 1.0 / 3.0;
+  s.controller.emergency.brake_time = 0.35;
+  s.controller.emergency.feasibility_tolerance = 2.5e-5;
+  s.controller.emergency.time_budget_us = 1500.0;
   s.obstacles.pop_back();
   const std::string y = to_yaml(s);
   const Scenario t = parse_scenario(y);
@@ -90,6 +100,14 @@ TEST(Scenario, RoundTripIsExact) {
   EXPECT_EQ(t.controller.solver.state_limit, 1e5);
   EXPECT_EQ(t.controller.solver.qp_factorization, sightline::QpFactorization::dense);
   EXPECT_EQ(t.controller.solver.qp_method, sightline::QpMethod::stagewise);
+  EXPECT_TRUE(t.controller.emergency.enabled);
+  EXPECT_EQ(t.controller.emergency.guesses, 4);
+  EXPECT_EQ(t.controller.emergency.max_iterations, 7);
+  EXPECT_FALSE(t.controller.emergency.on_margin);
+  EXPECT_EQ(t.controller.emergency.offset, 1.0 / 3.0);
+  EXPECT_EQ(t.controller.emergency.brake_time, 0.35);
+  EXPECT_EQ(t.controller.emergency.feasibility_tolerance, 2.5e-5);
+  EXPECT_EQ(t.controller.emergency.time_budget_us, 1500.0);
   EXPECT_EQ(t.obstacles.size(), 3u);
   EXPECT_EQ(t.goals.list.size(), 2u);
 
@@ -147,6 +165,22 @@ TEST(Scenario, BadFilesNameTheKey) {
   EXPECT_EQ(key, "controller.solver.time_budget_us");
   error_of("controller: {solver: {tol: 1e-3}}\n", &key);
   EXPECT_EQ(key, "controller.solver.tol");
+  for (const auto& [yaml, field] : std::vector<std::pair<std::string, std::string>>{
+           {"controller: {emergency: {guesses: 0}}\n", "controller.emergency.guesses"},
+           {"controller: {emergency: {guesses: 7}}\n", "controller.emergency.guesses"},
+           {"controller: {emergency: {guesses: 2.5}}\n", "controller.emergency.guesses"},
+           {"controller: {emergency: {max_iterations: 0}}\n", "controller.emergency.max_iterations"},
+           {"controller: {emergency: {offset: -0.5}}\n", "controller.emergency.offset"},
+           {"controller: {emergency: {brake_time: 0}}\n", "controller.emergency.brake_time"},
+           {"controller: {emergency: {feasibility_tolerance: .nan}}\n", "controller.emergency.feasibility_tolerance"},
+           {"controller: {emergency: {time_budget_us: -1}}\n", "controller.emergency.time_budget_us"},
+           {"controller: {emergency: {enabled: sometimes}}\n", "controller.emergency.enabled"},
+           {"controller: {emergency: {starts: 3}}\n", "controller.emergency.starts"},
+           {"controller: {iterations_per_step: 3, emergency: {enabled: true}}\n", "controller.emergency.enabled"},
+       }) {
+    const std::string msg = error_of(yaml, &key);
+    EXPECT_EQ(key, field) << yaml << msg;
+  }
   error_of("goals: {x_range: [5, -5]}\n", &key);
   EXPECT_EQ(key, "goals.x_range");
   error_of("controller: {horizon: 2.5}\n", &key);

@@ -59,6 +59,9 @@ struct FlightResult {
   std::uint64_t seed = 0;
   FlightMetrics metrics{};
   std::array<std::vector<float>, kNumFlightPhases> compute_us;  ///< every step's compute time, by phase
+  /// The compute times of the steps that re-solved for an emergency (controller.emergency), in
+  /// any phase; their count is the flight's metrics.emergency_solves.
+  std::vector<float> emergency_solve_us;
 };
 
 namespace detail {
@@ -68,6 +71,7 @@ class ComputeTimes final : public FlightObserver {
   explicit ComputeTimes(FlightResult& r) : r_(r) {}
   void on_step(const StepRecord& s) override {
     r_.compute_us[static_cast<std::size_t>(s.phase)].push_back(static_cast<float>(s.compute_us));
+    if (s.emergency != EmergencyGuess::none) r_.emergency_solve_us.push_back(static_cast<float>(s.compute_us));
   }
 
  private:

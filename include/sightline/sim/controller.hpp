@@ -40,6 +40,9 @@ struct ControlResult {
   CommandSource source = CommandSource::optimal;
   int qp_iterations = 0;     ///< [-] 0 for controllers without a QP
   SolverTimings timing{};    ///< [us] the controller's own breakdown, if it has one
+  /// The start whose plan gave this step's command when the controller re-solved for an
+  /// emergency (NmpcController with controller.emergency), none otherwise.
+  EmergencyGuess emergency = EmergencyGuess::none;
 };
 
 class Controller {

@@ -71,6 +71,7 @@ struct StepRecord {
   SolverStatus status = SolverStatus::solved;
   CommandSource source = CommandSource::optimal;
   int qp_iterations = 0;                    ///< active-set iterations of the step
+  EmergencyGuess emergency = EmergencyGuess::none;  ///< the start of an emergency re-solve that gave the command
   double compute_us = 0.0;                  ///< [us] wall time of the controller (prepare + feedback)
   Vector2 pixel = Vector2::Zero();          ///< [px] target image point relative to the centre
   double target_depth = 0.0;                ///< [m] target's z in the camera frame
@@ -123,6 +124,7 @@ struct FlightMetrics {
   double min_clearance = kNoObstacle;  ///< [m] nearest approach of the collision body to any box
   int fallback_count = 0;         ///< steps whose command did not come from this step's QP
   int failed_qp_count = 0;        ///< steps whose QP failed (qp_failed, infeasible, invalid_input)
+  int emergency_solves = 0;       ///< steps whose command came from an emergency re-solve (controller.emergency)
   std::array<PhaseTiming, kNumFlightPhases> timing{};  ///< by FlightPhase
 
   [[nodiscard]] bool failed() const noexcept { return failure != FailureReason::none; }
@@ -232,6 +234,7 @@ class MetricsAccumulator {
     m_.fallback_count += s.source != CommandSource::optimal;
     m_.failed_qp_count += s.status == SolverStatus::qp_failed || s.status == SolverStatus::infeasible ||
                           s.status == SolverStatus::invalid_input;
+    m_.emergency_solves += s.emergency != EmergencyGuess::none;
     times_[static_cast<std::size_t>(s.phase)].push_back(s.compute_us);
   }
   /// Steps added so far.

@@ -3,16 +3,21 @@
 // scenario (the paper's, or the paper's with a user's extra terms, sim/scenario_problem.hpp),
 // fed each step's goal, target and detections. One real-time iteration per step (RtiSolver:
 // prepare with the new detections, then feedback), or an SQP capped at
-// controller.iterations_per_step (SqpSolver).
+// controller.iterations_per_step (SqpSolver). With controller.emergency, a step where an
+// obstacle appears or the plan enters an obstacle's margin is re-solved from several starts
+// (EmergencySolver, sim/emergency_solver.hpp) and the RTI continues from the winner.
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstddef>
 #include <memory>
 #include <optional>
+#include <span>
 #include <utility>
 
 #include "sightline/sim/controller.hpp"
+#include "sightline/sim/emergency_solver.hpp"
 #include "sightline/sim/scenario_problem.hpp"
 #include "sightline/solvers/rti_solver.hpp"
 #include "sightline/solvers/sqp_solver.hpp"
@@ -43,11 +48,20 @@ class NmpcController final : public Controller {
  public:
   /// The scenario gives the solver settings and the iterations per step; `ocp` is typically
   /// make_scenario_ocp(scenario, extra terms...).
-  NmpcController(OcpT ocp, const Scenario& s) : NmpcController(std::move(ocp), scenario_rti_settings(s)) {}
+  NmpcController(OcpT ocp, const Scenario& s)
+      : NmpcController(std::move(ocp), scenario_rti_settings(s), s.controller.emergency) {}
   /// With the solver's settings given whole: one RTI per step (RtiSolver) when
   /// settings.max_iterations is 1, an SQP capped at it otherwise (SqpSolver).
-  /// scenario_rti_settings() is the scenario's choice.
-  NmpcController(OcpT ocp, const RtiSettings& settings) {
+  /// scenario_rti_settings() is the scenario's choice. `emergency` (enabled: with the RTI only)
+  /// adds the multi-start re-solves; InvalidArgument naming controller.emergency's bad field.
+  NmpcController(OcpT ocp, const RtiSettings& settings, const EmergencySettings& emergency = {}) {
+    if (emergency.enabled) {
+      if (settings.max_iterations != 1)
+        throw InvalidArgument("controller.emergency.enabled", "true",
+                              fmt::format("needs one RTI per step (max_iterations = 1, not {})",
+                                          settings.max_iterations));
+      emergency_.emplace(ocp, settings, emergency);
+    }
     if (settings.max_iterations == 1)
       rti_.emplace(std::move(ocp), settings);
     else
@@ -59,6 +73,7 @@ class NmpcController final : public Controller {
   void reset(const Observation& first) override {
     apply(first);
     solver().reset(first.state);
+    seen_obstacles_ = solver().ocp().environment().obstacles.size();
   }
 
   /// Never throws: an observation whose target or a detection the problem rejects (non-finite,
@@ -71,7 +86,13 @@ class NmpcController final : public Controller {
     } catch (const InvalidArgument&) {
       rejected = true;
     }
-    if (rti_) rti_->prepare();
+    result_.emergency = EmergencyGuess::none;
+    if (rti_) {
+      const auto t0 = std::chrono::steady_clock::now();
+      rti_->prepare();
+      const int seen = std::exchange(seen_obstacles_, rti_->ocp().environment().obstacles.size());
+      if (emergency_ && !rejected && emergency_step(obs, seen, t0)) return result_;
+    }
     const auto& sum = rti_ ? rti_->feedback(obs.state) : sqp_->solve(obs.state);
     result_.command = sum.command;
     result_.status = rejected ? SolverStatus::invalid_input : sum.status;
@@ -80,6 +101,10 @@ class NmpcController final : public Controller {
     result_.timing = sum.timing;
     return result_;
   }
+
+  /// The emergency re-solves, when controller.emergency is on (null otherwise): its settings
+  /// and the last re-solve's result.
+  [[nodiscard]] const EmergencySolver<OcpT>* emergency() const noexcept { return emergency_ ? &*emergency_ : nullptr; }
 
   /// The planned position `lead_time` ahead, linear between the nodes (the last node beyond).
   [[nodiscard]] std::optional<Vector3> planned_position(double lead_time) const override {
@@ -122,8 +147,37 @@ class NmpcController final : public Controller {
     }
   }
 
+  /// With the RTI prepared on this step's problem: re-solves from several starts when an
+  /// obstacle has appeared since the last step (more detections than `seen`) or, with
+  /// on_margin, the prepared plan is inside an obstacle's margin. When a start solved, the RTI
+  /// adopts the winner, its first input is the command and true is returned; otherwise the RTI
+  /// is untouched (still prepared) and the step goes on with its feedback.
+  bool emergency_step(const Observation& obs, int seen, std::chrono::steady_clock::time_point t0) {
+    const OcpT& ocp = rti_->ocp();
+    const std::span<const typename OcpT::State> xs(rti_->states());
+    const std::span<const typename OcpT::Input> us(rti_->inputs());
+    const bool appeared = ocp.environment().obstacles.size() > seen;
+    if (!appeared && !(emergency_->settings().on_margin &&
+                       EmergencySolver<OcpT>::nearest_threat(ocp, xs, obs.state).ratio < 1.0))
+      return false;
+    const auto& r = emergency_->solve(ocp, obs.state, xs, us);
+    if (!r.best.solved) return false;
+    const SolverTimings prep = rti_->summary().timing;
+    rti_->adopt_solution(emergency_->states(), emergency_->inputs(), r.command);
+    result_.command = r.command;
+    result_.status = r.best.status;
+    result_.source = CommandSource::optimal;
+    result_.qp_iterations = r.qp_iterations;
+    result_.timing = prep;
+    result_.timing.total_us = std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count();
+    result_.emergency = r.best.guess;
+    return true;
+  }
+
   std::optional<RtiSolver<OcpT>> rti_;  // exactly one of the two is engaged
   std::optional<SqpSolver<OcpT>> sqp_;
+  std::optional<EmergencySolver<OcpT>> emergency_;  // controller.emergency
+  int seen_obstacles_ = 0;  // detections at the last step: more is an obstacle appearing
   ControlResult result_{};
 };
 

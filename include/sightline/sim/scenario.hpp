@@ -164,6 +164,67 @@ struct SolverTuning {
   QpMethod qp_method = RtiSettings{}.qp_method;  ///< automatic, condensed or stagewise
 };
 
+/// The starts an emergency re-solve tries (sim/emergency_solver.hpp), in this order; `none`
+/// marks a step without one (ControlResult::emergency, StepRecord, log.csv's `emergency`).
+enum class EmergencyGuess {
+  none,     ///< no emergency re-solve at this step
+  current,  ///< the current plan (the RTI's, shifted)
+  left,     ///< the current plan bent round the threatening obstacle to the left of the motion
+  right,    ///< ... to the right
+  over,     ///< ... above it
+  under,    ///< ... below it
+  brake,    ///< a braking plan: the velocity decays from the measured one, no other motion
+};
+inline constexpr int kMaxEmergencyGuesses = 6;  ///< the starts after `none`
+
+[[nodiscard]] constexpr std::string_view to_string(EmergencyGuess g) noexcept {
+  switch (g) {
+    case EmergencyGuess::none: return "none";
+    case EmergencyGuess::current: return "current";
+    case EmergencyGuess::left: return "left";
+    case EmergencyGuess::right: return "right";
+    case EmergencyGuess::over: return "over";
+    case EmergencyGuess::under: return "under";
+    case EmergencyGuess::brake: return "brake";
+  }
+  return "unknown";
+}
+
+/// Emergency re-solves (controller.emergency; sim/emergency_solver.hpp): at a step where an
+/// obstacle appears (the detections grow) or, with on_margin, where the current plan comes
+/// within an obstacle's d_min at some node, the NLP is solved by the SQP from several starts
+/// and the best result (feasible first, then the lowest objective) becomes the RTI's
+/// trajectory; the step's command is its first input. Off by default. Capped by iterations, so
+/// flights stay deterministic; the wall-clock guard is off unless set.
+struct EmergencySettings {
+  bool enabled = false;   ///< re-solve in emergencies at all (needs iterations_per_step = 1)
+  int guesses = kMaxEmergencyGuesses;  ///< [-] the first this many of current, left, right, over, under, brake
+  int max_iterations = 10;  ///< [-] SQP iterations per start
+  bool on_margin = true;    ///< also when the plan is inside an obstacle's d_min, not only when one appears
+  double offset = 0.8;      ///< [m] how far the left/right/over/under starts pass the obstacle's plan point
+  double brake_time = 0.5;  ///< [s] the braking start's velocity time constant
+  /// [-] a start's result counts as feasible when its largest slack, defect and row violation
+  /// are at most this
+  double feasibility_tolerance = 1e-4;
+  /// [us] wall-clock guard on one emergency step (no further start, and the SQP stops at it);
+  /// 0 = none, the default: with it a loaded machine would fly other flights
+  double time_budget_us = 0.0;
+
+  /// Throws InvalidArgument naming the key under `prefix` (controller.emergency.guesses, ...).
+  void validate(std::string_view prefix = "controller.emergency") const {
+    if (guesses < 1 || guesses > kMaxEmergencyGuesses)
+      throw InvalidArgument(fmt::format("{}.guesses", prefix), fmt::format("{}", guesses),
+                            fmt::format("must lie in [1, {}]", kMaxEmergencyGuesses));
+    if (max_iterations < 1 || max_iterations > 100)
+      throw InvalidArgument(fmt::format("{}.max_iterations", prefix), fmt::format("{}", max_iterations),
+                            "must lie in [1, 100]");
+    check::positive(fmt::format("{}.offset", prefix), offset);
+    check::positive(fmt::format("{}.brake_time", prefix), brake_time);
+    check::positive(fmt::format("{}.feasibility_tolerance", prefix), feasibility_tolerance);
+    check::non_negative(fmt::format("{}.time_budget_us", prefix), time_budget_us);
+  }
+};
+
 /// The NMPC's tuning. Defaults: the problem's own (OcpSettings, NavigationCost, ActionCost,
 /// PerceptionParams, QuadrotorModel, ObstacleDistanceSettings: the reference implementation's,
 /// PARAMETERS.md), read from there so that there is one source; the scenario's own choices are
@@ -200,6 +261,7 @@ struct ControllerTuning {
   double static_weight = Obstacle{}.weight;  ///< avoidance-cost weight of each static obstacle [-]
   EllipsoidShaping shaping{};        ///< how box size, speed and uncertainty shape W
   SolverTuning solver{};             ///< the solver's own settings
+  EmergencySettings emergency{};     ///< multi-start re-solves in emergencies (off)
 };
 
 struct DurationSettings {
@@ -490,6 +552,12 @@ inline void Scenario::validate() const {
       c.solver.qp_method != QpMethod::stagewise)
     throw InvalidArgument("controller.solver.qp_method", fmt::format("{}", static_cast<int>(c.solver.qp_method)),
                           "must be automatic, condensed or stagewise");
+  c.emergency.validate();
+  if (c.emergency.enabled && c.iterations_per_step != 1)
+    throw InvalidArgument("controller.emergency.enabled", "true",
+                          fmt::format("needs controller.iterations_per_step = 1 (it is {}): the re-solves hand "
+                                      "their plan to the real-time iteration",
+                                      c.iterations_per_step));
   check::positive("durations.plant_dt", durations.plant_dt);
   if (durations.plant_dt > c.control_period)
     throw InvalidArgument("durations.plant_dt", fmt::format("{}", durations.plant_dt),

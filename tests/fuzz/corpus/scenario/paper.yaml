@@ -95,6 +95,15 @@ controller:
     state_limit: 1000000         # an estimate entry beyond it is invalid input
     qp_factorization: riccati    # riccati or dense (the condensed QP's)
     qp_method: automatic         # automatic, condensed or stagewise
+  emergency:                     # multi-start SQP re-solves when an obstacle appears or the plan is in its margin
+    enabled: false               # off: one RTI every step
+    guesses: 6                   # the first n of current, left, right, over, under, brake
+    max_iterations: 10           # SQP iterations per start
+    on_margin: true              # also when the plan is inside an obstacle's d_min
+    offset: 0.8                  # [m] the bent starts' offset at the obstacle
+    brake_time: 0.5              # [s] the braking start's velocity time constant
+    feasibility_tolerance: 0.0001  # slack, defect and row violation of a feasible result
+    time_budget_us: 0            # [us] wall-clock guard per step; 0 = none (deterministic)
 durations:
   plant_dt: 0.001                # [s]
   planning_window: 0.5           # [s]
