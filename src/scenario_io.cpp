@@ -562,21 +562,21 @@ std::string to_yaml(const Scenario& s) {
   line(fmt::format("    qp_factorization: {}       # riccati or dense (the condensed QP's)", to_string(v.qp_factorization)));
   line(fmt::format("    qp_method: {}            # automatic, condensed or stagewise", to_string(v.qp_method)));
   const EmergencySettings& e = t.emergency;
-  line("  emergency:                       # multi-start SQP re-solves when an obstacle appears or the plan is in its margin");
-  line(fmt::format("    enabled: {}                  # off: one RTI every step", e.enabled));
-  line(fmt::format("    guesses: {}                      # the first n of current, left, right, over, under, brake",
+  line("  emergency:  # multi-start SQP re-solves when an obstacle appears or the plan is in its margin");
+  line(fmt::format("    enabled: {}  # off: one RTI every step", e.enabled));
+  line(fmt::format("    guesses: {}  # the first n of current, left, right, over, under, brake",
                    e.guesses));
-  line(fmt::format("    max_iterations: {}              # SQP iterations per start", e.max_iterations));
-  line(fmt::format("    on_margin: {}                 # also when the plan is inside an obstacle's d_min", e.on_margin));
-  line(fmt::format("    offset: {}                     # [m] the bent starts' offset at the obstacle", e.offset));
-  line(fmt::format("    brake_time: {}                 # [s] the braking start's velocity time constant", e.brake_time));
-  line(fmt::format("    feasibility_tolerance: {}   # slack, defect and row violation of a feasible result",
+  line(fmt::format("    max_iterations: {}  # SQP iterations per start", e.max_iterations));
+  line(fmt::format("    on_margin: {}  # also when the plan is inside an obstacle's d_min", e.on_margin));
+  line(fmt::format("    offset: {}  # [m] the bent starts' offset at the obstacle", e.offset));
+  line(fmt::format("    brake_time: {}  # [s] the braking start's velocity time constant", e.brake_time));
+  line(fmt::format("    feasibility_tolerance: {}  # slack, defect and row violation of a feasible result",
                    e.feasibility_tolerance));
-  line(fmt::format("    time_budget_us: {}               # [us] wall-clock guard per step; 0 = none (deterministic)",
+  line(fmt::format("    time_budget_us: {}  # [us] wall-clock guard per step; 0 = none (deterministic)",
                    e.time_budget_us));
   line("durations:");
-  line(fmt::format("  plant_dt: {}                # [s]", s.durations.plant_dt));
-  line(fmt::format("  planning_window: {}           # [s]", s.durations.planning_window));
+  line(fmt::format("  plant_dt: {}  # [s]", s.durations.plant_dt));
+  line(fmt::format("  planning_window: {}  # [s]", s.durations.planning_window));
   line(fmt::format("  emergency_window: {}          # [s]", s.durations.emergency_window));
   return align_comments(o);
 }

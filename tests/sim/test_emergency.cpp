@@ -31,8 +31,9 @@ using sightline_test::AllocationCounter;
 
 // An open field and a straight flight along world x at the target's height band: the target
 // at (10, 0, 1) lies on the line and the camera sits on the body's x-z plane, so the problem is
-// exactly symmetric in y and the plan has y = 0 everywhere. A pole on that line is a saddle for any solver started on the line: no
-// gradient pushes it left or right, and the pole is too tall to pass over or under.
+// exactly symmetric in y and the plan has y = 0 everywhere. A pole on that line is a saddle for
+// any solver started on the line: no gradient pushes it left or right, and the pole is too tall
+// to pass over or under.
 struct StraightScene {
   Scenario s = default_scenario();
   Goal goal{};
