@@ -26,3 +26,6 @@ sightline_add_test(test_replay test_replay.cpp)
 sightline_add_test(test_attitude_identification test_attitude_identification.cpp)
 target_compile_definitions(test_attitude_identification PRIVATE
                            SIGHTLINE_SCENARIO_DIR="${PROJECT_SOURCE_DIR}/examples/scenarios")
+# The emergency re-solves: multi-start on a constructed saddle, the ranking, the RTI continuing,
+# no allocation, bad settings, flights counting them and unchanged when off.
+sightline_add_test(test_emergency test_emergency.cpp)
