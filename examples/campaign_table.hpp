@@ -75,8 +75,21 @@ inline bool is_paper_scene(const Scenario& s) {
   return true;
 }
 
+/// A random scene's sampler settings, for the scene line.
+inline std::string scene_sampler_text(const sightline::SceneSettings& c) {
+  const auto range = [](const sightline::Vector2& r) { return fmt::format("{:g}-{:g}", r[0], r[1]); };
+  return fmt::format("{} poles {} x {} m, {} bars {} x {} m, {} boxes {} m; {:g} m from the target, {:g} m apart, "
+                     "{:g} of the goal area free",
+                     c.poles, range(c.pole_width), range(c.pole_height), c.bars, range(c.bar_thickness),
+                     range(c.bar_length), c.boxes, range(c.box_size), c.target_margin, c.min_gap,
+                     c.min_free_fraction);
+}
+
 inline std::string scene_line(const Scenario& s) {
   const sightline::Vector3& t = s.target.position;
+  if (s.scene.sampler == sightline::SceneSampler::random)
+    return fmt::format("Scene: {} (random scenes ({}), drawn from each flight's seed, target at ({:g}, {:g}, {:g}))",
+                       s.name, scene_sampler_text(s.scene), t.x(), t.y(), t.z());
   return fmt::format("Scene: {} ({}: {} box(es), target at ({:g}, {:g}, {:g}))", s.name,
                      is_paper_scene(s) ? "the paper scene" : "a scene of its own", s.obstacles.size(), t.x(), t.y(),
                      t.z());

@@ -1,7 +1,8 @@
 // sightline_fly: one closed-loop flight of a scenario (the paper's scene by default).
 // Writes into the output folder: log.csv (one line per 10 ms step), scene.csv (boxes,
-// target, goals, spawns), scenario.yaml (the scenario as flown), summary.txt, the plots of
-// examples/plot_flight.py, and replay.html (the flight in 3D in a browser: docs/replay.md).
+// target, goals, spawns), scenario.yaml (the scenario as flown: a random scene's boxes as drawn),
+// summary.txt, the plots of examples/plot_flight.py, and replay.html (the flight in 3D in a
+// browser: docs/replay.md).
 // Exit code 0 when the flight did not fail.
 // A flight of more than --stream-log-above steps streams log.csv to disk as it flies instead
 // of holding it (and is not plotted or replayed), and reports its progress on stderr.
@@ -100,6 +101,8 @@ int main(int argc, char** argv) {
     const std::filesystem::path dir(out_dir);
     std::filesystem::create_directories(dir);
     sightline::Flight flight(s, seed);
+    // The scene as flown: a random scene's boxes are drawn from the seed (scene.sampler).
+    const sightline::Scenario& flown = flight.scenario();
     const bool stream = flight.planned_steps() > stream_above;
     std::optional<sightline::FlightCsvWriter> writer;
     if (stream) {
@@ -115,15 +118,15 @@ int main(int argc, char** argv) {
     if (replay) {
       replay_file.open(replay_path, std::ios::binary);  // before the flight: a bad path fails at once
       if (!replay_file) throw std::runtime_error(fmt::format("--replay: cannot write {}", replay_path.string()));
-      flight.add_observer(plans.emplace(flight.controller(), s));
+      flight.add_observer(plans.emplace(flight.controller(), flown));
     }
     Progress progress(flight.planned_steps(), s.goals.reach_tolerance);
     if (opt.progress || flight.planned_steps() > kProgressAbove) flight.add_observer(progress);
     const sightline::FlightLog log = flight.run({.keep_steps = !stream});
     if (writer) writer->close();
     else write_file(dir / "log.csv", sightline::flight_csv(log));
-    write_file(dir / "scene.csv", scene_csv(s, log));
-    write_file(dir / "scenario.yaml", sightline::to_yaml(s));
+    write_file(dir / "scene.csv", scene_csv(flown, log));
+    write_file(dir / "scenario.yaml", sightline::to_yaml(flown));
     for (const std::string& w : sightline::tuning_warnings(s, log.metrics)) {
       fmt::print(stderr, "warning: {}\n", w);
       warnings.push_back(w);
@@ -133,7 +136,7 @@ int main(int argc, char** argv) {
     for (const std::string& w : warnings) summary_file += "warning: " + w + "\n";
     write_file(dir / "summary.txt", summary_file);
     if (replay) {
-      sightline::write_replay_html(replay_file, s, log, plans->plans());
+      sightline::write_replay_html(replay_file, flown, log, plans->plans());
       replay_file.close();
       if (!replay_file) throw std::runtime_error(fmt::format("--replay: cannot write {}", replay_path.string()));
     }

@@ -505,6 +505,7 @@ PYBIND11_MODULE(_sightline, m) {
   bind_enum<QpMethod>(m, "QpMethod", {QpMethod::automatic, QpMethod::condensed, QpMethod::stagewise});
   bind_enum<ConstraintMode>(m, "ConstraintMode", {ConstraintMode::off, ConstraintMode::hard, ConstraintMode::soft});
   bind_enum<BodyShape>(m, "BodyShape", {BodyShape::sphere, BodyShape::firefly});
+  bind_enum<SceneSampler>(m, "SceneSampler", {SceneSampler::fixed, SceneSampler::random});
   bind_enum<FlightPhase>(m, "FlightPhase", {FlightPhase::planning, FlightPhase::steady, FlightPhase::emergency});
   bind_enum<FailureReason>(m, "FailureReason",
                            {FailureReason::none, FailureReason::obstacle_collision, FailureReason::dynamic_collision,
@@ -577,6 +578,20 @@ PYBIND11_MODULE(_sightline, m) {
       .def(py::init<>())
       .SIGHTLINE_PY_RW(FlightVolume, min)
       .SIGHTLINE_PY_RW(FlightVolume, max);
+  py::class_<SceneSettings> scene_class(m, "SceneSettings");
+  scene_class
+      .def(py::init<>())
+      .SIGHTLINE_PY_RW(SceneSettings, poles)
+      .SIGHTLINE_PY_RW(SceneSettings, bars)
+      .SIGHTLINE_PY_RW(SceneSettings, boxes)
+      .SIGHTLINE_PY_RW(SceneSettings, pole_width)
+      .SIGHTLINE_PY_RW(SceneSettings, pole_height)
+      .SIGHTLINE_PY_RW(SceneSettings, bar_thickness)
+      .SIGHTLINE_PY_RW(SceneSettings, bar_length)
+      .SIGHTLINE_PY_RW(SceneSettings, box_size)
+      .SIGHTLINE_PY_RW(SceneSettings, target_margin)
+      .SIGHTLINE_PY_RW(SceneSettings, min_gap)
+      .SIGHTLINE_PY_RW(SceneSettings, min_free_fraction);
   py::class_<GoalSettings>(m, "GoalSettings")
       .def(py::init<>())
       .def_property("list", field_ref(&GoalSettings::list), field_assign(&GoalSettings::list),
@@ -656,6 +671,7 @@ PYBIND11_MODULE(_sightline, m) {
       .SIGHTLINE_PY_RW(DurationSettings, emergency_window);
   enum_field(vehicle_class, "collision_body", &VehicleSettings::collision_body, "vehicle.collision_body");
   enum_field(dynamic_obstacle_class, "direction", &DynamicObstacleSettings::direction, "dynamic_obstacle.direction");
+  enum_field(scene_class, "sampler", &SceneSettings::sampler, "scene.sampler");
   enum_field(solver_class, "hessian", &SolverTuning::hessian, "controller.solver.hessian");
   enum_field(solver_class, "qp_factorization", &SolverTuning::qp_factorization, "controller.solver.qp_factorization");
   enum_field(solver_class, "qp_method", &SolverTuning::qp_method, "controller.solver.qp_method");
@@ -670,6 +686,7 @@ PYBIND11_MODULE(_sightline, m) {
       .SIGHTLINE_PY_RW(Scenario, camera)
       .SIGHTLINE_PY_RW(Scenario, target)
       .SIGHTLINE_PY_RW(Scenario, volume)
+      .SIGHTLINE_PY_RW(Scenario, scene)
       .SIGHTLINE_PY_RW(Scenario, obstacles)
       .SIGHTLINE_PY_RW(Scenario, goals)
       .SIGHTLINE_PY_RW(Scenario, dynamic_obstacle)
@@ -738,6 +755,9 @@ PYBIND11_MODULE(_sightline, m) {
       .def_readonly("failure", &FlightLog::failure)
       .def_readonly("failure_time", &FlightLog::failure_time)
       .def_readonly("metrics", &FlightLog::metrics)
+      .def_property_readonly(
+          "obstacles", [](const FlightLog& l) { return l.obstacles; },
+          "The static boxes flown (a random scene's as drawn from the seed); a copy")
       .def("__len__", [](const FlightLog& l) { return l.steps.size(); })
       .def("columns", &log_columns, "Every per-step column in a dict of numpy arrays")
       .def_property_readonly("goals",

@@ -198,6 +198,27 @@ void read_obstacles(const Reader& r, const YAML::Node& n, std::vector<BoxObstacl
   out = boxes;
 }
 
+void read_scene(const Reader& r, const YAML::Node& n, SceneSettings& c) {
+  const std::string p = "scene";
+  r.mapping(n, p,
+            {"sampler", "poles", "bars", "boxes", "pole_width", "pole_height", "bar_thickness", "bar_length",
+             "box_size", "target_margin", "min_gap", "min_free_fraction"});
+  r.opt(n, "sampler", p, [&](const auto& x, const auto& k) {
+    c.sampler = r.choice(x, k, {SceneSampler::fixed, SceneSampler::random});
+  });
+  r.opt(n, "poles", p, [&](const auto& x, const auto& k) { c.poles = r.integer(x, k); });
+  r.opt(n, "bars", p, [&](const auto& x, const auto& k) { c.bars = r.integer(x, k); });
+  r.opt(n, "boxes", p, [&](const auto& x, const auto& k) { c.boxes = r.integer(x, k); });
+  r.opt(n, "pole_width", p, [&](const auto& x, const auto& k) { c.pole_width = r.vec<2>(x, k); });
+  r.opt(n, "pole_height", p, [&](const auto& x, const auto& k) { c.pole_height = r.vec<2>(x, k); });
+  r.opt(n, "bar_thickness", p, [&](const auto& x, const auto& k) { c.bar_thickness = r.vec<2>(x, k); });
+  r.opt(n, "bar_length", p, [&](const auto& x, const auto& k) { c.bar_length = r.vec<2>(x, k); });
+  r.opt(n, "box_size", p, [&](const auto& x, const auto& k) { c.box_size = r.vec<2>(x, k); });
+  r.opt(n, "target_margin", p, [&](const auto& x, const auto& k) { c.target_margin = r.number(x, k); });
+  r.opt(n, "min_gap", p, [&](const auto& x, const auto& k) { c.min_gap = r.number(x, k); });
+  r.opt(n, "min_free_fraction", p, [&](const auto& x, const auto& k) { c.min_free_fraction = r.number(x, k); });
+}
+
 void read_goals(const Reader& r, const YAML::Node& n, GoalSettings& g) {
   const std::string p = "goals";
   r.mapping(n, p,
@@ -332,7 +353,7 @@ void read_durations(const Reader& r, const YAML::Node& n, DurationSettings& d) {
 Scenario read(const Reader& r, const YAML::Node& root) {
   Scenario s = default_scenario();
   r.mapping(root, "",
-            {"name", "seed", "vehicle", "camera", "target", "volume", "obstacles", "goals", "dynamic_obstacle",
+            {"name", "seed", "vehicle", "camera", "target", "volume", "scene", "obstacles", "goals", "dynamic_obstacle",
              "noise", "controller", "durations"});
   r.opt(root, "name", "", [&](const auto& x, const auto& k) { s.name = r.text(x, k); });
   r.opt(root, "seed", "", [&](const auto& x, const auto& k) { s.seed = r.seed(x, k); });
@@ -348,6 +369,7 @@ Scenario read(const Reader& r, const YAML::Node& root) {
     r.opt(x, "min", k, [&](const auto& y, const auto& kk) { s.volume.min = r.vec<3>(y, kk); });
     r.opt(x, "max", k, [&](const auto& y, const auto& kk) { s.volume.max = r.vec<3>(y, kk); });
   });
+  r.opt(root, "scene", "", [&](const auto& x, const auto&) { read_scene(r, x, s.scene); });
   r.opt(root, "obstacles", "", [&](const auto& x, const auto&) { read_obstacles(r, x, s.obstacles); });
   r.opt(root, "goals", "", [&](const auto& x, const auto&) { read_goals(r, x, s.goals); });
   r.opt(root, "dynamic_obstacle", "", [&](const auto& x, const auto&) { read_dynamic(r, x, s.dynamic_obstacle); });
@@ -473,6 +495,22 @@ std::string to_yaml(const Scenario& s) {
   line("volume:                          # the start and every goal lie inside");
   line(fmt::format("  min: {}          # [m]", seq<3>(s.volume.min)));
   line(fmt::format("  max: {}             # [m]", seq<3>(s.volume.max)));
+  const SceneSettings& sc = s.scene;
+  line("scene:                           # where the boxes come from");
+  line(fmt::format("  sampler: {}                 # fixed: the obstacles list; random: drawn per flight from its seed",
+                   to_string(sc.sampler)));
+  line(fmt::format("  poles: {}                       # random: poles standing on the ground", sc.poles));
+  line(fmt::format("  bars: {}                        # random: horizontal bars along x or y", sc.bars));
+  line(fmt::format("  boxes: {}                       # random: boxes", sc.boxes));
+  line(fmt::format("  pole_width: {}           # [m] [min, max]", seq<2>(sc.pole_width)));
+  line(fmt::format("  pole_height: {}          # [m] [min, max]", seq<2>(sc.pole_height)));
+  line(fmt::format("  bar_thickness: {}        # [m] [min, max]", seq<2>(sc.bar_thickness)));
+  line(fmt::format("  bar_length: {}           # [m] [min, max]", seq<2>(sc.bar_length)));
+  line(fmt::format("  box_size: {}             # [m] [min, max] of each edge", seq<2>(sc.box_size)));
+  line(fmt::format("  target_margin: {}             # [m] boxes at least this far from the target", sc.target_margin));
+  line(fmt::format("  min_gap: {}                   # [m] between boxes; 0: no overlap", sc.min_gap));
+  line(fmt::format("  min_free_fraction: {}      # [-] of the goal ranges clear by goals.obstacle_margin",
+                   sc.min_free_fraction));
   line(s.obstacles.empty() ? "obstacles: []" : "obstacles:                       # boxes: centre and full extents [m]");
   for (const BoxObstacle& b : s.obstacles)
     line(fmt::format("  - {{name: {}, center: {}, size: {}}}", scalar(b.name), seq<3>(b.center), seq<3>(b.size)));

@@ -2,6 +2,7 @@
 byte apart from the compute_us column (wall-clock time, different in every run)."""
 
 import numpy as np
+import pytest
 
 import sightline
 from conftest import without_column
@@ -91,3 +92,21 @@ def test_write_replay_without_plans(out_dir):
     log = sightline.fly(s, seed=1, max_steps=20)
     sightline.write_replay(str(out_dir / "r.html"), s, log)
     assert len((out_dir / "r.html").read_text()) > 100_000
+
+
+def test_random_scene_flight_logs_the_scene_it_drew():
+    s = sightline.default_scenario()
+    s.scene.sampler = "random"
+    s.scene.boxes = 1
+    s.obstacles.clear()
+    s.validate()
+    a = sightline.fly(s, seed=4, max_steps=20)
+    b = sightline.fly(s, seed=4, max_steps=20)
+    c = sightline.fly(s, seed=5, max_steps=20)
+    assert [o.name for o in a.obstacles] == ["pole0", "pole1", "bar0", "bar1", "box0"]
+    assert [list(o.center) for o in a.obstacles] == [list(o.center) for o in b.obstacles]
+    assert [list(o.center) for o in a.obstacles] != [list(o.center) for o in c.obstacles]
+    np.testing.assert_array_equal(a.position, b.position)
+    with pytest.raises(ValueError, match="scene.min_free_fraction"):
+        s.scene.min_free_fraction = 2.0
+        s.validate()

@@ -42,7 +42,7 @@ std::unique_ptr<Controller> checked(std::unique_ptr<Controller> c) {
 struct Flight::Impl {
  public:
   Impl(const Scenario& scenario, std::uint64_t seed, std::unique_ptr<Controller> controller)
-      : s_(validated(scenario)),
+      : s_(scenario_for_flight(validated(scenario), seed)),  // a random scene drawn from the seed
         seed_(seed),
         controller_(controller ? std::move(controller) : make_paper_controller(s_)),
         plant_(s_.vehicle.params, s_.durations.plant_dt),
@@ -60,6 +60,7 @@ struct Flight::Impl {
     FlightLog log;
     log.seed = seed_;
     log.body = s_.vehicle.body();
+    log.obstacles = s_.obstacles;
     const double tc = s_.controller.control_period;
     const int sub = std::max(1, static_cast<int>(std::lround(tc / s_.durations.plant_dt)));
     const double h = tc / sub;

@@ -12,6 +12,7 @@
 #include <stdexcept>
 #include <string>
 #include <string_view>
+#include <vector>
 
 #include <fmt/format.h>
 
@@ -124,8 +125,10 @@ std::string flight_json(const Scenario& s, const FlightLog& log, const FlightPla
   o += ",\"size\":";
   num(o, s.target.size, 3);
   o += "},\n\"boxes\":[";
-  for (std::size_t i = 0; i < s.obstacles.size(); ++i) {
-    const BoxObstacle& b = s.obstacles[i];
+  // A random scene's boxes are the flight's own, drawn from its seed: the log holds them.
+  const std::vector<BoxObstacle>& boxes = s.scene.sampler == SceneSampler::random ? log.obstacles : s.obstacles;
+  for (std::size_t i = 0; i < boxes.size(); ++i) {
+    const BoxObstacle& b = boxes[i];
     const Obstacle det = static_detection(s, b, b.center);  // the ellipsoid the NMPC avoids
     o += i > 0 ? ",\n{\"name\":" : "\n{\"name\":";
     str(o, b.name);

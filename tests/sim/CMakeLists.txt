@@ -4,6 +4,9 @@ sightline_add_test(test_attitude_controller test_attitude_controller.cpp)
 # Scenario files: defaults, the shipped paper.yaml, bad files named by key, round trip.
 sightline_add_test(test_scenario test_scenario.cpp)
 target_compile_definitions(test_scenario PRIVATE SIGHTLINE_SCENARIO_DIR="${PROJECT_SOURCE_DIR}/examples/scenarios")
+# The random scene sampler: per-seed determinism, its constraints over 500 seeds, bad settings
+# named, the round trip; a random-scene flight flies, logs and replays its scene; a small campaign.
+sightline_add_test(test_scene_sampler test_scene_sampler.cpp)
 # The collision body: the firefly's clearances against its sampled surface, the sphere's.
 sightline_add_test(test_collision_body test_collision_body.cpp)
 # The closed-loop flight loop and its metrics (a few seconds of simulated flight).

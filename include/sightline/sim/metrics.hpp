@@ -132,6 +132,9 @@ struct FlightMetrics {
 struct FlightLog {
   std::uint64_t seed = 0;
   CollisionBody body{};  ///< the failure test's
+  /// The static boxes flown: the scenario's list, or the scene drawn from the seed when
+  /// scene.sampler is random (scenario_for_flight)
+  std::vector<BoxObstacle> obstacles;
   std::vector<StepRecord> steps;
   std::vector<GoalRecord> goals;
   std::vector<SpawnRecord> spawns;

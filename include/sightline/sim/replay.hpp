@@ -44,7 +44,8 @@ class PlanRecorder final : public FlightObserver {
 /// PlanRecorder of the same flight, or empty). The log must hold its steps
 /// (FlightRunOptions::keep_steps; InvalidArgument naming log.steps otherwise); InvalidArgument
 /// naming `plans` if its size does not match the log's steps. Throws std::runtime_error if the
-/// stream fails. The page is about 0.7 MB plus 0.4 kB a step (N = 10).
+/// stream fails. The page is about 0.7 MB plus 0.4 kB a step (N = 10). The boxes shown are the
+/// scenario's, or with scene.sampler random the flight's own (FlightLog::obstacles).
 void write_replay_html(std::ostream& out, const Scenario& scenario, const FlightLog& log,
                        const FlightPlans& plans = {});
 

@@ -13,6 +13,7 @@
 #include <string>
 #include <string_view>
 #include <tuple>
+#include <utility>
 #include <vector>
 
 #include <fmt/format.h>
@@ -97,6 +98,43 @@ struct GoalSettings {
   bool start_at_random_goal = true;  ///< hover-to-hover: start hovering at one more sampled goal, not at vehicle.start
   double period = 10.0;              ///< [s] time given to each goal before the next one
   double reach_tolerance = 0.3;      ///< [m] a goal is reached within this distance
+};
+
+/// Where a flight's static boxes come from.
+enum class SceneSampler {
+  fixed,   ///< the scenario's obstacles list, the same in every flight
+  random,  ///< drawn per flight from its seed (sample_scene): poles, bars and boxes
+};
+
+[[nodiscard]] constexpr std::string_view to_string(SceneSampler s) noexcept {
+  switch (s) {
+    case SceneSampler::fixed: return "fixed";
+    case SceneSampler::random: return "random";
+  }
+  return "unknown";
+}
+
+/// The scene sampler of the paper's "randomly changing the obstacles setup" (Sec. IV): with
+/// `sampler: random` every flight draws its own boxes from its seed (sample_scene), uniformly
+/// over the goal sampler's x/y ranges and up to the goals' highest point; the obstacles list
+/// must then be empty. Defaults mimic the paper scene: two poles, two bars, no box, of its sizes.
+struct SceneSettings {
+  SceneSampler sampler = SceneSampler::fixed;  ///< fixed: the obstacles list; random: drawn per flight
+  int poles = 2;                    ///< [-] tall thin boxes standing on the ground
+  int bars = 2;                     ///< [-] horizontal bars along world x or y
+  int boxes = 0;                    ///< [-] boxes, anywhere up to the goals' height
+  Vector2 pole_width{0.1, 0.2};     ///< [m] [min, max] of a pole's square cross-section edge
+  Vector2 pole_height{3.0, 4.5};    ///< [m] [min, max] of a pole's height
+  Vector2 bar_thickness{0.1, 0.2};  ///< [m] [min, max] of a bar's square cross-section edge
+  Vector2 bar_length{2.0, 3.0};     ///< [m] [min, max] of a bar's length
+  Vector2 box_size{0.3, 0.8};       ///< [m] [min, max] of each edge of a box
+  double target_margin = 1.0;       ///< [m] every box at least this far from target.position
+  /// [m] surface-to-surface distance between any two boxes at least this; 0: they may touch,
+  /// not overlap
+  double min_gap = 0.0;
+  /// [-] a scene is redrawn unless at least this fraction of a 21 x 21 grid over the goal
+  /// ranges gives goals clear of every box by goals.obstacle_margin
+  double min_free_fraction = 0.25;
 };
 
 /// How the dynamic obstacle's direction is drawn.
@@ -241,7 +279,8 @@ struct Scenario {
   CameraSettings camera{};
   TargetSettings target{};
   FlightVolume volume{};
-  std::vector<BoxObstacle> obstacles;
+  SceneSettings scene{};                ///< where the boxes come from
+  std::vector<BoxObstacle> obstacles;   ///< the static boxes (scene.sampler fixed; empty when random)
   GoalSettings goals{};
   DynamicObstacleSettings dynamic_obstacle{};
   NoiseSettings noise{};
@@ -370,6 +409,125 @@ class Rng {
   throw InvalidArgument("goals", "(sampler)", "no goal clear of the obstacles in 1000 draws");
 }
 
+/// The stream of a flight's seed its random scene is drawn from (Rng::derive(seed, kSceneStream));
+/// the flight's goals, noise and spawns use streams 1, 2 and 3.
+inline constexpr std::uint64_t kSceneStream = 4;
+/// Whole scenes a random scene is drawn at most before sample_scene gives up.
+inline constexpr int kMaxSceneDraws = 1000;
+/// Places a box is drawn at most within one scene before the scene is drawn again.
+inline constexpr int kMaxBoxDraws = 100;
+
+namespace detail {
+/// Two boxes closer (surface to surface) than min_gap; with min_gap 0, overlapping.
+[[nodiscard]] inline bool boxes_too_close(const BoxObstacle& a, const BoxObstacle& b, double min_gap) {
+  const Vector3 gaps = (a.center - b.center).cwiseAbs() - 0.5 * (a.size + b.size);
+  if (!(min_gap > 0.0)) return gaps.maxCoeff() < 0.0;
+  return gaps.cwiseMax(0.0).norm() < min_gap;
+}
+/// [m] The goals' highest point over the goal ranges (at the corner farthest from the target).
+[[nodiscard]] inline double highest_goal(const Scenario& s) {
+  double z = -std::numeric_limits<double>::infinity();
+  for (const double x : {s.goals.x_min, s.goals.x_max})
+    for (const double y : {s.goals.y_min, s.goals.y_max})
+      z = std::max(z, goal_facing_target(Vector2(x, y), s.target.position, s.camera.pitch).position.z());
+  return z;
+}
+/// A drawn scene leaves the flight possible: the fixed start and the listed goals clear of it
+/// by the body radius (as validate_feasibility asks of a fixed scene), and without a list at
+/// least min_free_fraction of a grid over the goal ranges clear by goals.obstacle_margin (so
+/// that sample_goal finds its goals as it does in the fixed scene).
+[[nodiscard]] inline bool scene_leaves_goals(const Scenario& s, const std::vector<BoxObstacle>& boxes) {
+  const auto clear = [&](const Vector3& p, double margin) {
+    for (const BoxObstacle& b : boxes)
+      if (box_distance(b, p) < margin) return false;
+    return true;
+  };
+  if (!s.goals.start_at_random_goal && !clear(s.vehicle.start, s.vehicle.body_radius)) return false;
+  for (const Vector2& xy : s.goals.list)
+    if (!clear(goal_facing_target(xy, s.target.position, s.camera.pitch).position, s.vehicle.body_radius)) return false;
+  if (!s.goals.list.empty()) return true;
+  constexpr int kGrid = 21;
+  int free_points = 0;
+  for (int i = 0; i < kGrid; ++i)
+    for (int j = 0; j < kGrid; ++j) {
+      const Vector2 xy(s.goals.x_min + (s.goals.x_max - s.goals.x_min) * i / (kGrid - 1.0),
+                       s.goals.y_min + (s.goals.y_max - s.goals.y_min) * j / (kGrid - 1.0));
+      free_points += clear(goal_facing_target(xy, s.target.position, s.camera.pitch).position, s.goals.obstacle_margin);
+    }
+  return free_points >= s.scene.min_free_fraction * kGrid * kGrid;
+}
+}  // namespace detail
+
+/// A random scene (scene.sampler random) from `rng`: scene.poles poles standing on the ground,
+/// scene.bars bars along x or y, scene.boxes boxes, each of sizes uniform in the settings' ranges,
+/// centred uniformly over the goal ranges in x and y and, bars and boxes, between the ground and
+/// the goals' highest point in z. A box nearer the target than scene.target_margin or nearer
+/// another box than scene.min_gap is drawn again (at most kMaxBoxDraws times, then the whole
+/// scene), and so is a scene that leaves no start or goals (detail::scene_leaves_goals). Throws
+/// InvalidArgument naming `scene` after kMaxSceneDraws scenes. Names: pole0, bar0, box0, ...
+[[nodiscard]] inline std::vector<BoxObstacle> sample_scene(const Scenario& s, Rng& rng) {
+  const SceneSettings& c = s.scene;
+  const GoalSettings& g = s.goals;
+  const double z_top = detail::highest_goal(s);
+  const auto in = [&](const Vector2& r) { return rng.uniform(r[0], r[1]); };
+  std::vector<BoxObstacle> boxes;
+  for (int draw = 0; draw < kMaxSceneDraws; ++draw) {
+    boxes.clear();
+    bool placed = true;
+    for (int k = 0; k < c.poles + c.bars + c.boxes && placed; ++k) {
+      placed = false;
+      for (int attempt = 0; attempt < kMaxBoxDraws && !placed; ++attempt) {
+        BoxObstacle b;
+        const double x = rng.uniform(g.x_min, g.x_max), y = rng.uniform(g.y_min, g.y_max);
+        if (k < c.poles) {
+          const double w = in(c.pole_width), h = in(c.pole_height);
+          b.name = fmt::format("pole{}", k);
+          b.size = Vector3(w, w, h);
+          b.center = Vector3(x, y, 0.5 * h);
+        } else if (k < c.poles + c.bars) {
+          const double t = in(c.bar_thickness), l = in(c.bar_length);
+          const bool along_x = rng.uniform() < 0.5;
+          b.name = fmt::format("bar{}", k - c.poles);
+          b.size = along_x ? Vector3(l, t, t) : Vector3(t, l, t);
+          b.center = Vector3(x, y, rng.uniform(0.5 * t, std::max(0.5 * t, z_top)));
+        } else {
+          const double sx = in(c.box_size), sy = in(c.box_size), sz = in(c.box_size);
+          b.name = fmt::format("box{}", k - c.poles - c.bars);
+          b.size = Vector3(sx, sy, sz);
+          b.center = Vector3(x, y, rng.uniform(0.5 * sz, std::max(0.5 * sz, z_top)));
+        }
+        bool ok = box_distance(b, s.target.position) >= c.target_margin;
+        for (const BoxObstacle& o : boxes) ok = ok && !detail::boxes_too_close(b, o, c.min_gap);
+        if (ok) {
+          boxes.push_back(std::move(b));
+          placed = true;
+        }
+      }
+    }
+    if (placed && detail::scene_leaves_goals(s, boxes)) return boxes;
+  }
+  throw InvalidArgument("scene", fmt::format("{} poles, {} bars, {} boxes", c.poles, c.bars, c.boxes),
+                        fmt::format("no scene in {} draws keeps its boxes scene.target_margin = {} m from the target "
+                                    "and scene.min_gap = {} m apart and leaves goals clear of them (scene."
+                                    "min_free_fraction = {} of the goal ranges, goals.obstacle_margin = {} m): fewer "
+                                    "or smaller boxes, or wider goal ranges",
+                                    kMaxSceneDraws, c.target_margin, c.min_gap, c.min_free_fraction,
+                                    g.obstacle_margin));
+}
+
+/// The scenario a flight of `seed` flies: `s` itself with a fixed scene; with a random one, `s`
+/// with the boxes drawn from the seed's scene stream as its obstacles list and the sampler
+/// fixed. Flown, logged and written (to_yaml) is thus the scene actually flown, and the
+/// written scenario flies the same flight again with the same seed.
+[[nodiscard]] inline Scenario scenario_for_flight(const Scenario& s, std::uint64_t seed) {
+  if (s.scene.sampler != SceneSampler::random) return s;
+  Scenario f = s;
+  Rng rng(Rng::derive(seed, kSceneStream));
+  f.obstacles = sample_scene(s, rng);
+  f.scene.sampler = SceneSampler::fixed;
+  return f;
+}
+
 // ------------------------------------------------------------------ validation
 inline void Scenario::validate() const {
   const MultirotorParams& v = vehicle.params;
@@ -415,6 +573,34 @@ inline void Scenario::validate() const {
   check::positive("target.size", target.size);
   check::at_most("obstacles", static_cast<long>(obstacles.size()) + (dynamic_obstacle.enabled ? 1 : 0),
                  kMaxObstacles);
+  if (scene.sampler != SceneSampler::fixed && scene.sampler != SceneSampler::random)
+    throw InvalidArgument("scene.sampler", fmt::format("{}", static_cast<int>(scene.sampler)),
+                          "must be fixed or random");
+  for (const auto& [field, n] : {std::pair{"scene.poles", scene.poles}, std::pair{"scene.bars", scene.bars},
+                                 std::pair{"scene.boxes", scene.boxes}}) {
+    if (n < 0) throw InvalidArgument(field, fmt::format("{}", n), "must be >= 0");
+    check::at_most(field, n, kMaxObstacles);
+  }
+  for (const auto& [field, r] : {std::pair{"scene.pole_width", scene.pole_width},
+                                 std::pair{"scene.pole_height", scene.pole_height},
+                                 std::pair{"scene.bar_thickness", scene.bar_thickness},
+                                 std::pair{"scene.bar_length", scene.bar_length},
+                                 std::pair{"scene.box_size", scene.box_size}})
+    if (!(std::isfinite(r[0]) && std::isfinite(r[1]) && r[0] > 0.0 && r[0] <= r[1]))
+      throw InvalidArgument(field, fmt::format("[{}, {}]", r[0], r[1]), "must be [min, max] with 0 < min <= max");
+  check::positive("scene.target_margin", scene.target_margin);
+  check::non_negative("scene.min_gap", scene.min_gap);
+  check::in_range("scene.min_free_fraction", scene.min_free_fraction, 0.0, 1.0);
+  if (scene.sampler == SceneSampler::random) {
+    if (!obstacles.empty())
+      throw InvalidArgument("obstacles", fmt::format("{} box(es)", obstacles.size()),
+                            "must be empty (obstacles: []) with scene.sampler random: the sampler draws the boxes");
+    const int dyn = dynamic_obstacle.enabled ? 1 : 0;
+    if (const int n = scene.poles + scene.bars + scene.boxes; n + dyn > kMaxObstacles)
+      throw InvalidArgument("scene", fmt::format("{} poles + {} bars + {} boxes", scene.poles, scene.bars, scene.boxes),
+                            fmt::format("must be at most {} boxes{}", kMaxObstacles - dyn,
+                                        dyn ? " (the moving cube takes one of the controller's obstacles)" : ""));
+  }
   for (std::size_t i = 0; i < obstacles.size(); ++i) {
     check::finite(fmt::format("obstacles[{}].center", i), obstacles[i].center);
     check::positive(fmt::format("obstacles[{}].size", i), obstacles[i].size);
@@ -595,6 +781,12 @@ inline void Scenario::validate_feasibility() const {
                    fmt::format("({}, {}), the point of goals.x_range/y_range nearest target.position", nearest.x(),
                                nearest.y()),
                    goal_facing_target(nearest, target.position, camera.pitch));
+  }
+  // A random scene must be drawable: the scenario's own seed's scene (sample_scene throws
+  // naming `scene` when the settings leave no scene at all).
+  if (scene.sampler == SceneSampler::random) {
+    Rng rng(Rng::derive(seed, kSceneStream));
+    (void)sample_scene(*this, rng);
   }
 }
 
