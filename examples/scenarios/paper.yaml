@@ -35,6 +35,19 @@ target:
 volume:                          # the start and every goal lie inside
   min: [-50, -50, 0]             # [m]
   max: [50, 50, 10]              # [m]
+scene:                           # where the boxes come from
+  sampler: fixed                 # fixed: the obstacles list; random: drawn per flight from its seed
+  poles: 2                       # random: poles standing on the ground
+  bars: 2                        # random: horizontal bars along x or y
+  boxes: 0                       # random: boxes
+  pole_width: [0.1, 0.2]         # [m] [min, max]
+  pole_height: [3, 4.5]          # [m] [min, max]
+  bar_thickness: [0.1, 0.2]      # [m] [min, max]
+  bar_length: [2, 3]             # [m] [min, max]
+  box_size: [0.3, 0.8]           # [m] [min, max] of each edge
+  target_margin: 1               # [m] boxes at least this far from the target
+  min_gap: 0                     # [m] between boxes; 0: no overlap
+  min_free_fraction: 0.25        # [-] of the goal ranges clear by goals.obstacle_margin
 obstacles:                       # boxes: centre and full extents [m]
   - {name: pole_left, center: [1, 0.45, 2], size: [0.15, 0.15, 4]}
   - {name: pole_right, center: [2, -0.45, 2], size: [0.15, 0.15, 4]}
