@@ -107,6 +107,26 @@ if(SIGHTLINE_BUILD_TESTS AND (NOT DEFINED BUILD_TESTING OR BUILD_TESTING))
     set_tests_properties(example.campaign_failures_replay_table${table} PROPERTIES LABELS "example;campaign"
                          TIMEOUT 300)
   endforeach()
+  # A random scene (scene.sampler random) draws each flight's boxes from its seed: failures.md's
+  # commands fly the campaign's scenario.yaml with the seed, so they must draw the same scene
+  # and fail the same way. The first version's configuration again, for failures in seconds
+  # (20 flights per row with one box added fail 10 times on the fixed seeds).
+  file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/campaign_replay_random_scene.yaml
+       "vehicle: {collision_body: sphere}\ncontroller: {obstacle_penalty: {l1: 1000, l2: 100}}\n"
+       "scene: {sampler: random, boxes: 1}\nobstacles: []\n")
+  add_test(NAME example.campaign_failures_replay_random_scene
+           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/campaign_replay_test.sh $<TARGET_FILE:sightline_campaign>
+                   ${CMAKE_CURRENT_BINARY_DIR}/campaign_replay_random 5 --table 1 -n 20 -j 2
+                   -s ${CMAKE_CURRENT_BINARY_DIR}/campaign_replay_random_scene.yaml)
+  set_tests_properties(example.campaign_failures_replay_random_scene PROPERTIES LABELS "example;campaign"
+                       TIMEOUT 300)
+  # ... and its table.md says so, with the sampler's settings, instead of listing boxes.
+  add_test(NAME example.campaign_table_names_random_scenes
+           COMMAND sightline_campaign -s ${CMAKE_CURRENT_BINARY_DIR}/campaign_replay_random_scene.yaml -n 1 -q
+                   -o ${CMAKE_CURRENT_BINARY_DIR}/campaign_random_scene)
+  set_tests_properties(example.campaign_table_names_random_scenes PROPERTIES LABELS "example;campaign"
+    PASS_REGULAR_EXPRESSION "Scene: paper \\(random scenes \\(2 poles 0.1-0.2 x 3-4.5 m, 2 bars 0.1-0.2 x 2-3 m, 1 boxes 0.3-0.8 m; 1 m from the target"
+    FAIL_REGULAR_EXPRESSION "paper scene|box\\(es\\)")
   # table.md names the scene and the spawner, and says "paper scene" only of the paper's boxes
   # and target: a scene named "paper" with a box moved is not, whatever its name; the paper's
   # boxes under another name are.
