@@ -63,7 +63,8 @@ struct FlightRunOptions {
 /// One flight of a scenario with a seed. Construct, then run() once.
 class Flight {
  public:
-  /// Validates the scenario (InvalidArgument naming the field) and builds the paper's NMPC.
+  /// Validates the scenario (InvalidArgument naming the field), draws its scene from the seed
+  /// when scene.sampler is random (scenario_for_flight) and builds the paper's NMPC.
   Flight(const Scenario& scenario, std::uint64_t seed);
   /// The same with another controller (not null; InvalidArgument otherwise).
   Flight(const Scenario& scenario, std::uint64_t seed, std::unique_ptr<Controller> controller);
@@ -83,6 +84,7 @@ class Flight {
   FlightLog run(const FlightRunOptions& options = {});
   /// Control steps run() flies when nothing fails: goals x goals.period / control_period.
   [[nodiscard]] std::int64_t planned_steps() const noexcept;
+  /// The scenario as flown: a random scene's boxes as drawn, as a fixed obstacles list.
   [[nodiscard]] const Scenario& scenario() const noexcept;
   [[nodiscard]] Controller& controller() noexcept;
 
