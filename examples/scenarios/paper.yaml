@@ -101,7 +101,7 @@ controller:
   avoidance_shape: inverse       # inverse (w/q) or inverse_squared (w/q^2)
   d_min: 1                       # d'Wd >= d_min
   static_weight: 5               # avoidance-cost weight of each box
-  shaping: {box_scale: 1.7320508075688772, body_radius: 0.32, body_aspect: 1, uncertainty_gain: 3, velocity_time: 0.5}
+  shaping: {box_scale: 1.7320508075688772, body_radius: 0.32, body_aspect: 0.5, uncertainty_gain: 3, velocity_time: 0.5}
   attitude_model: {tau_roll: 0.15, tau_pitch: 0.15, k_roll: 1.1, k_pitch: 1.1}  # [s], [-]
   solver:
     tolerance: 1e-06             # SQP: infeasibility and reduced gradient

@@ -302,6 +302,14 @@ struct EmergencySettings {
   }
 };
 
+/// The ellipsoid shaping the scenarios fly: the problem's (EllipsoidShaping{}) with the
+/// vertical padding at half the horizontal one (ControllerTuning::shaping).
+[[nodiscard]] inline EllipsoidShaping scenario_shaping() {
+  EllipsoidShaping s;
+  s.body_aspect = 0.5;
+  return s;
+}
+
 /// The NMPC's tuning. Defaults: the problem's own (OcpSettings, NavigationCost, ActionCost,
 /// PerceptionParams, QuadrotorModel, ObstacleDistanceSettings: the reference implementation's,
 /// PARAMETERS.md), read from there so that there is one source; the scenario's own choices are
@@ -342,7 +350,11 @@ struct ControllerTuning {
   AvoidanceShape avoidance_shape = AvoidanceShape::inverse;
   double d_min = Obstacle{}.d_min;          ///< d'Wd >= d_min for every obstacle [-]
   double static_weight = Obstacle{}.weight;  ///< avoidance-cost weight of each static obstacle [-]
-  EllipsoidShaping shaping{};        ///< how box size, speed and uncertainty shape W
+  /// How box size, speed and uncertainty shape W. The scenarios' choice: the vertical padding
+  /// half the horizontal one (body_aspect 0.5; the problem's default is 1, a sphere), for the
+  /// firefly's flat body: on Table I at 1,000 flights a row it fails 5 flights of 6,000 against
+  /// 11 (docs/experiments.md, "The ellipsoid's padding per axis").
+  EllipsoidShaping shaping = scenario_shaping();
   SolverTuning solver{};             ///< the solver's own settings
   AttitudeModelTuning attitude_model{};  ///< the model's roll and pitch response (the reference's)
   EmergencySettings emergency{};     ///< multi-start re-solves in emergencies (off)
